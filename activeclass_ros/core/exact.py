@@ -1,0 +1,185 @@
+"""Exact solver: cost-bounded unfolding (Algorithm 1) and the finite-horizon DP (Section 4.1).
+
+The unfolding is layered: layer ``k`` holds the distinct nodes ``(s, b, e)`` reached after
+``k`` actions (equal nodes merged, see :mod:`~activeclass_ros.core.node_merge`), so the DP
+index ``i`` of the paper is ``H - k``.  Each layer is expanded with one vectorised
+:meth:`~activeclass_ros.core.problem.ClassificationProblem.expand` call per action; goal
+(``Q^yes``) and unsafe (``Q^no``) nodes are terminal and not expanded (Algorithm 1, line 14).
+
+The DP of Section 4.1 then runs backwards over the layers::
+
+    P(q, i) = 1 on Q^yes,  0 on Q^no,  0 on Q^? when i = 0,
+    P(q, i) = max_a sum_q' T(q, a, q') P(q', i - 1)   otherwise,
+
+where only actions with ``e + C(s, a) <= D`` are available and an open node without an
+available action has value 0.  ``mu*_i(q)`` is the maximising action (lowest index on ties).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .node_merge import MERGE_RESOLUTION, merge_labels
+from .problem import ClassificationProblem, Node, Status, _cost_slack
+
+
+@dataclass
+class Layer:
+    """The distinct nodes after ``k`` actions, the edges into the next layer, and the DP result."""
+
+    states: np.ndarray  # (n,)
+    beliefs: np.ndarray  # (n, M)
+    costs: np.ndarray  # (n,)
+    status: np.ndarray  # (n,) Status
+    # Edges to layer k+1 (one per successor): parent index, action, probability, child index
+    edge_parent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    edge_action: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    edge_prob: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    edge_child: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    value: np.ndarray | None = None  # P(q, H - k)
+    q_values: np.ndarray | None = None  # (n, A); -inf where the action is unavailable
+    best_action: np.ndarray | None = None  # (n,), -1 for terminal or action-less nodes
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+
+@dataclass
+class ExactSolution:
+    """``mu*`` and the unfolded belief MDP it was computed on."""
+
+    problem: ClassificationProblem
+    root: Node
+    layers: list[Layer]
+    seconds_unfold: float
+    seconds_dp: float
+
+    @property
+    def value(self) -> float:
+        """``P_max(B_safe U^{<=H} G)`` from the root (eq. (7))."""
+        return float(self.layers[0].value[0])
+
+    @property
+    def action(self) -> int:
+        """The optimal first action (-1 if the root is terminal or has no available action)."""
+        return int(self.layers[0].best_action[0])
+
+    @property
+    def seconds(self) -> float:
+        return self.seconds_unfold + self.seconds_dp
+
+    @property
+    def nodes_per_layer(self) -> list[int]:
+        return [len(layer) for layer in self.layers]
+
+    @property
+    def n_nodes(self) -> int:
+        return sum(self.nodes_per_layer)
+
+    @property
+    def n_transitions(self) -> int:
+        return sum(len(layer.edge_prob) for layer in self.layers)
+
+    def find(self, node: Node) -> tuple[int, int] | None:
+        """``(layer, index)`` of ``node`` in the unfolding, or ``None`` if it was never reached.
+
+        Matches the state exactly and the cost and belief within the merge resolution.
+        """
+        k = node.step - self.root.step
+        if not 0 <= k < len(self.layers):
+            return None
+        layer = self.layers[k]
+        tol = 4 * MERGE_RESOLUTION
+        hit = np.flatnonzero(
+            (layer.states == node.state)
+            & (np.abs(layer.costs - node.cost) <= tol)
+            & np.all(np.abs(layer.beliefs - node.belief) <= tol, axis=1)
+        )
+        return (k, int(hit[0])) if len(hit) else None
+
+    def policy_action(self, node: Node) -> tuple[int, float] | None:
+        """``(mu*(node), P_max(node))`` for a node reached online, or ``None`` if not in the unfolding."""
+        where = self.find(node)
+        if where is None:
+            return None
+        layer = self.layers[where[0]]
+        return int(layer.best_action[where[1]]), float(layer.value[where[1]])
+
+    def statistics(self) -> dict:
+        return {
+            "nodes": self.n_nodes,
+            "transitions": self.n_transitions,
+            "nodes_per_layer": self.nodes_per_layer,
+            "seconds_unfold": self.seconds_unfold,
+            "seconds_dp": self.seconds_dp,
+        }
+
+
+def unfold(problem: ClassificationProblem, root: Node | None = None) -> list[Layer]:
+    """Algorithm 1, layered: the reachable nodes within ``H - root.step`` actions and cost ``D``."""
+    root = problem.root() if root is None else root
+    states = np.array([root.state], dtype=np.int64)
+    beliefs = root.belief[None, :].astype(float)
+    costs = np.array([root.cost], dtype=float)
+    layers = [Layer(states, beliefs, costs, problem.status(states, beliefs))]
+    limit = problem.cost_bound + _cost_slack(problem.cost_bound)
+    for _ in range(problem.horizon - root.step):
+        layer = layers[-1]
+        open_nodes = np.flatnonzero(layer.status == Status.OPEN)
+        if len(open_nodes) == 0:
+            break
+        step_costs = problem.action_costs(layer.states[open_nodes])  # (n_open, A)
+        parts = []
+        for action in range(problem.n_actions):
+            new_costs = layer.costs[open_nodes] + step_costs[:, action]
+            within = new_costs <= limit  # Algorithm 1, line 8
+            avail = open_nodes[within]
+            if len(avail) == 0:
+                continue
+            succ = problem.expand(layer.states[avail], layer.beliefs[avail], action)
+            parts.append((avail[succ.parent], np.full(len(succ.parent), action), succ.prob, succ.next_state,
+                          succ.next_belief, new_costs[within][succ.parent]))
+        if not parts:
+            break
+        parent, action, prob, child_state, child_belief, child_cost = (np.concatenate(x) for x in zip(*parts))
+        inverse, first = merge_labels(child_state, child_cost, child_belief)
+        layer.edge_parent, layer.edge_action, layer.edge_prob, layer.edge_child = parent, action, prob, inverse
+        states, beliefs, costs = child_state[first], child_belief[first], child_cost[first]
+        layers.append(Layer(states, beliefs, costs, problem.status(states, beliefs)))
+    return layers
+
+
+def backward_induction(problem: ClassificationProblem, layers: list[Layer]) -> None:
+    """The DP of Section 4.1, filling ``value``, ``q_values`` and ``best_action`` of every layer."""
+    n_actions = problem.n_actions
+    next_value = None
+    for layer in reversed(layers):
+        n = len(layer)
+        q = np.full((n, n_actions), -np.inf)
+        if next_value is not None and len(layer.edge_prob):
+            flat = layer.edge_parent * n_actions + layer.edge_action
+            sums = np.bincount(flat, weights=layer.edge_prob * next_value[layer.edge_child], minlength=n * n_actions)
+            present = np.zeros(n * n_actions, dtype=bool)
+            present[flat] = True
+            q.reshape(-1)[present] = sums[present]
+        is_open = layer.status == Status.OPEN
+        has_action = np.isfinite(q).any(axis=1) & is_open
+        best = np.where(has_action, np.argmax(q, axis=1), -1)
+        value = np.where(layer.status == Status.GOAL, 1.0, 0.0)
+        value[has_action] = q[has_action, best[has_action]]
+        layer.value, layer.q_values, layer.best_action = value, q, best
+        next_value = value
+
+
+def solve_exact(problem: ClassificationProblem, root: Node | None = None) -> ExactSolution:
+    """Unfold from ``root`` (default: the initial node) and solve; returns ``mu*`` and statistics."""
+    root = problem.root() if root is None else root
+    t0 = time.perf_counter()
+    layers = unfold(problem, root)
+    t1 = time.perf_counter()
+    backward_induction(problem, layers)
+    t2 = time.perf_counter()
+    return ExactSolution(problem, root, layers, t1 - t0, t2 - t1)

@@ -1,0 +1,96 @@
+"""Belief MDP of an explicit :class:`~activeclass_ros.core.model.HMMDP` (eqs. (1)-(3)).
+
+Layer expansion is vectorised: the successors of ``n`` nodes under one action come from one
+gather of the zero-padded successor table, so the exact solver touches Python once per
+layer and action instead of once per node.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .model import HMMDP, Task, validate_task
+from .problem import ClassificationProblem, Expansion
+
+
+class ExplicitProblem(ClassificationProblem):
+    """An HMMDP with a task: the input of every solver for model files."""
+
+    def __init__(self, model: HMMDP, task: Task):
+        validate_task(model, task)
+        self.model = model
+        self.name = model.name
+        self.model_names = model.model_names
+        self.model_values = model.model_values
+        self.priors = model.priors
+        self.action_names = model.actions
+        self.initial_state = model.initial_state
+        self._unsafe = np.zeros(model.n_states, dtype=bool)
+        self._unsafe[[model.state_index[s] for s in task.unsafe_states]] = True
+        super().__init__(task)
+
+    def with_task(self, **changes) -> "ExplicitProblem":
+        """The same model under a changed task (``horizon=``, ``cost_bound=``, ...)."""
+        return ExplicitProblem(self.model, self.task.replace(**changes))
+
+    def action_costs(self, states: np.ndarray) -> np.ndarray:
+        return self.model.costs[states]
+
+    def unsafe_states(self, states: np.ndarray) -> np.ndarray:
+        return self._unsafe[states]
+
+    def state_name(self, state: int) -> str:
+        return self.model.states[state]
+
+    def observation_name(self, observation: int) -> str:
+        return "" if observation < 0 else self.model.observations[observation]
+
+    def expand(self, states: np.ndarray, beliefs: np.ndarray, action: int) -> Expansion:
+        model = self.model
+        pad_state, pad_prob = model.transitions.padded
+        rows = action * model.n_states + np.asarray(states, dtype=np.int64)
+        next_state = pad_state[rows]  # (n, K)
+        joint = beliefs[:, :, None] * pad_prob[rows]  # (n, M, K): b(i) T_i(s, a, s')
+        n, _, width = joint.shape
+        if model.observation_prob is None:
+            observation = np.full((n, width), -1, dtype=np.int64)
+        else:
+            n_obs = len(model.observations)
+            # O_i(z | s') for every successor: (M, n, K, Z) -> (n, M, K, Z)
+            obs = np.moveaxis(model.observation_prob[:, next_state, :], 0, 1)
+            joint = (joint[..., None] * obs).reshape(n, -1, width * n_obs)
+            next_state = np.repeat(next_state, n_obs, axis=1)
+            observation = np.tile(np.arange(n_obs, dtype=np.int64), (n, width))
+        prob = joint.sum(axis=1)  # eq. (1), (n, K')
+        parent, column = np.nonzero(prob > 0.0)
+        p = prob[parent, column]
+        return Expansion(
+            parent=parent,
+            prob=p,
+            next_state=next_state[parent, column],
+            observation=observation[parent, column],
+            next_belief=joint[parent, :, column] / p[:, None],  # eq. (2)
+        )
+
+    def likelihood(self, state: int, action: int, next_state: int, observation: int) -> np.ndarray:
+        model = self.model
+        row = model.transitions.row(state, action, model.n_states)
+        hits = np.flatnonzero(model.transitions.next_state[row] == next_state)
+        if len(hits) == 0:
+            return np.zeros(model.n_models)
+        like = model.transitions.prob[:, row.start + int(hits[0])].copy()
+        if model.observation_prob is not None:
+            if observation < 0:
+                raise ValueError("this model emits an observation after every step; none was given")
+            like *= model.observation_prob[:, next_state, observation]
+        return like
+
+    def sample_world(self, state: int, model: int, action: int, rng: np.random.Generator) -> tuple[int, int]:
+        hmmdp = self.model
+        row = hmmdp.transitions.row(state, action, hmmdp.n_states)
+        p = hmmdp.transitions.prob[model, row]
+        next_state = int(hmmdp.transitions.next_state[row][rng.choice(len(p), p=p / p.sum())])
+        if hmmdp.observation_prob is None:
+            return next_state, -1
+        o = hmmdp.observation_prob[model, next_state]
+        return next_state, int(rng.choice(len(o), p=o / o.sum()))

@@ -1,0 +1,76 @@
+"""Merging equal belief nodes despite floating-point round-off (Algorithm 1, ``if q' not in Q``).
+
+Two nodes ``(s, b, e)`` and ``(s, b', e')`` are the same node of the belief MDP when
+``s = s'`` and ``(e, b)`` equals ``(e', b')``; computed along different paths, equal
+beliefs differ by round-off (~1e-16).  Comparing on one rounding grid of cell ``delta``
+fails when a value sits next to a cell boundary, so we compare on ``d + 1`` grids, each
+shifted by ``delta / (d + 1)``, where ``d`` is the number of coordinates (the cost and the
+first ``|M| - 1`` belief entries; the last is implied).  Two nodes merge if some grid puts
+them in the same cell, transitively (connected components).
+
+Guarantees, with ``delta =`` :data:`MERGE_RESOLUTION`:
+
+* nodes closer than ``delta / (d + 1)`` in every coordinate always merge: a pair that close
+  straddles the cell boundaries of at most one grid per coordinate, so at most ``d`` of the
+  ``d + 1`` grids separate it;
+* nodes that differ by more than ``delta`` in some coordinate are never put in one cell,
+  so they merge only through a chain of nodes each within ``delta`` of the next.
+
+Round-off is many orders of magnitude below ``delta / (d + 1)``, and distinct beliefs of
+the examples differ by far more than ``delta``: equal nodes merge, different ones do not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Cell size of the comparison grids (belief entries are in [0, 1]; costs are compared absolutely).
+MERGE_RESOLUTION = 1e-9
+
+_MIX = np.int64(-7046029254386353131)  # odd 64-bit constant (splitmix64 multiplier)
+
+
+def merge_labels(states: np.ndarray, costs: np.ndarray, beliefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Group equal nodes.
+
+    Returns ``(inverse, first)``: node ``k`` belongs to group ``inverse[k]``, and group ``g``
+    is represented by node ``first[g]`` (its lowest index).  Groups are numbered in order of
+    their representative.
+    """
+    n = len(states)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    coords = np.column_stack([costs, beliefs[:, :-1]]) / MERGE_RESOLUTION
+    grids = coords.shape[1] + 1
+    groupings = [_group(states, np.floor(coords + j / grids).astype(np.int64)) for j in range(grids)]
+    labels = np.arange(n)
+    changed = True
+    while changed:  # propagate the smallest member index through every grid's cells
+        changed = False
+        for group, n_groups in groupings:
+            smallest = np.full(n_groups, n)
+            np.minimum.at(smallest, group, labels)
+            updated = smallest[group]
+            if not np.array_equal(updated, labels):
+                labels, changed = updated, True
+    first, inverse = np.unique(labels, return_inverse=True)
+    return inverse.astype(np.int64), first.astype(np.int64)
+
+
+def _group(states: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, int]:
+    """Group rows of ``[states, keys]`` that are equal: ``(group id per row, number of groups)``.
+
+    Rows are hashed to one int64 for a fast 1-D sort; the groups are then checked row by row
+    and recomputed exactly in the (astronomically unlikely) case of a hash collision.
+    """
+    columns = np.column_stack([states.astype(np.int64), keys])
+    with np.errstate(over="ignore"):
+        digest = np.zeros(len(columns), dtype=np.int64)
+        for col in columns.T:
+            digest = (digest ^ col) * _MIX
+            digest ^= digest >> 29
+    _, first, group = np.unique(digest, return_index=True, return_inverse=True)
+    if not np.array_equal(columns, columns[first[group]]):
+        _, group = np.unique(columns, axis=0, return_inverse=True)
+        return group.ravel(), int(group.max()) + 1
+    return group.ravel(), len(first)

@@ -1,0 +1,213 @@
+"""The belief MDP ``B`` of an HMMDP classification problem (paper Section 2.2, eqs. (1)-(3)).
+
+A node of ``B`` is ``q = (s, b, e)``: the observed state, the belief over models and the
+accumulated cost; planners also track the step ``k`` (``H - k`` actions remain).  The
+:class:`ClassificationProblem` base class owns the task semantics shared by every domain;
+a subclass supplies the dynamics (an explicit HMMDP, or a generative grid world):
+
+* :meth:`expand` enumerates the successors of many nodes under one action, with the
+  transition probability of eq. (1) and the posterior of eq. (2) -- used by the exact solver;
+* :meth:`sample_successor` draws one successor from eq. (1) -- used by CB-AMS and MCTS;
+* :meth:`sample_world` moves the *true* model (simulators), and :meth:`update_belief`
+  applies eq. (2) to an observation received online (the classifier node).
+
+Semantics (documented in ``docs/semantics.md`` and pinned by tests):
+
+* safety is checked before the goal, since ``G`` is a subset of ``B_safe``;
+* the goal test ``sum_{C_j(i)=v} b(i) >= lambda_v`` is non-strict (tolerance
+  :data:`~activeclass_ros.core.model.THRESHOLD_TOLERANCE`);
+* an action is available at ``(s, b, e)`` only if ``e + C(s, a) <= D``;
+* an open node with no available action, or with no step left, has value 0.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from .model import THRESHOLD_TOLERANCE, Task
+
+
+class Status(IntEnum):
+    """Classification of a belief node: ``Q^?``, ``Q^yes`` (``G``) or ``Q^no`` (not ``B_safe``)."""
+
+    OPEN = 0
+    GOAL = 1
+    UNSAFE = 2
+
+
+class ImpossibleObservation(ValueError):
+    """An observation with zero likelihood under every model with positive belief."""
+
+
+@dataclass(frozen=True)
+class Node:
+    """A node ``(s, b, e)`` of the belief MDP reached after ``step`` actions."""
+
+    state: int
+    belief: np.ndarray
+    cost: float = 0.0
+    step: int = 0
+
+
+@dataclass(frozen=True)
+class Expansion:
+    """Successors of several parent nodes under one action (flattened, zero-probability pruned).
+
+    Entry ``k`` is reached from parent ``parent[k]`` with probability ``prob[k]`` (eq. (1)),
+    lands in ``next_state[k]`` with extra observation ``observation[k]`` (-1: none) and has
+    posterior ``next_belief[k]`` (eq. (2)).
+    """
+
+    parent: np.ndarray
+    prob: np.ndarray
+    next_state: np.ndarray
+    observation: np.ndarray
+    next_belief: np.ndarray
+
+
+class ClassificationProblem(ABC):
+    """Belief-MDP view of an active classification problem: dynamics + :class:`Task`."""
+
+    name: str
+    model_names: tuple[str, ...]
+    model_values: tuple[dict[str, str], ...]
+    priors: np.ndarray
+    action_names: tuple[str, ...]
+    initial_state: int
+    task: Task
+
+    def __init__(self, task: Task):
+        self.task = task
+        values = [v[task.attribute] for v in self.model_values]
+        self.goal_values = tuple(task.thresholds)
+        self.goal_matrix = np.array([[float(v == g) for v in values] for g in self.goal_values])
+        self.goal_thresholds = np.array([task.thresholds[g] for g in self.goal_values])
+        bounds = task.belief_bounds
+        self.bound_matrix = np.array(
+            [[float(v[b.attribute] == b.value) for v in self.model_values] for b in bounds]
+        ).reshape(len(bounds), len(self.model_names))
+        self.bound_lower = np.array([b.lower for b in bounds])
+        self.bound_upper = np.array([b.upper for b in bounds])
+
+    # ----------------------------------------------------------------- dynamics (subclass)
+    @abstractmethod
+    def action_costs(self, states: np.ndarray) -> np.ndarray:
+        """``C(s, a)`` for each state: an ``(n, |A|)`` array."""
+
+    @abstractmethod
+    def expand(self, states: np.ndarray, beliefs: np.ndarray, action: int) -> Expansion:
+        """All successors of the nodes ``(states[k], beliefs[k])`` under ``action``."""
+
+    @abstractmethod
+    def likelihood(self, state: int, action: int, next_state: int, observation: int) -> np.ndarray:
+        """``T_i(s, a, s') O_i(z | s')`` for every model ``i`` (the numerator of eq. (2))."""
+
+    @abstractmethod
+    def sample_world(self, state: int, model: int, action: int, rng: np.random.Generator) -> tuple[int, int]:
+        """Draw ``(s', z)`` from the true model ``model``: what a simulator does."""
+
+    @abstractmethod
+    def unsafe_states(self, states: np.ndarray) -> np.ndarray:
+        """Boolean mask: is the state itself outside ``B_safe``?"""
+
+    @abstractmethod
+    def state_name(self, state: int) -> str:
+        """Human-readable name of a state index."""
+
+    def observation_name(self, observation: int) -> str:
+        """Human-readable name of an extra observation (empty when there is none)."""
+        return "" if observation < 0 else str(observation)
+
+    # ----------------------------------------------------------------- shared semantics
+    @property
+    def n_models(self) -> int:
+        return len(self.model_names)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.action_names)
+
+    @property
+    def horizon(self) -> int:
+        return self.task.horizon
+
+    @property
+    def cost_bound(self) -> float:
+        return self.task.cost_bound
+
+    def root(self) -> Node:
+        """The initial node ``q_hat = (s_hat, b_hat, 0)``."""
+        return Node(self.initial_state, self.priors.copy(), 0.0, 0)
+
+    def goal_mass(self, beliefs: np.ndarray) -> np.ndarray:
+        """``sum_{C_j(i)=v} b(i)`` for each goal value ``v``: shape ``(n, |values|)``."""
+        return np.atleast_2d(beliefs) @ self.goal_matrix.T
+
+    def status(self, states: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+        """:class:`Status` of each node (vectorised). Safety is tested before the goal."""
+        states = np.atleast_1d(states)
+        beliefs = np.atleast_2d(beliefs)
+        unsafe = self.unsafe_states(states)
+        if len(self.bound_lower):
+            mass = beliefs @ self.bound_matrix.T
+            unsafe = unsafe | np.any(
+                (mass < self.bound_lower - THRESHOLD_TOLERANCE) | (mass > self.bound_upper + THRESHOLD_TOLERANCE),
+                axis=1,
+            )
+        goal = np.any(self.goal_mass(beliefs) >= self.goal_thresholds - THRESHOLD_TOLERANCE, axis=1)
+        return np.where(unsafe, Status.UNSAFE, np.where(goal, Status.GOAL, Status.OPEN)).astype(np.int8)
+
+    def node_status(self, node: Node) -> Status:
+        return Status(int(self.status(np.array([node.state]), node.belief[None, :])[0]))
+
+    def decision(self, belief: np.ndarray) -> tuple[str, float]:
+        """The value with the largest margin over its threshold, and its belief mass."""
+        mass = self.goal_mass(belief)[0]
+        best = int(np.argmax(mass - self.goal_thresholds))
+        return self.goal_values[best], float(mass[best])
+
+    def available_actions(self, node: Node) -> np.ndarray:
+        """Actions ``a`` with ``e + C(s, a) <= D`` (indices), empty when no step is left."""
+        if node.step >= self.horizon:
+            return np.zeros(0, dtype=np.int64)
+        costs = self.action_costs(np.array([node.state]))[0]
+        return np.flatnonzero(node.cost + costs <= self.cost_bound + _cost_slack(self.cost_bound))
+
+    def successors(self, node: Node, action: int) -> Expansion:
+        """Successors of one node (convenience wrapper of :meth:`expand`)."""
+        return self.expand(np.array([node.state]), node.belief[None, :], action)
+
+    def step_node(self, node: Node, action: int, next_state: int, observation: int, belief: np.ndarray) -> Node:
+        """The child node of ``node`` after ``action``: cost ``e + C(s, a)`` (eq. (3))."""
+        cost = node.cost + float(self.action_costs(np.array([node.state]))[0, action])
+        return Node(int(next_state), belief, cost, node.step + 1)
+
+    def sample_successor(self, node: Node, action: int, rng: np.random.Generator) -> Node:
+        """Draw a successor of ``node`` from eq. (1) (a belief-MDP simulator step)."""
+        succ = self.successors(node, action)
+        k = int(np.searchsorted(np.cumsum(succ.prob), rng.random() * succ.prob.sum(), side="right"))
+        k = min(k, len(succ.prob) - 1)
+        return self.step_node(node, action, succ.next_state[k], succ.observation[k], succ.next_belief[k])
+
+    def update_belief(self, state: int, belief: np.ndarray, action: int, next_state: int, observation: int) -> np.ndarray:
+        """Posterior of eq. (2) after an observed transition; raises :class:`ImpossibleObservation`."""
+        joint = belief * self.likelihood(state, action, next_state, observation)
+        total = joint.sum()
+        if not np.isfinite(total) or total <= 0.0:
+            raise ImpossibleObservation(
+                f"transition {self.state_name(state)} --{self.action_names[action]}--> "
+                f"{self.state_name(next_state)}"
+                + (f" with observation {self.observation_name(observation)}" if observation >= 0 else "")
+                + " has zero likelihood under every model with positive belief"
+            )
+        return joint / total
+
+
+def _cost_slack(cost_bound: float) -> float:
+    """Round-off allowance of the cost test ``e' <= D`` (costs are sums of floats)."""
+    return 0.0 if math.isinf(cost_bound) else 1e-9 * max(1.0, abs(cost_bound))

@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>activeclass_ros</name>
+  <version>0.1.0</version>
+  <description>Constrained active classification of moving targets with hidden-model MDPs: exact cost-bounded unfolding, CB-AMS and MCTS planners, ROS 2 classifier and simulator nodes, MCAP recording and rerun visualisation.</description>
+  <maintainer email="activeclass@example.com">activeclass_ros maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>activeclass_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
