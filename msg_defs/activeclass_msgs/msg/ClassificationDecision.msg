@@ -1,0 +1,19 @@
+# The end of an episode: the classification (if any) and why it ended.
+uint8 CLASSIFIED=0
+uint8 UNSAFE=1
+uint8 COST_EXHAUSTED=2
+uint8 HORIZON_REACHED=3
+
+std_msgs/Header header
+
+string target_id
+uint32 episode
+string attribute
+# Empty if not classified.
+string value
+float64 confidence
+uint32 steps
+float64 cost
+# One of the constants above; outcome_name is its name (e.g. "CLASSIFIED").
+uint8 outcome
+string outcome_name

@@ -1,0 +1,12 @@
+# The action chosen by the planner for the next step.
+std_msgs/Header header
+
+string target_id
+uint32 episode
+uint32 step
+string action
+string planner
+float64 value_estimate
+uint32 simulations
+# Seconds of wall-clock time spent planning.
+float64 planning_time

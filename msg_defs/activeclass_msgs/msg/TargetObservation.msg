@@ -1,0 +1,20 @@
+# What the simulator / sensor reports about one target at one step.
+std_msgs/Header header
+
+string target_id
+string scenario
+uint32 episode
+uint32 step
+# State name as in the model.
+string state
+# Grid cell; -1 when the state is not a grid cell.
+int32 row
+int32 col
+geometry_msgs/Point position
+# The sensor (UAV) position; zeros if there is none.
+geometry_msgs/Point sensor_position
+# Name of the extra observation symbol z; empty if none.
+string observation
+TypeDetection[] detections
+string last_action
+bool terminal
