@@ -34,10 +34,26 @@ def load_model_file(path: str | Path) -> tuple[HMMDP, Task]:
     return parse_model_text(text, source=str(path))
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """The safe loader, except that a key given twice in one mapping is an error (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge" or not isinstance(key_node, yaml.ScalarNode):
+                    continue
+                key = self.construct_object(key_node)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+                seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
 def parse_model_text(text: str, source: str = "<model>") -> tuple[HMMDP, Task]:
-    """Parse YAML text (safe loader only) into a validated model and task."""
+    """Parse YAML text (safe loader only, duplicate keys rejected) into a validated model and task."""
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
@@ -168,7 +184,11 @@ def _no_unknown(mapping: dict, allowed: set[str], prefix: str) -> None:
 def _names(raw: Any, key: str) -> tuple[str, ...]:
     if not isinstance(raw, list) or not raw:
         raise ModelError(f"{key}: must be a non-empty list of names")
-    names = tuple(str(x) for x in raw)
+    for k, x in enumerate(raw):
+        if not isinstance(x, str):
+            raise ModelError(f"{key}[{k}]: {x!r} is not a name (unquoted YAML reads yes/no/on/off as "
+                             "booleans and digits as numbers: quote it)")
+    names = tuple(raw)
     if len(set(names)) != len(names):
         raise ModelError(f"{key}: names must be unique")
     return names
