@@ -18,7 +18,7 @@ $(STAMP): $(DEPS) $(wildcard requirements-ros.txt scripts/build_msgs.sh) $(shell
 	@touch $@
 
 demo: setup
-	$(VENV)/bin/activeclass solve medical
+	$(VENV)/bin/activeclass demo --scenario intruder
 
 test: setup
 	$(PY) -m pytest

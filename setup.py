@@ -37,6 +37,10 @@ setup(
     entry_points={
         "console_scripts": [
             "activeclass = activeclass_ros.cli:main",
+            "simulator = activeclass_ros.nodes.simulator_node:main",
+            "classifier = activeclass_ros.nodes.classifier_node:main",
+            "recorder = activeclass_ros.nodes.recorder_node:main",
+            "bag_player = activeclass_ros.nodes.bag_player_node:main",
         ],
     },
 )

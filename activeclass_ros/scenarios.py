@@ -18,15 +18,21 @@ from .core.explicit_problem import ExplicitProblem
 from .core.model import ModelError
 from .core.model_file import load_model_file
 from .core.problem import ClassificationProblem
+from .domains.intruder import build_intruder
 
 PACKAGE = "activeclass_ros"
 
 
 def config_dir() -> Path:
-    """``$ACTIVECLASS_CONFIG``, the source tree's ``config/``, or the installed share directory."""
+    """``$ACTIVECLASS_CONFIG``, the source tree's ``config/``, or an installed share directory.
+
+    Installed share directories are looked up under ``sys.prefix`` (``pip install``) and every
+    prefix of ``$AMENT_PREFIX_PATH`` (``colcon build`` workspaces, ROS 2 installs).
+    """
+    prefixes = [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]
     candidates = [os.environ.get("ACTIVECLASS_CONFIG"),
                   Path(__file__).resolve().parents[1] / "config",
-                  Path(sys.prefix) / "share" / PACKAGE / "config"]
+                  *(Path(p) / "share" / PACKAGE / "config" for p in prefixes if p)]
     for candidate in candidates:
         if candidate and (Path(candidate) / "models").is_dir():
             return Path(candidate)
@@ -60,7 +66,7 @@ def explicit_with_overrides(path: Path, overrides: dict[str, Any]) -> ExplicitPr
         if key.startswith("thresholds."):
             thresholds[key.split(".", 1)[1]] = value
         elif key == "unsafe_states":
-            changes[key] = frozenset(value or [])
+            changes[key] = frozenset([value] if isinstance(value, str) else (value or []))
         elif key in TASK_OVERRIDES:
             changes[key] = float("inf") if key == "cost_bound" and value is None else value
         else:
@@ -73,9 +79,21 @@ def _medical(overrides: dict[str, Any]) -> ClassificationProblem:
     return explicit_with_overrides(config_dir() / "models" / "medical.yaml", overrides)
 
 
+def _intruder(overrides: dict[str, Any]) -> ClassificationProblem:
+    return build_intruder(config_dir() / "scenarios" / "intruder.yaml", overrides)
+
+
+def _wildlife(overrides: dict[str, Any]) -> ClassificationProblem:
+    from .domains.wildlife import build_wildlife  # compiled kernels: import numba only when needed
+
+    return build_wildlife(config_dir() / "scenarios" / "wildlife.yaml", overrides)
+
+
 #: Scenario name -> builder taking the ``--set`` overrides.
 SCENARIOS: dict[str, Callable[[dict[str, Any]], ClassificationProblem]] = {
     "medical": _medical,
+    "intruder": _intruder,
+    "wildlife": _wildlife,
 }
 
 

@@ -14,6 +14,13 @@ import sys
 #: Subcommand name -> module under ``activeclass_ros.cli`` with ``add_arguments(p)`` and ``run(args)``.
 COMMANDS = {
     "solve": "solve",
+    "evaluate": "evaluate",
+    "demo": "demo",
+    "export": "export",
+    "experiment": "experiment",
+    "replay": "replay",
+    "view": "view",
+    "bag": "bag",
 }
 
 
@@ -21,19 +28,37 @@ class CommandError(Exception):
     """A user-facing error: printed as one line, exit status 2."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="activeclass", description="Constrained active classification (HMMDP).")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+class _OneLineParser(argparse.ArgumentParser):
+    """Usage errors are one line (``activeclass solve: error: ...``), exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``command`` given, only that subcommand's module is imported.
+
+    Subcommand modules import their heavy dependencies (rclpy, rerun, numba) lazily, but a
+    plain ``activeclass solve`` should not even import the others' modules.
+    """
+    parser = _OneLineParser(prog="activeclass", description="Constrained active classification (HMMDP).")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_OneLineParser)
     for name, module_name in COMMANDS.items():
+        if command is not None and name != command:
+            sub.add_parser(name)
+            continue
         module = importlib.import_module(f"{__name__}.{module_name}")
-        p = sub.add_parser(name, help=module.__doc__.strip().splitlines()[0], description=module.__doc__)
+        p = sub.add_parser(name, help=module.__doc__.strip().splitlines()[0].replace("%", "%%"), description=module.__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    command = argv[0] if argv and argv[0] in COMMANDS else None
+    args = build_parser(command).parse_args(argv)
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:

@@ -53,8 +53,9 @@ def merge_labels(states: np.ndarray, costs: np.ndarray, beliefs: np.ndarray) -> 
             updated = smallest[group]
             if not np.array_equal(updated, labels):
                 labels, changed = updated, True
-    first, inverse = np.unique(labels, return_inverse=True)
-    return inverse.astype(np.int64), first.astype(np.int64)
+    is_first = np.zeros(n, dtype=bool)
+    is_first[labels] = True  # labels are member indices: renumber without sorting
+    return (np.cumsum(is_first) - 1)[labels], np.flatnonzero(is_first)
 
 
 def _group(states: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, int]:
@@ -69,8 +70,12 @@ def _group(states: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, int]:
         for col in columns.T:
             digest = (digest ^ col) * _MIX
             digest ^= digest >> 29
-    _, first, group = np.unique(digest, return_index=True, return_inverse=True)
-    if not np.array_equal(columns, columns[first[group]]):
+    order = np.argsort(digest)
+    starts = np.ones(len(order), dtype=bool)
+    starts[1:] = digest[order[1:]] != digest[order[:-1]]
+    group = np.empty(len(order), dtype=np.int64)
+    group[order] = np.cumsum(starts) - 1
+    if not np.array_equal(columns, columns[order[starts]][group]):
         _, group = np.unique(columns, axis=0, return_inverse=True)
         return group.ravel(), int(group.max()) + 1
-    return group.ravel(), len(first)
+    return group, int(starts.sum())

@@ -21,8 +21,9 @@ class PlanResult:
     """A planner's answer at one node.
 
     ``action`` is ``None`` when the node is terminal (goal or unsafe), has no step left or no
-    affordable action; ``reason`` then says which, and ``value`` is the node's exact value
-    (1 at a goal, else 0).
+    affordable action; ``reason`` then says which, ``stats["terminal"]`` names it (``goal``,
+    ``unsafe``, ``horizon`` or ``cost``), and ``value`` is the node's exact value (1 at a goal,
+    else 0).
     """
 
     action: int | None
@@ -37,13 +38,13 @@ def terminal_result(problem: ClassificationProblem, node: Node) -> PlanResult | 
     """The answer at a node where no planning is possible, else ``None``."""
     status = problem.node_status(node)
     if status == Status.GOAL:
-        return PlanResult(None, 1.0, reason="goal: the belief is already classified")
+        return PlanResult(None, 1.0, reason="goal: the belief is already classified", stats={"terminal": "goal"})
     if status == Status.UNSAFE:
-        return PlanResult(None, 0.0, reason="unsafe: the node is outside B_safe")
+        return PlanResult(None, 0.0, reason="unsafe: the node is outside B_safe", stats={"terminal": "unsafe"})
     if node.step >= problem.horizon:
-        return PlanResult(None, 0.0, reason="horizon reached: no step left")
+        return PlanResult(None, 0.0, reason="horizon reached: no step left", stats={"terminal": "horizon"})
     if len(problem.available_actions(node)) == 0:
-        return PlanResult(None, 0.0, reason="cost exhausted: no action fits the cost bound")
+        return PlanResult(None, 0.0, reason="cost exhausted: no action fits the cost bound", stats={"terminal": "cost"})
     return None
 
 
@@ -69,8 +70,8 @@ class Planner(ABC):
     def advance(self, node: Node, action: int, next_node: Node) -> None:
         """The executed ``action`` led from ``node`` to ``next_node`` (default: forget nothing)."""
 
-    def reset(self) -> None:
-        """A new episode starts: drop per-episode state."""
+    def reset(self, seed: int | None = None) -> None:
+        """A new episode starts: drop per-episode state (and restart the random stream at ``seed``)."""
 
 
 class ExactPlanner(Planner):
@@ -92,5 +93,5 @@ class ExactPlanner(Planner):
         stats = {"resolved": resolved, "nodes": self.solution.n_nodes}
         return PlanResult(action if action >= 0 else None, value, 0, reason="" if action >= 0 else "no action", stats=stats)
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
         """Keep the unfolding: it is valid for every episode that starts at the same root."""

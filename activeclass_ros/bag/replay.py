@@ -1,0 +1,205 @@
+"""Offline re-classification: feed a bag's observations to the tracker, compare with the recording.
+
+The recorded observations are played, in log-time order, through the same
+:class:`~activeclass_ros.tracking.Tracker` (belief update, receding-horizon planner,
+episode ends) as the classifier node, with the problem rebuilt from the bag's metadata and
+the planner rebuilt like the node builds it.  Each step's replayed belief and action, and
+each episode's decision, are compared with what the classifier published at the time.
+With the recorded planner, seed and settings the replay is identical (up to a planner whose
+search the *deadline* cut short, which depends on the machine: replay with ``deadline`` 0
+to take the sample budget alone).  With another planner, threshold or model setting it
+shows how yesterday's data would have been classified.
+
+The observations were produced by the recorded actions, so the replayed belief follows the
+recorded trajectory; a replayed action that differs is what the other planner *would* have
+done.  An episode the replay decides earlier is marked decided at that step; one it has not
+decided when the recorded observations end is ``UNDECIDED``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ..core.planner import Planner
+from ..core.problem import ClassificationProblem
+from ..core.solvers import make_planner
+from ..nodes.classifier_node import planner_seed
+from ..nodes.messages import report_from_msg
+from ..tracking import Tracker
+from .errors import BagError
+from .reader import Bag
+from .scenario import rebuild_problem
+from .types import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, OBSERVATION_TYPE
+
+#: Largest difference of a belief probability still counted as "agrees".
+BELIEF_TOLERANCE = 1e-9
+UNDECIDED = "UNDECIDED"
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """How the classifier built and ran each target's planner."""
+
+    planner: str
+    samples: int = 1000
+    seed: int = 0
+    deadline: float = 0.0  # seconds per step; 0: none
+
+    @staticmethod
+    def recorded(bag: Bag) -> "PlannerSettings":
+        run = bag.run
+        params = run.parameters
+        return PlannerSettings(run.planner, int(params.get("samples", 1000)), run.seed,
+                               float(params.get("deadline") or 0.0))
+
+    def make(self, problem: ClassificationProblem, target_id: str) -> Planner:
+        return make_planner(self.planner, problem, samples=self.samples, seed=planner_seed(self.seed, target_id),
+                            time_limit=self.deadline or None)
+
+
+@dataclass(frozen=True)
+class StepComparison:
+    """One observation: the action and belief recorded after it, and the replayed ones."""
+
+    target_id: str
+    episode: int
+    step: int
+    recorded_action: str | None
+    replayed_action: str | None
+    belief_difference: float | None  # max |recorded - replayed| over the model probabilities
+
+    @property
+    def action_agrees(self) -> bool:
+        return self.recorded_action == self.replayed_action
+
+    @property
+    def belief_agrees(self) -> bool:
+        return self.belief_difference is not None and self.belief_difference <= BELIEF_TOLERANCE
+
+
+@dataclass(frozen=True)
+class EpisodeComparison:
+    """One target episode: the recorded and the replayed decision (``outcome value@steps``)."""
+
+    target_id: str
+    episode: int
+    recorded: str
+    replayed: str
+
+    @property
+    def agrees(self) -> bool:
+        return self.recorded == self.replayed
+
+
+@dataclass
+class ReplayReport:
+    """Where the replay agrees with the recording."""
+
+    settings: PlannerSettings
+    recorded_settings: PlannerSettings
+    overrides: dict[str, Any]
+    steps: list[StepComparison] = field(default_factory=list)
+    episodes: list[EpisodeComparison] = field(default_factory=list)
+
+    def counts(self) -> dict[str, Any]:
+        differences = [s.belief_difference for s in self.steps if s.belief_difference is not None]
+        return {
+            "decisions": len(self.episodes),
+            "decisions_agree": sum(e.agrees for e in self.episodes),
+            "actions": len(self.steps),
+            "actions_agree": sum(s.action_agrees for s in self.steps),
+            "beliefs": len(differences),
+            "beliefs_agree": sum(s.belief_agrees for s in self.steps),
+            "max_belief_difference": max(differences, default=0.0),
+        }
+
+    @property
+    def identical(self) -> bool:
+        c = self.counts()
+        return (c["decisions"] == c["decisions_agree"] and c["actions"] == c["actions_agree"]
+                and c["beliefs"] == c["beliefs_agree"] == c["actions"])
+
+    def differences(self) -> list[str]:
+        """One line per disagreeing episode and step, in recorded order."""
+        lines = [f"{e.target_id} episode {e.episode}: recorded {e.recorded}, replay {e.replayed}"
+                 for e in self.episodes if not e.agrees]
+        for s in self.steps:
+            where = f"{s.target_id} episode {s.episode} step {s.step}"
+            if not s.action_agrees:
+                lines.append(f"{where}: recorded action {s.recorded_action or '-'}, replay {s.replayed_action or '-'}")
+            if not s.belief_agrees:
+                diff = "no recorded belief" if s.belief_difference is None else f"belief differs by {s.belief_difference:.3g}"
+                lines.append(f"{where}: {diff}")
+        return lines
+
+    def to_json(self) -> dict[str, Any]:
+        return {"settings": asdict(self.settings), "recorded_settings": asdict(self.recorded_settings),
+                "overrides": self.overrides, **self.counts(), "identical": self.identical,
+                "differences": self.differences()}
+
+
+def _decision_text(outcome: str, value: str, steps: int) -> str:
+    return f"{outcome}{' ' + value if value else ''}@{steps}"
+
+
+def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
+               overrides: dict[str, Any] | None = None) -> ReplayReport:
+    """Re-classify the bag's observations with ``settings`` (default: the recorded ones)."""
+    bag.require([OBSERVATION_TYPE], "replay")
+    recorded_settings = PlannerSettings.recorded(bag)
+    settings = settings or recorded_settings
+    problem = rebuild_problem(bag.run, overrides)
+    recorded = _recorded_outputs(bag)
+    tracker = Tracker(problem, lambda target_id: settings.make(problem, target_id))
+    report = ReplayReport(settings, recorded_settings, dict(overrides or {}))
+    replayed_decisions: dict[tuple[str, int], str] = {}
+    episode_order: list[tuple[str, int]] = []
+    for message in sorted(bag.of_type(OBSERVATION_TYPE), key=lambda m: m.log_time):
+        observation = report_from_msg(bag.decode(message))
+        key = (observation.target_id, observation.episode)
+        if key not in episode_order:
+            episode_order.append(key)
+        deadline = time.perf_counter() + settings.deadline if settings.deadline else None
+        update = tracker.observe(observation)
+        action = None
+        if update.plan_next:
+            action = problem.action_names[tracker.plan(observation.target_id, deadline).action]
+        if update.decision is not None:
+            d = update.decision
+            replayed_decisions[key] = _decision_text(d.outcome.name, d.value, d.steps)
+        step_key = (*key, observation.step)
+        recorded_belief = recorded["beliefs"].get(step_key)
+        difference = None
+        if recorded_belief is not None and update.belief is not None:
+            replayed = update.belief.probabilities
+            difference = (max(abs(a - b) for a, b in zip(recorded_belief, replayed))
+                          if len(recorded_belief) == len(replayed) else math.inf)
+        report.steps.append(StepComparison(*step_key, recorded["actions"].get(step_key), action, difference))
+    for key in episode_order:
+        report.episodes.append(EpisodeComparison(*key, recorded["decisions"].get(key, UNDECIDED),
+                                                 replayed_decisions.get(key, UNDECIDED)))
+    return report
+
+
+def _recorded_outputs(bag: Bag) -> dict[str, dict]:
+    """The classifier's published actions and beliefs per step, and decisions per episode."""
+    present = {c.type_name for c in bag.channels.values()}
+    bag.require_definitions([t for t in (ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE) if t in present], "replay")
+    out: dict[str, dict] = {"actions": {}, "beliefs": {}, "decisions": {}}
+    for message in bag.of_type(ACTION_TYPE):
+        m = bag.decode(message)
+        out["actions"].setdefault((m.target_id, m.episode, m.step), m.action)
+    for message in bag.of_type(BELIEF_TYPE):
+        m = bag.decode(message)
+        if len(m.probabilities):
+            out["beliefs"].setdefault((m.target_id, m.episode, m.step), tuple(map(float, m.probabilities)))
+    for message in bag.of_type(DECISION_TYPE):
+        m = bag.decode(message)
+        out["decisions"][(m.target_id, m.episode)] = _decision_text(m.outcome_name, m.value, m.steps)
+    if not out["decisions"] and not out["actions"]:
+        raise BagError(f"{bag.path}: has no recorded actions or decisions to compare with "
+                       f"(topics: {', '.join(sorted(bag.topic_counts())) or 'none'})")
+    return out

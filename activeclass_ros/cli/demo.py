@@ -1,0 +1,166 @@
+"""Run the simulator and classifier nodes as two processes on a private ROS domain; summarise.
+
+Starts ``simulator`` and ``classifier`` (the same executables as ``ros2 run``) with the params
+files of ``config/params`` on a random ROS domain limited to this host, starts each episode
+through the ``/activeclass/reset_episode`` service, waits for every target's decision and
+prints the success rate (decision equals the ground truth), mean cost and steps, and the
+decision latency: observation header stamp (set by the simulator when it publishes) to
+action header stamp (set by the classifier when it publishes), in seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ..core.solvers import PLANNER_NAMES
+from ..scenarios import SCENARIOS, config_dir
+from ..tracking import TIMEOUT
+from . import CommandError
+from .common import print_json
+
+#: Seconds to wait for both nodes to come up (imports, model, planner warm-up, discovery).
+STARTUP_TIMEOUT = 60.0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", choices=tuple(SCENARIOS), default="intruder", help="scenario to play")
+    p.add_argument("--planner", choices=PLANNER_NAMES, default="mcts" if "mcts" in PLANNER_NAMES else "exact",
+                   help="classifier planner")
+    p.add_argument("--episodes", type=int, default=20, help="number of episodes")
+    p.add_argument("--targets", type=int, default=1, help="targets per episode, each with its own true model")
+    p.add_argument("--samples", "-N", type=int, default=1000, help="planner samples per decision")
+    p.add_argument("--deadline", type=float, default=0.1, help="classifier deadline per step, seconds (0: none)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulator and the planners")
+    p.add_argument("--episode-timeout", type=float, default=60.0, help="seconds to wait for an episode's decisions")
+    p.add_argument("--domain-id", type=int, default=None, help="ROS domain id (default: random in 1..101)")
+    p.add_argument("--json", action="store_true", help="end with one JSON line of the summary")
+    p.add_argument("--record", metavar="BAG.mcap", help="record every topic to this MCAP bag (recorder node)")
+
+
+# ------------------------------------------------------------------------------ processes
+def isolated_environment(domain_id: int) -> dict[str, str]:
+    """Environment variables of a ROS domain that no traffic leaves (this host only)."""
+    env = {"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}  # no shared-memory files left behind by a killed node
+    return env
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the demo dies (Linux), so no node outlives a killed demo."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+class NodeProcess:
+    """One node executable run as ``python -m activeclass_ros.nodes.<module>``, logging to a file."""
+
+    def __init__(self, module: str, params_file: Path, overrides: dict[str, object], env: dict[str, str],
+                 log_dir: Path):
+        self.name = module.removesuffix("_node")
+        self.log_path = log_dir / f"{self.name}.log"
+        command = [sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--ros-args", "--params-file",
+                   str(params_file)]
+        for key, value in overrides.items():
+            command += ["-p", f"{key}:={value}"]
+        with open(self.log_path, "w") as log:
+            self.process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+
+    def check_alive(self) -> None:
+        if self.process.poll() is not None:
+            raise CommandError(f"the {self.name} node exited with status {self.process.returncode}:\n{self.tail()}")
+
+    def tail(self, lines: int = 15) -> str:
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+
+    def stop(self) -> None:
+        """SIGINT (a clean rclpy shutdown), then SIGKILL if it does not exit in time."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+# ------------------------------------------------------------------------------ the run
+def run(args: argparse.Namespace) -> int:
+    if args.episodes < 1 or args.targets < 1:
+        raise CommandError("--episodes and --targets must be at least 1")
+    started = time.perf_counter()
+    domain_id = args.domain_id if args.domain_id is not None else random.randint(1, 101)
+    ros_env = isolated_environment(domain_id)
+    os.environ.update(ros_env)  # this process joins the domain as the episode driver
+    from ..nodes.episode_driver import DriverError, EpisodeDriver  # rclpy only for this command
+
+    params = config_dir() / "params"
+    common = {"scenario": args.scenario, "seed": args.seed}
+    with tempfile.TemporaryDirectory(prefix="activeclass-demo-") as log_dir:
+        nodes = [
+            NodeProcess("simulator_node", params / "simulator.yaml", {**common, "n_targets": args.targets},
+                        {**os.environ, **ros_env}, Path(log_dir)),
+            NodeProcess("classifier_node", params / "classifier.yaml",
+                        {**common, "planner": args.planner, "samples": args.samples,
+                         "deadline": float(args.deadline)}, {**os.environ, **ros_env}, Path(log_dir)),
+        ]
+        if args.record:  # last in the list: stopped last, so it keeps the final decisions
+            from ..nodes.recorder_node import recorder_parameters
+            nodes.append(NodeProcess("recorder_node", params / "recorder.yaml", recorder_parameters(
+                str(Path(args.record).resolve()), scenario=args.scenario, planner=args.planner, seed=args.seed,
+                run_parameters={"samples": args.samples, "deadline": float(args.deadline),
+                                "episodes": args.episodes, "targets": args.targets}),
+                {**os.environ, **ros_env}, Path(log_dir)))
+        try:
+            with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes]) as driver:
+                driver.wait_until_ready(STARTUP_TIMEOUT)
+                if args.record:
+                    from ..nodes.recorder_node import recorder_subscribed
+                    if not driver.spin_until(lambda: recorder_subscribed(driver.node), STARTUP_TIMEOUT):
+                        raise DriverError("the recorder node did not subscribe in time")
+                startup = time.perf_counter() - started
+                target_ids = tuple(f"t{k}" for k in range(args.targets))
+                log = driver.run_episodes(args.episodes, target_ids, args.episode_timeout)
+        except DriverError as err:
+            raise CommandError(f"{err}\n" + "\n".join(f"--- {n.name} log:\n{n.tail()}" for n in nodes)) from None
+        finally:
+            for node in nodes:
+                node.stop()
+    summary = {"scenario": args.scenario, "planner": args.planner, "samples": args.samples,
+               "episodes": args.episodes, "targets": args.targets, "domain_id": domain_id, **log.summary(),
+               "latency_unit": "s", "startup_seconds": startup, "wall_seconds": time.perf_counter() - started}
+    print_summary(summary)
+    if args.json:
+        print_json(summary)
+    return 0 if summary["outcomes"].get(TIMEOUT, 0) == 0 else 1
+
+
+def print_summary(s: dict) -> None:
+    def ms(x: float | None) -> str:
+        return "n/a" if x is None else f"{x * 1000:.1f} ms"
+
+    n = s["target_episodes"]
+    print(f"{s['scenario']}: {s['episodes']} episodes x {s['targets']} target(s), planner {s['planner']} "
+          f"({s['samples']} samples), ROS domain {s['domain_id']}")
+    low, high = s["success_ci90"]
+    print(f"  success rate    {s['success_rate']:.3f}  ({round(s['success_rate'] * n)}/{n} correct, "
+          f"90% CI {low:.2f}-{high:.2f}; classified {s['classified_rate']:.3f})")
+    print("  outcomes        " + ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items())))
+    if s["mean_cost"] is not None:
+        print(f"  mean cost       {s['mean_cost']:.2f}   mean steps {s['mean_steps']:.2f}")
+    print(f"  latency         p50 {ms(s['latency_p50'])}, p95 {ms(s['latency_p95'])} "
+          f"(observation stamp -> action stamp, {s['timed_actions']} actions)")
+    print(f"  planning time   p50 {ms(s['planning_time_p50'])}, p95 {ms(s['planning_time_p95'])}")
+    print(f"  wall time       {s['wall_seconds']:.1f} s (start-up {s['startup_seconds']:.1f} s)", flush=True)
+

@@ -1,0 +1,66 @@
+"""Re-classify a recorded bag offline and report where it agrees with the recording.
+
+Feeds the bag's observations to the belief and planner (the classifier node's own tracker),
+with the problem rebuilt from the bag's metadata.  By default the recorded planner, seed,
+samples and deadline are used, and the replay should be identical; give --planner, --seed,
+--samples, --deadline or --set (thresholds.<value>=..., horizon=..., any scenario key) to
+see what another setting would have done with the same data.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+from ..core.solvers import PLANNER_NAMES
+from ..scenarios import parse_overrides
+from .common import print_json
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("bag", help="the .mcap file")
+    p.add_argument("--planner", choices=PLANNER_NAMES, help="planner (default: the recorded one)")
+    p.add_argument("--samples", "-N", type=int, help="planner samples per decision (default: recorded)")
+    p.add_argument("--seed", type=int, help="planner seed (default: recorded)")
+    p.add_argument("--deadline", type=float, help="seconds per step, 0: none (default: recorded)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                   help="override a scenario or task setting (repeatable), e.g. --set thresholds.human=0.8")
+    p.add_argument("--json", action="store_true", help="print one JSON line")
+    p.add_argument("--check", action="store_true", help="exit with status 1 unless the replay is identical")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bag.reader import read_bag  # the bag and planner stack only for this command
+    from ..bag.replay import PlannerSettings, replay_bag
+
+    bag = read_bag(args.bag)
+    recorded = PlannerSettings.recorded(bag)
+    changes = {k: v for k, v in (("planner", args.planner), ("samples", args.samples), ("seed", args.seed),
+                                 ("deadline", args.deadline)) if v is not None}
+    report = replay_bag(bag, replace(recorded, **changes), parse_overrides(args.set))
+    if args.json:
+        print_json({"bag": str(bag.path), "complete": bag.complete, **report.to_json()})
+    else:
+        print_report(str(bag.path), bag.run.scenario, bag.damage, report)
+    return 1 if args.check and not report.identical else 0
+
+
+def print_report(path: str, scenario: str, damage: str, report) -> None:
+    s, r, c = report.settings, report.recorded_settings, report.counts()
+
+    def describe(x) -> str:
+        return f"{x.planner} (seed {x.seed}, {x.samples} samples, deadline {x.deadline:g} s)"
+
+    print(f"{path}: {scenario}, recorded with {describe(r)}")
+    print(f"  replayed with {describe(s)}" + (f", --set {report.overrides}" if report.overrides else ""))
+    if damage:
+        print(f"  note: {damage}; replaying the messages before it")
+    print(f"  decisions  {c['decisions_agree']}/{c['decisions']} agree")
+    print(f"  actions    {c['actions_agree']}/{c['actions']} agree")
+    print(f"  beliefs    {c['beliefs_agree']}/{c['beliefs']} agree (max |difference| {c['max_belief_difference']:.3g})")
+    differences = report.differences()
+    print("  identical to the recording" if report.identical else f"  {len(differences)} differences:")
+    for line in differences[:20]:
+        print(f"    {line}")
+    if len(differences) > 20:
+        print(f"    ... and {len(differences) - 20} more (--json lists all)")

@@ -1,0 +1,61 @@
+"""Convert a recorded bag to a rerun recording and show it (or write it as .rrd).
+
+The map (obstacles, sensitive zone, hiding cell) comes from the bag's own metadata; the
+target's (and UAV's) trajectory, the belief in every class with its threshold, the current
+belief as bars and the actions and decisions as a text log share the recording's time line;
+the medical example shows stage and treatment timelines instead of a map.  With a display
+the viewer opens; without one (or with --rrd) the recording is written to a file to open
+later with `rerun FILE.rrd`.  --screenshot renders it headless to a PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from . import CommandError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("bag", help="the .mcap file")
+    p.add_argument("--rrd", metavar="OUT.rrd", help="write the recording here instead of opening the viewer")
+    p.add_argument("--screenshot", metavar="OUT.png", help="also render the recording headless to a PNG")
+    p.add_argument("--at", type=float, metavar="SECONDS",
+                   help="time cursor of the screenshot: seconds after the first message (default: the end)")
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bag.reader import read_bag  # rerun only for this command
+    from ..viz.convert import bag_to_rrd, log_bag, new_recording, viewable_problem
+    from ..viz.screenshot import ScreenshotUnavailable, screenshot_rrd, viewer_executable
+
+    bag = read_bag(args.bag)
+    if bag.damage and not bag.complete:
+        print(f"note: {bag.path}: {bag.damage}; showing the {len(bag.messages)} messages before it")
+    rrd = args.rrd or (None if has_display() and not args.screenshot else str(Path(args.bag).with_suffix(".rrd")))
+    if rrd is None:
+        problem = viewable_problem(bag)  # a bad bag fails before a viewer opens
+        recording = new_recording(bag)
+        viewer_dir = str(Path(viewer_executable()).parent)  # spawn() looks for `rerun` on PATH
+        os.environ["PATH"] = viewer_dir + os.pathsep + os.environ.get("PATH", "")
+        recording.spawn()
+        result = log_bag(bag, recording, problem)
+        recording.flush()
+        print(f"{bag.path}: {result.messages} messages of {result.targets} target(s) sent to the viewer")
+        return 0
+    result = bag_to_rrd(bag, rrd)
+    print(f"{rrd}: {result.messages} messages of {result.targets} target(s)"
+          + ("" if args.rrd or args.screenshot else " (no display: open it with `rerun " + rrd + "`)"))
+    if args.screenshot:
+        try:
+            at_ns = None if args.at is None or not bag.messages else (
+                min(m.log_time for m in bag.messages) + int(args.at * 1e9))
+            print(f"{screenshot_rrd(rrd, args.screenshot, at_ns=at_ns)}: screenshot")
+        except ScreenshotUnavailable as err:
+            raise CommandError(f"--screenshot: {err}") from None
+    return 0

@@ -1,0 +1,196 @@
+"""Cost-bounded adaptive multi-stage sampling, CB-AMS (paper Algorithm 2, after Chang et al. 2005).
+
+``CB-AMS(q, N_i, i)`` estimates ``P_max(B_safe U^{<=H-i} G)`` from the belief node ``q``:
+
+* lines 3-8: a terminal node returns its value -- 1 in ``G``, 0 outside ``B_safe`` or with
+  no step left (``i = H``) or no affordable action (every ``e + C(s, a) > D``);
+* lines 9-14: every available action is sampled once: draw ``q' ~ P(. | q, a)`` (eq. (1),
+  posterior eq. (2), cost eq. (3)) and add ``CB-AMS(q', N_{i+1}, i+1)`` to ``Q(q, a)``;
+* lines 15-20: while ``n < N_i``: take ``a* = argmax_a Q(q,a)/N(q,a) + sqrt(2 ln n / N(q,a))``
+  (UCB1), sample ``q'`` under ``a*`` and add its estimate to ``Q(q, a*)``;
+* lines 21-22: return ``P~(q) = (1/N_i) sum_a Q(q, a)``.
+
+The value of each visited node is memoised (the paper: "we also store the calculated values
+of ``P~_i^{N_i}(q)`` to avoid recomputing them"): a node sampled again returns its stored
+estimate.  Nodes are those of a :class:`~activeclass_ros.core.belief_graph.BeliefGraph`
+(equal ``(s, b, e, i)`` merged), and the recursion runs in a compiled kernel with an
+explicit stack.
+
+**Bias, and the two estimators.** ``P~`` averages *all* samples, including the
+``O(ln N_i)`` spent on suboptimal actions, so at every stage it is pulled below
+``max_a Q(q,a)/N(q,a)`` and the shortfall compounds over the ``H`` stages: it
+underestimates ``P_max`` for finite ``N_i`` (Theorem 1 gives the limit only).  On the
+medical example (``H = 6``, ``mu* = 0.7588``) it returns about 0.67 at ``N_i = 300`` and
+0.70 at ``N_i = 1000``.  ``estimator="paper"`` implements it as printed.  The default,
+``estimator="max"``, stores at each finished node the largest per-action mean instead --
+the value of the extracted policy's action, the quantity the DP of Section 4.1 propagates
+-- which is biased slightly *upwards* (a maximum over noisy means) and returns about 0.77
+at ``N_i = 300``.  Both sample by UCB1 over the stored child values; only what a node stores
+differs.  The
+policy is the argmax of the per-action means ``Q(q,a)/N(q,a)`` (ties: lowest index).
+
+Departures, all documented: only affordable actions are sampled (the paper also samples
+actions with ``e' > D`` whose estimate is 0: the maximum is the same, and ``P~`` loses a
+known-zero arm); ``P~`` divides by the number of samples drawn, which equals ``N_i`` unless
+``N_i`` is below the number of available actions; one ``N`` serves every stage.
+
+Online (receding horizon) the memo is kept for the episode: at the next decision the reached
+node's stored estimate and action means give the action at once (the paper's
+``mu_i(q) = argmax_a ...`` extraction).  A deadline stops the sampling early; the unfinished
+node loops are resumed by the next call that needs them, and ``stats["complete"]`` says whether
+the root's estimate is final.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED, OPEN, UNAVAILABLE, BeliefGraph,
+                           UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
+from .planner import Planner, PlanResult
+from .problem import ClassificationProblem, Node
+
+#: What a finished node returns: the largest per-action mean, or the paper's average (line 21).
+ESTIMATORS = ("max", "paper")
+
+_DEPTH, _DRAWS = 0, 1  # indices into the kernel's resumable state
+
+#: Samples drawn between two looks at the clock when a deadline is set.
+_DRAWS_PER_CLOCK = 20_000
+
+
+@njit(cache=True)
+def _cbams(first_edge, edge_count, child, cumprob, outcome, drawn, count, total, value, pending_action,
+           pending_child, stack, sim, uniforms, cursor, request, samples, exploration, paper_average, draw_limit):
+    """Run Algorithm 2 on the node stack until it is empty, ``sim[_DRAWS] == draw_limit`` or a pause."""
+    while sim[_DEPTH] >= 0 and sim[_DRAWS] < draw_limit:
+        depth = sim[_DEPTH]
+        g = stack[depth]
+        c = pending_child[g]
+        if c >= 0:  # the last sample of g waits for the estimate of its child c
+            if np.isnan(value[c]):
+                if outcome[c] != OPEN:  # lines 3-8
+                    value[c] = 1.0 if outcome[c] == GOAL else 0.0
+                else:  # recurse: CB-AMS(q', N, i + 1)
+                    stack[depth + 1] = c
+                    sim[_DEPTH] = depth + 1
+                    continue
+            a = pending_action[g]
+            count[g, a] += 1
+            total[g, a] += value[c]
+            drawn[g] += 1
+            pending_child[g] = -1
+        a = ucb1_action(first_edge, count, total, g, drawn[g], exploration)  # untried actions first
+        if count[g, a] > 0 and drawn[g] >= samples:  # lines 21-22
+            if paper_average:
+                value[g] = total[g].sum() / drawn[g]
+            else:
+                value[g] = best_mean(count, total, g)
+            sim[_DEPTH] = depth - 1
+            continue
+        if first_edge[g, a] == NOT_EXPANDED:
+            request[0], request[1] = g, a
+            return NEED_EXPANSION
+        if cursor[0] == len(uniforms):
+            return NEED_RANDOM
+        pending_child[g] = sample_child(first_edge, edge_count, child, cumprob, g, a, uniforms[cursor[0]])
+        pending_action[g] = a
+        cursor[0] += 1
+        sim[_DRAWS] += 1
+    return DONE
+
+
+class CBAMSPlanner(Planner):
+    """Algorithm 2 with ``N_i = samples`` at every stage; memoised values; UCB1 exploration.
+
+    ``estimator`` is what a finished node stores and returns: ``"max"`` (default) the largest
+    per-action mean, ``"paper"`` the paper's average over all samples (line 21).
+    """
+
+    name = "ams"
+
+    def __init__(self, problem: ClassificationProblem, samples: int = 300, seed: int | None = 0,
+                 time_limit: float | None = None, exploration: float = 1.0, estimator: str = "max"):
+        super().__init__(problem)
+        if samples < 1:
+            raise ValueError(f"CB-AMS needs at least one sample per stage, got samples={samples}")
+        if estimator not in ESTIMATORS:
+            raise ValueError(f"unknown CB-AMS estimator {estimator!r} (choose from {', '.join(ESTIMATORS)})")
+        self.samples = samples
+        self.time_limit = time_limit
+        self.exploration = exploration
+        self.estimator = estimator
+        self.graph = BeliefGraph(problem)
+        self._stack = np.zeros(problem.horizon + 2, dtype=np.int64)
+        self._request = np.zeros(2, dtype=np.int64)
+        self.uniforms = UniformStream(seed)
+        self.reset()
+        self._run_kernel(np.array([-1, 0], dtype=np.int64), 0)  # compile (or load) the kernel now
+
+    def reset(self, seed: int | None = None) -> None:
+        """New episode: forget the memoised estimates (keep the graph); reseed when ``seed`` is given."""
+        if seed is not None:
+            self.uniforms = UniformStream(seed)
+        self.graph.trim()
+        n, a = self.graph.capacity, self.problem.n_actions
+        self.drawn = np.zeros(n, dtype=np.int64)
+        self.count = np.zeros((n, a), dtype=np.int64)
+        self.total = np.zeros((n, a))
+        self.value = np.full(n, np.nan)
+        self.pending_action = np.zeros(n, dtype=np.int64)
+        self.pending_child = np.full(n, -1, dtype=np.int64)
+
+    def _plan(self, node: Node, deadline: float | None) -> PlanResult:
+        if deadline is None and self.time_limit is not None:
+            deadline = time.perf_counter() + self.time_limit
+        root = self.graph.node_id(node)
+        self._grow()
+        sim = np.array([-1, 0], dtype=np.int64)
+        if np.isnan(self.value[root]):
+            sim[_DEPTH], self._stack[0] = 0, root
+        while sim[_DEPTH] >= 0:
+            limit = np.iinfo(np.int64).max if deadline is None else sim[_DRAWS] + _DRAWS_PER_CLOCK
+            code = self._run_kernel(sim, limit)
+            if code == NEED_EXPANSION:
+                self.graph.expand(int(self._request[0]), int(self._request[1]))
+                self._grow()
+            elif code == NEED_RANDOM:
+                self.uniforms.refill()
+            if deadline is not None and time.perf_counter() >= deadline and self.count[root].any():
+                break
+        return self._answer(root, int(sim[_DRAWS]))
+
+    def _run_kernel(self, sim: np.ndarray, draw_limit: int) -> int:
+        return _cbams(*self.graph.kernel_arrays(), self.drawn, self.count, self.total, self.value, self.pending_action,
+                      self.pending_child, self._stack, sim, self.uniforms.buffer, self.uniforms.cursor, self._request,
+                      self.samples, self.exploration, self.estimator == "paper", draw_limit)
+
+    def _grow(self) -> None:
+        """Grow the per-node memo with the graph."""
+        n = self.graph.capacity
+        self.drawn, self.count, self.total, self.pending_action = (
+            resized(x, n, 0) for x in (self.drawn, self.count, self.total, self.pending_action))
+        self.value, self.pending_child = resized(self.value, n, np.nan), resized(self.pending_child, n, -1)
+
+    def _answer(self, root: int, draws: int) -> PlanResult:
+        """Policy extraction: the argmax of the per-action means at ``root`` (ties: lowest index)."""
+        count, total = self.count[root], self.total[root]
+        means = np.where(count > 0, total / np.maximum(count, 1), -np.inf)
+        best = int(np.argmax(means))
+        complete = not np.isnan(self.value[root])
+        if complete:
+            value = float(self.value[root])
+        else:  # stopped by the deadline: the estimator over the samples so far
+            value = float(total.sum() / count.sum() if self.estimator == "paper" else means[best])
+        available = self.graph.first_edge[root] != UNAVAILABLE
+        stats = {
+            "estimator": self.estimator,
+            "complete": complete,
+            "action_values": [float(m) if c else None for m, c in zip(means, count)],
+            "action_visits": [int(c) if ok else None for c, ok in zip(count, available)],
+            "memo_nodes": int(np.count_nonzero(~np.isnan(self.value[: self.graph.n_nodes]))),
+            "graph_nodes": self.graph.n_nodes,
+        }
+        return PlanResult(best, value, draws, stats=stats)

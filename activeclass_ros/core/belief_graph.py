@@ -1,0 +1,267 @@
+"""The belief MDP ``B``, expanded lazily into flat arrays: the model cache of CB-AMS and MCTS.
+
+Sampling planners enumerate the successors of each node under each action once, with
+:meth:`ClassificationProblem.expand` (eqs. (1)-(3)), and keep the answer: node ``g`` of the
+graph is a belief node ``(s, b, e, k)`` and the pair ``(g, a)`` owns the edge block
+``first_edge[g, a] : first_edge[g, a] + edge_count[g, a]`` of children with their
+cumulative probabilities.  Equal nodes reached
+along different paths are merged (state and step exactly, cost and belief on a
+:data:`~activeclass_ros.core.node_merge.MERGE_RESOLUTION` grid), so the graph of the
+medical example never exceeds the 1,280 nodes of its unfolding however many simulations
+run.  The compiled kernels of :mod:`~activeclass_ros.core.ams` and
+:mod:`~activeclass_ros.core.mcts` walk these arrays; they never call the problem.
+
+Kernel protocol.  A kernel runs until it is done or needs something only Python can give,
+and then returns one of
+
+* :data:`NEED_EXPANSION`: ``(g, a)`` (in ``request``) is not enumerated yet -- call
+  :meth:`BeliefGraph.expand` and call the kernel again;
+* :data:`NEED_RANDOM`: its buffer of uniform numbers is used up -- call
+  :meth:`UniformStream.refill`.
+
+The kernels keep their whole state in arrays, pause *before* drawing a random number and
+resume exactly where they stopped, so the numbers drawn, and therefore every result, do not
+depend on what the graph already held: a cold and a warm cache give the same answer.
+
+The kernels are compiled with numba when it is installed; without it they run as plain
+Python (same results, far slower).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .node_merge import MERGE_RESOLUTION
+from .problem import ClassificationProblem, Node, Status, _cost_slack
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    def njit(*_args, **_kwargs):
+        """Stand-in for ``numba.njit``: the kernels run as plain Python."""
+        return lambda function: function
+
+#: ``first_edge`` value of an affordable action whose successors are not enumerated yet.
+NOT_EXPANDED = -1
+#: ``first_edge`` value of an action that is not available (cost bound, terminal node).
+UNAVAILABLE = -2
+
+#: Node outcomes: open, or terminal for one of the reasons of ``planner.terminal_result``.
+OPEN, GOAL, UNSAFE, HORIZON, COST = 0, 1, 2, 3, 4
+
+#: A graph larger than this is cleared between episodes (:meth:`BeliefGraph.trim`).
+MAX_GRAPH_NODES = 1_000_000
+
+#: Most nodes enumerated by one :meth:`BeliefGraph.expand` call, and how far back it looks for them.
+PREFETCH, PREFETCH_WINDOW = 64, 4096
+#: No prefetching once the graph is this large: the belief MDP is too big to be covered, and
+#: nodes enumerated ahead would mostly never be asked for.
+PREFETCH_GRAPH_LIMIT = 20_000
+
+#: Kernel return codes.
+DONE, NEED_EXPANSION, NEED_RANDOM = 0, 1, 2
+
+
+class UniformStream:
+    """Uniform numbers on ``[0, 1)`` for the kernels, drawn from a seeded numpy Generator.
+
+    The kernel reads ``buffer[cursor[0]]`` and advances ``cursor``; a refill draws the next
+    block, so the numbers consumed are the Generator's stream in order, however the calls
+    are split.
+    """
+
+    def __init__(self, seed: int | None, size: int = 4096):
+        self.rng = np.random.default_rng(seed)
+        self.buffer = np.zeros(size)
+        self.cursor = np.array([size], dtype=np.int64)  # empty: the first use refills
+
+    def refill(self) -> None:
+        self.buffer[:] = self.rng.random(len(self.buffer))
+        self.cursor[0] = 0
+
+
+class BeliefGraph:
+    """Lazily enumerated belief nodes and successor distributions of one problem."""
+
+    def __init__(self, problem: ClassificationProblem, capacity: int = 1024):
+        self.problem = problem
+        self.n_actions = problem.n_actions
+        self._cost_limit = problem.cost_bound + _cost_slack(problem.cost_bound)
+        self.clear(capacity)
+
+    def clear(self, capacity: int = 1024) -> None:
+        """Forget every node (the results of later searches do not change)."""
+        m, a = self.problem.n_models, self.n_actions
+        self.state = np.zeros(capacity, dtype=np.int64)
+        self.step = np.zeros(capacity, dtype=np.int64)
+        self.cost = np.zeros(capacity)
+        self.belief = np.zeros((capacity, m))
+        self.outcome = np.zeros(capacity, dtype=np.int8)
+        self.first_edge = np.full((capacity, a), UNAVAILABLE, dtype=np.int64)
+        self.edge_count = np.zeros((capacity, a), dtype=np.int64)
+        self.child = np.zeros(4 * capacity, dtype=np.int64)
+        self.cumprob = np.zeros(4 * capacity)
+        self.n_nodes = 0
+        self.n_edges = 0
+        self._index: dict[bytes, int] = {}
+
+    def trim(self, max_nodes: int = MAX_GRAPH_NODES) -> None:
+        """Clear the graph if it holds more than ``max_nodes`` nodes (bounds memory on huge domains)."""
+        if self.n_nodes > max_nodes:
+            self.clear()
+
+    @property
+    def capacity(self) -> int:
+        return len(self.state)
+
+    # ------------------------------------------------------------------ nodes
+    def node_id(self, node: Node) -> int:
+        """The graph node equal to ``node`` (added if new)."""
+        return int(self.add_nodes(np.array([node.state]), node.belief[None, :], np.array([node.cost]),
+                                  np.array([node.step]))[0])
+
+    def add_nodes(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Ids of the given nodes, adding those not in the graph (vectorised outcome tests)."""
+        grid = np.rint(np.column_stack([costs, beliefs[:, :-1]]) / MERGE_RESOLUTION)
+        keys = np.ascontiguousarray(np.column_stack([states, steps, grid]).astype(np.int64))
+        index, ids, new = self._index, np.empty(len(keys), dtype=np.int64), []
+        for k, key in enumerate(keys.view(np.dtype((np.void, keys.shape[1] * 8))).ravel().tolist()):
+            found = index.get(key)
+            if found is None:
+                found = index[key] = self.n_nodes + len(new)
+                new.append(k)
+            ids[k] = found
+        if new:
+            self._register(states[new], beliefs[new], costs[new], steps[new])
+        return ids
+
+    def _register(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, steps: np.ndarray) -> None:
+        """Append new nodes with their outcome, tested in the order of ``terminal_result``."""
+        problem = self.problem
+        n = len(states)
+        self._grow_nodes(self.n_nodes + n)
+        status = problem.status(states, beliefs)
+        affordable = costs[:, None] + problem.action_costs(states) <= self._cost_limit
+        outcome = np.where(status == Status.GOAL, GOAL, np.where(status == Status.UNSAFE, UNSAFE, np.where(
+            steps >= problem.horizon, HORIZON, np.where(affordable.any(axis=1), OPEN, COST))))
+        rows = slice(self.n_nodes, self.n_nodes + n)
+        self.state[rows], self.belief[rows], self.cost[rows], self.step[rows] = states, beliefs, costs, steps
+        self.outcome[rows] = outcome
+        self.first_edge[rows] = np.where(affordable & (outcome == OPEN)[:, None], NOT_EXPANDED, UNAVAILABLE)
+        self.n_nodes += n
+
+    # ------------------------------------------------------------------ edges
+    def expand(self, g: int, action: int) -> None:
+        """Enumerate the successors of node ``g`` under ``action`` (eqs. (1)-(3)).
+
+        While the graph is small (:data:`PREFETCH_GRAPH_LIMIT`), recently added nodes of the
+        same step that also lack ``action`` are enumerated in the same vectorised
+        :meth:`~ClassificationProblem.expand` call (at most :data:`PREFETCH` nodes): the
+        searches ask for them next, and one call for many nodes costs about as much as a call
+        for one.  Prefetching changes no result, only when the work is done.
+        """
+        if self.first_edge[g, action] != NOT_EXPANDED:
+            return
+        parents = self._prefetch_batch(g, action)
+        succ = self.problem.expand(self.state[parents], self.belief[parents], action)
+        order = np.argsort(succ.parent, kind="stable")
+        parent, prob = succ.parent[order], succ.prob[order]
+        counts = np.bincount(parent, minlength=len(parents))
+        if not counts.all():
+            raise ValueError(f"action {self.problem.action_names[action]} has no successor from "
+                             f"{self.problem.state_name(int(self.state[parents[counts == 0][0]]))}")
+        next_cost = self.cost[parents] + self.problem.action_costs(self.state[parents])[:, action]
+        children = self.add_nodes(succ.next_state[order], succ.next_belief[order], next_cost[parent],
+                                  self.step[parents][parent] + 1)
+        n = len(prob)
+        self._grow_edges(self.n_edges + n)
+        ends = np.cumsum(counts)
+        column = np.arange(n) - np.repeat(ends - counts, counts)
+        rows = np.zeros((len(parents), counts.max()))  # one row per parent: each block's cumsum is
+        rows[parent, column] = prob  # computed alone, so it does not depend on its batch
+        cumulative = np.cumsum(rows, axis=1)
+        block = slice(self.n_edges, self.n_edges + n)
+        self.child[block] = children
+        self.cumprob[block] = cumulative[parent, column] / cumulative[parent, counts[parent] - 1]  # ends at 1
+        self.first_edge[parents, action] = self.n_edges + ends - counts
+        self.edge_count[parents, action] = counts
+        self.n_edges += n
+
+    def _prefetch_batch(self, g: int, action: int) -> np.ndarray:
+        """``g`` and up to ``PREFETCH - 1`` recent nodes of its step still lacking ``action``."""
+        if self.n_nodes >= PREFETCH_GRAPH_LIMIT:
+            return np.array([g], dtype=np.int64)
+        lo = max(0, self.n_nodes - PREFETCH_WINDOW)
+        window = slice(lo, self.n_nodes)
+        pending = lo + np.flatnonzero((self.first_edge[window, action] == NOT_EXPANDED)
+                                      & (self.step[window] == self.step[g]))
+        others = pending[pending != g]
+        return np.concatenate([[g], others[max(0, len(others) - PREFETCH + 1):]]).astype(np.int64)
+
+    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays every kernel walks: ``(first_edge, edge_count, child, cumprob, outcome)``."""
+        return self.first_edge, self.edge_count, self.child, self.cumprob, self.outcome
+
+    # ------------------------------------------------------------------ storage
+    def _grow_nodes(self, needed: int) -> None:
+        if needed <= self.capacity:
+            return
+        size = max(needed, 2 * self.capacity)
+        self.state, self.step, self.cost, self.outcome = (
+            resized(x, size, 0) for x in (self.state, self.step, self.cost, self.outcome))
+        self.belief = resized(self.belief, size, 0.0)
+        self.first_edge = resized(self.first_edge, size, UNAVAILABLE)
+        self.edge_count = resized(self.edge_count, size, 0)
+
+    def _grow_edges(self, needed: int) -> None:
+        if needed > len(self.child):
+            size = max(needed, 2 * len(self.child))
+            self.child, self.cumprob = resized(self.child, size, 0), resized(self.cumprob, size, 0.0)
+
+
+def resized(array: np.ndarray, rows: int, fill) -> np.ndarray:
+    """``array`` with ``rows`` rows (a copy, the new rows set to ``fill``); itself if long enough.
+
+    Planners keep per-node statistics in arrays of the graph's capacity and grow them with it.
+    """
+    if len(array) >= rows:
+        return array
+    out = np.full((rows,) + array.shape[1:], fill, dtype=array.dtype)
+    out[: len(array)] = array
+    return out
+
+
+# ---------------------------------------------------------------------- kernel helpers
+@njit(cache=True)
+def sample_child(first_edge, edge_count, child, cumprob, g, action, u):
+    """The child of ``(g, action)`` that the uniform number ``u`` selects (eq. (1))."""
+    start = first_edge[g, action]
+    k = np.searchsorted(cumprob[start:start + edge_count[g, action]], u, side="right")
+    return child[start + min(k, edge_count[g, action] - 1)]
+
+
+@njit(cache=True)
+def ucb1_action(first_edge, count, total, g, visits, exploration):
+    """UCB1 at node ``g``: an untried available action first (lowest index), else the argmax of
+    ``total / count + exploration * sqrt(2 ln(visits) / count)`` (Alg. 2 line 12, Alg. 3 Select)."""
+    best, best_score = -1, -np.inf
+    log_visits = np.log(max(visits, 1))
+    for a in range(first_edge.shape[1]):
+        if first_edge[g, a] == UNAVAILABLE:
+            continue
+        if count[g, a] == 0:
+            return a
+        score = total[g, a] / count[g, a] + exploration * np.sqrt(2.0 * log_visits / count[g, a])
+        if score > best_score:
+            best, best_score = a, score
+    return best
+
+
+@njit(cache=True)
+def best_mean(count, total, g):
+    """``max_a total[g, a] / count[g, a]`` over the tried actions of node ``g`` (0 if none)."""
+    best = 0.0
+    for a in range(count.shape[1]):
+        if count[g, a] > 0:
+            best = max(best, total[g, a] / count[g, a])
+    return best

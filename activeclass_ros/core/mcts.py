@@ -1,0 +1,292 @@
+"""Monte Carlo tree search over the belief MDP (paper Algorithm 3), anytime, receding horizon.
+
+One simulation from the root ``q0``:
+
+* **Select** (Alg. 3 lines 8-10): at an in-tree node take an untried available action, else
+  UCB1 ``Q(q,a)/N(q,a) + c sqrt(2 ln n / N(q,a))`` with ``n`` the visit count of the
+  *parent* node ``q``; the chance node ``(q, a)`` then draws ``q'`` from eq. (1), with the
+  posterior of eq. (2) and the cost of eq. (3).
+* **Expand** (line 11): the first node reached that is not in the tree yet joins it.
+* **Simulate** (line 12): a random rollout from that node -- uniformly random available
+  actions -- until a terminal node: goal -> 1; unsafe, cost bound (no affordable action)
+  or horizon reached -> 0.  A terminal node met during selection returns its value at once.
+* **Backpropagate** (lines 13-16): every ``(q, a)`` on the path gets ``N += 1`` and a new
+  ``Q(q, a)`` (below).
+
+The value of an action estimates ``P_max`` from its chance node, and the planner reports the
+root's best action value.  Slips of the printed pseudocode, fixed here:
+
+1. backpropagation reads ``Q <- gamma (R - Q)``, which is not an average of anything;
+   it must be the incremental update ``Q <- Q + gamma (R - Q)``, and with
+   ``gamma = 1 / N`` that is the running mean of the returns (``backup="mean"``);
+2. ``Select`` uses ``ln n`` without defining ``n``: it is the parent's visit count;
+3. ``Expand`` initialises ``Q(q) <- Q(parent)`` -- unnecessary with a running mean, whose
+   first sample overwrites any prior, so new nodes start at ``N = 0``;
+4. the next node of a chance node is drawn from eq. (1) with the belief of eq. (2)
+   (the outer loop's ``q' ~ P(. | q, a)``, ``c <- C(q, a, q')``); online, the true
+   system supplies it and the search restarts from the reached node.
+
+Beyond the pseudocode (measured in ``docs/planners.md``):
+
+* **Backup.** The chance node's distribution is enumerated (and cached), so the default
+  ``backup="bellman"`` sets ``Q(q,a) = sum_k p_k V(q'_k) / sum_k p_k`` over the children
+  already valued (terminal, or visited), with ``V(q) = max_a Q(q, a)`` once ``q`` is
+  expanded and its rollout return before -- the partial Bellman backup of DP-UCT (Keller and
+  Helmert, ICAPS 2013), the DP of Section 4.1 on the explored graph.  The running mean of
+  returns cannot separate actions whose values differ by 0.01 within 1000 simulations.
+* **Rollout.** Each rollout step collects the probability of landing in ``G`` and goes on
+  into an open child drawn with probability ``p_k / P(open)``; the return, the accumulated
+  goal probability, has the expectation of the paper's 0/1 rollout and less variance.
+* **Transpositions.** Statistics live on the nodes of a
+  :class:`~activeclass_ros.core.belief_graph.BeliefGraph`: equal belief nodes share ``N``
+  and ``Q``, which is sound because the value of ``(s, b, e, k)`` does not depend on the
+  path to it.  Between decisions the statistics are kept -- the subtree of the reached node
+  is reused -- and :meth:`MCTSPlanner.reset` (a new episode) drops them; the graph itself
+  is kept, being a function of the problem.
+
+Anytime: a decision stops after ``samples`` simulations or at the deadline, whichever comes
+first (at least one simulation runs), and returns the best action found so far -- the
+argmax of ``Q(q0, a)`` (Alg. 3 line 18), ties to the most visited, then the lowest index.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED, OPEN, UNAVAILABLE, BeliefGraph,
+                           UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
+from .planner import Planner, PlanResult
+from .problem import ClassificationProblem, Node
+
+#: Indices into the kernel's resumable simulation state (integers, and the rollout's floats).
+_PHASE, _DEPTH, _ROLLOUT_NODE, _ROLLOUT_ACTION, _FINISHED = range(5)
+_SELECT, _ROLLOUT = 0, 1
+_RETURN, _WEIGHT = 0, 1
+
+#: Backups: the partial Bellman backup (default) or the running mean of Algorithm 3.
+BACKUPS = ("bellman", "mean")
+
+#: Longest stretch of simulations between two looks at the clock, in seconds.
+_CLOCK_INTERVAL = 0.002
+
+
+@njit(cache=True)
+def _search(first_edge, edge_count, child, cumprob, outcome, visits, count, total, value, path_node, path_action,
+            sim, rollout, uniforms, cursor, request, target, exploration, bellman):
+    """Run simulations from ``path_node[0]`` until ``sim[_FINISHED] == target`` (or a pause)."""
+    while sim[_FINISHED] < target:
+        depth = sim[_DEPTH]
+        if sim[_PHASE] == _SELECT:
+            g = path_node[depth]
+            if outcome[g] != OPEN:  # a terminal node ends the simulation with its value
+                reward = 1.0 if outcome[g] == GOAL else 0.0
+            elif depth > 0 and visits[g] == 0:  # Expand: g joins the tree; Simulate from it
+                sim[_PHASE], sim[_ROLLOUT_NODE], sim[_ROLLOUT_ACTION] = _ROLLOUT, g, -1
+                rollout[_RETURN], rollout[_WEIGHT] = 0.0, 1.0
+                continue
+            else:  # Select
+                a = ucb1_action(first_edge, count, total, g, visits[g], exploration)
+                if first_edge[g, a] == NOT_EXPANDED:
+                    request[0], request[1] = g, a
+                    return NEED_EXPANSION
+                if cursor[0] == len(uniforms):
+                    return NEED_RANDOM
+                path_action[depth] = a
+                path_node[depth + 1] = sample_child(first_edge, edge_count, child, cumprob, g, a, uniforms[cursor[0]])
+                cursor[0] += 1
+                sim[_DEPTH] = depth + 1
+                continue
+        else:  # Simulate: one step of the random rollout from the open node r
+            r = sim[_ROLLOUT_NODE]
+            if sim[_ROLLOUT_ACTION] < 0:
+                if cursor[0] == len(uniforms):
+                    return NEED_RANDOM
+                sim[_ROLLOUT_ACTION] = _random_action(first_edge, r, uniforms[cursor[0]])
+                cursor[0] += 1
+            a = sim[_ROLLOUT_ACTION]
+            if first_edge[r, a] == NOT_EXPANDED:
+                request[0], request[1] = r, a
+                return NEED_EXPANSION
+            if cursor[0] == len(uniforms):
+                return NEED_RANDOM
+            goal_mass, open_mass = _outcome_mass(first_edge, edge_count, child, cumprob, outcome, r, a)
+            rollout[_RETURN] += rollout[_WEIGHT] * goal_mass
+            rollout[_WEIGHT] *= open_mass
+            if open_mass > 0.0:
+                sim[_ROLLOUT_NODE] = _open_child(first_edge, edge_count, child, cumprob, outcome, r, a,
+                                                 uniforms[cursor[0]] * open_mass)
+                sim[_ROLLOUT_ACTION] = -1
+                cursor[0] += 1
+                continue
+            reward = rollout[_RETURN]
+        # Backpropagate from the leaf (now in the tree) to the root.
+        leaf = path_node[depth]
+        visits[leaf] += 1
+        value[leaf] = reward
+        for d in range(depth - 1, -1, -1):
+            g, a = path_node[d], path_action[d]
+            count[g, a] += 1
+            visits[g] += 1
+            if bellman:
+                q = _partial_bellman(first_edge, edge_count, child, cumprob, outcome, visits, value, g, a)
+                total[g, a] = q * count[g, a]
+                value[g] = best_mean(count, total, g)
+            else:
+                total[g, a] += reward
+        sim[_PHASE], sim[_DEPTH] = _SELECT, 0
+        sim[_FINISHED] += 1
+    return DONE
+
+
+@njit(cache=True)
+def _random_action(first_edge, g, u):
+    """The available action of node ``g`` that the uniform number ``u`` picks (uniformly)."""
+    available = 0
+    for a in range(first_edge.shape[1]):
+        available += first_edge[g, a] != UNAVAILABLE
+    pick = int(u * available)
+    for a in range(first_edge.shape[1]):
+        if first_edge[g, a] != UNAVAILABLE:
+            if pick == 0:
+                return a
+            pick -= 1
+    return -1
+
+
+@njit(cache=True)
+def _outcome_mass(first_edge, edge_count, child, cumprob, outcome, g, a):
+    """``(P(goal child), P(open child))`` of the chance node ``(g, a)``."""
+    goal, open_, previous = 0.0, 0.0, 0.0
+    for k in range(first_edge[g, a], first_edge[g, a] + edge_count[g, a]):
+        p, previous = cumprob[k] - previous, cumprob[k]
+        if outcome[child[k]] == GOAL:
+            goal += p
+        elif outcome[child[k]] == OPEN:
+            open_ += p
+    return goal, open_
+
+
+@njit(cache=True)
+def _open_child(first_edge, edge_count, child, cumprob, outcome, g, a, u):
+    """The open child of ``(g, a)`` drawn with probability ``p_k / P(open)``, ``u`` uniform on ``[0, P(open))``."""
+    picked, previous = -1, 0.0
+    for k in range(first_edge[g, a], first_edge[g, a] + edge_count[g, a]):
+        p, previous = cumprob[k] - previous, cumprob[k]
+        if outcome[child[k]] == OPEN:
+            picked = child[k]
+            if u < p:
+                break
+            u -= p
+    return picked
+
+
+@njit(cache=True)
+def _partial_bellman(first_edge, edge_count, child, cumprob, outcome, visits, value, g, a):
+    """``Q(g, a) = sum_k p_k V(c_k) / sum_k p_k`` over the children already valued (terminal or visited)."""
+    mass, weighted, previous = 0.0, 0.0, 0.0
+    for k in range(first_edge[g, a], first_edge[g, a] + edge_count[g, a]):
+        p, previous = cumprob[k] - previous, cumprob[k]
+        c = child[k]
+        if outcome[c] != OPEN:
+            mass += p
+            weighted += p if outcome[c] == GOAL else 0.0
+        elif visits[c] > 0:
+            mass += p
+            weighted += p * value[c]
+    return weighted / mass
+
+
+class MCTSPlanner(Planner):
+    """Algorithm 3 with the fixes above; ``samples`` simulations per decision.
+
+    ``backup="bellman"`` (default) or ``"mean"`` (the running mean of returns), and the UCB1
+    ``exploration`` constant (1: the paper's ``sqrt(2 ln n / N)``).
+    """
+
+    name = "mcts"
+
+    def __init__(self, problem: ClassificationProblem, samples: int = 1000, seed: int | None = 0,
+                 time_limit: float | None = None, exploration: float = 1.0, backup: str = "bellman"):
+        super().__init__(problem)
+        if samples < 1:
+            raise ValueError(f"MCTS needs at least one simulation per decision, got samples={samples}")
+        if backup not in BACKUPS:
+            raise ValueError(f"unknown MCTS backup {backup!r} (choose from {', '.join(BACKUPS)})")
+        self.samples = samples
+        self.time_limit = time_limit
+        self.exploration = exploration
+        self.backup = backup
+        self.graph = BeliefGraph(problem)
+        self._path_node = np.zeros(problem.horizon + 1, dtype=np.int64)
+        self._path_action = np.zeros(problem.horizon + 1, dtype=np.int64)
+        self._rollout = np.zeros(2)
+        self._request = np.zeros(2, dtype=np.int64)
+        self.uniforms = UniformStream(seed)
+        self.reset()
+        self._run_kernel(np.zeros(5, dtype=np.int64), 0)  # compile (or load) the kernel now, not in a timed decision
+
+    def reset(self, seed: int | None = None) -> None:
+        """New episode: drop the statistics (keep the graph); reseed when ``seed`` is given."""
+        if seed is not None:
+            self.uniforms = UniformStream(seed)
+        self.graph.trim()
+        n, a = self.graph.capacity, self.problem.n_actions
+        self.visits = np.zeros(n, dtype=np.int64)  # n(q): passes through q, its expansion included
+        self.count = np.zeros((n, a), dtype=np.int64)  # N(q, a)
+        self.total = np.zeros((n, a))  # N(q, a) Q(q, a)
+        self.value = np.zeros(n)  # V(q): rollout return of a leaf, max_a Q(q, a) once expanded (bellman)
+
+    def _plan(self, node: Node, deadline: float | None) -> PlanResult:
+        if deadline is None and self.time_limit is not None:
+            deadline = time.perf_counter() + self.time_limit
+        root = self.graph.node_id(node)
+        finished = self._simulate(root, deadline)
+        return self._answer(root, finished)
+
+    def _simulate(self, root: int, deadline: float | None) -> int:
+        """Run up to ``samples`` simulations from ``root`` before ``deadline``; returns how many."""
+        sim = np.array([_SELECT, 0, -1, -1, 0], dtype=np.int64)
+        self._path_node[0] = root
+        chunk = 16
+        while sim[_FINISHED] < self.samples:
+            target = self.samples if deadline is None else min(self.samples, sim[_FINISHED] + chunk)
+            started, before = time.perf_counter(), sim[_FINISHED]
+            code = self._run_kernel(sim, target)
+            if code == NEED_EXPANSION:
+                self.graph.expand(int(self._request[0]), int(self._request[1]))
+            elif code == NEED_RANDOM:
+                self.uniforms.refill()
+            if deadline is not None:
+                now = time.perf_counter()
+                if now >= deadline and sim[_FINISHED] > 0:
+                    break
+                if code == DONE:  # aim the next chunk at the clock interval
+                    rate = (sim[_FINISHED] - before) / max(now - started, 1e-6)
+                    chunk = int(max(1, min(rate * min(_CLOCK_INTERVAL, deadline - now), 4 * chunk)))
+        return int(sim[_FINISHED])
+
+    def _run_kernel(self, sim: np.ndarray, target: int) -> int:
+        n = self.graph.capacity  # the graph may have grown: grow the statistics with it
+        self.visits, self.count, self.total, self.value = (
+            resized(x, n, 0) for x in (self.visits, self.count, self.total, self.value))
+        return _search(*self.graph.kernel_arrays(), self.visits, self.count, self.total, self.value, self._path_node,
+                       self._path_action, sim, self._rollout, self.uniforms.buffer, self.uniforms.cursor,
+                       self._request, target, self.exploration, self.backup == "bellman")
+
+    def _answer(self, root: int, finished: int) -> PlanResult:
+        """The best action so far: argmax of ``Q(q0, a)``, ties to the most visited, then the lowest index."""
+        count, total = self.count[root], self.total[root]
+        tried = np.flatnonzero(count > 0)
+        means = total[tried] / count[tried]
+        best = int(tried[np.lexsort((tried, -count[tried], -means))[0]])  # lexsort: last key first
+        available = self.graph.first_edge[root] != UNAVAILABLE
+        stats = {
+            "backup": self.backup,
+            "action_values": [float(total[a] / count[a]) if count[a] else None for a in range(len(count))],
+            "action_visits": [int(c) if ok else None for c, ok in zip(count, available)],
+            "root_visits": int(self.visits[root]),
+            "graph_nodes": self.graph.n_nodes,
+        }
+        return PlanResult(best, float(total[best] / count[best]), finished, stats=stats)

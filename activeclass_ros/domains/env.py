@@ -1,0 +1,163 @@
+"""Gymnasium-style simulators of the true world for the grid domains (what the ROS simulator wraps).
+
+:class:`ClassificationEnv` owns its random generator, holds the *true* model (drawn from
+the prior at :meth:`~ClassificationEnv.reset` or set with ``options={"true_model": ...}``)
+and moves the world with the domain's ``sample_world``.  Its observations are small typed
+records that map one-to-one onto ``activeclass_msgs/TargetObservation`` and
+``TypeDetection``::
+
+    env = ClassificationEnv(load_problem("intruder"))
+    obs, info = env.reset(seed=1, options={"true_model": "human"})
+    obs, info = env.step("observe")
+
+There is no reward: the environment is the world, not the belief MDP.  Classification,
+safety and the budget are judged by the classifier (``problem.status``) from the
+observations, exactly as a deployed classifier would.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..core.problem import ClassificationProblem
+from .grid import Cell, centre
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One animal-type detection (``activeclass_msgs/TypeDetection``)."""
+
+    animal_id: str
+    observed_type: str
+    distance: float
+    line_of_sight: bool
+    cell: Cell
+
+    @property
+    def position(self) -> tuple[float, float]:
+        return centre(self.cell)
+
+
+@dataclass(frozen=True)
+class GridObservation:
+    """What the sensors report after a reset or a step (``activeclass_msgs/TargetObservation``).
+
+    ``state`` indexes the model's states; ``observation`` is the extra observation ``z``
+    (-1 when the domain has none).  ``target_cells`` has one ``(row, col)`` per target
+    (the intruder; each animal), ``sensor_cell`` is the UAV's cell (``None`` without one).
+    ``terminal`` is true when the state itself is outside ``B_safe``.
+    """
+
+    step: int
+    last_action: str
+    state: int
+    state_name: str
+    target_cells: tuple[Cell, ...]
+    sensor_cell: Cell | None
+    observation: int
+    observation_name: str
+    detections: tuple[Detection, ...] = field(default_factory=tuple)
+    terminal: bool = False
+
+    @property
+    def target_positions(self) -> tuple[tuple[float, float], ...]:
+        return tuple(centre(c) for c in self.target_cells)
+
+    @property
+    def sensor_position(self) -> tuple[float, float] | None:
+        return None if self.sensor_cell is None else centre(self.sensor_cell)
+
+
+class GridDomain(Protocol):
+    """What a grid domain adds to :class:`ClassificationProblem` for simulators and drawings."""
+
+    def target_cells(self, state: int) -> tuple[Cell, ...]: ...
+
+    def sensor_cell(self, state: int) -> Cell | None: ...
+
+    def detections(self, state: int, observation: int) -> tuple[Detection, ...]: ...
+
+
+class ClassificationEnv:
+    """Simulator of one target (or group of targets) of a grid domain, Gymnasium style."""
+
+    def __init__(self, problem: ClassificationProblem, true_model: str | int | None = None):
+        self.problem = problem
+        self._fixed_model = None if true_model is None else self._model_index(true_model)
+        self._rng = np.random.default_rng()
+        self.true_model = -1
+        self.state = problem.initial_state
+        self.steps = 0
+        self.cost = 0.0
+
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        return self.problem.action_names
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[GridObservation, dict]:
+        """Start an episode at the initial state; the true model is ``options["true_model"]``,
+        the constructor's, or drawn from the prior ``b_hat``."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"true_model"})
+        if unknown:
+            raise ValueError(f"reset: unknown option {unknown[0]!r} (allowed: true_model)")
+        if options.get("true_model") is not None:
+            self.true_model = self._model_index(options["true_model"])
+        elif self._fixed_model is not None:
+            self.true_model = self._fixed_model
+        else:
+            priors = self.problem.priors
+            self.true_model = int(self._rng.choice(len(priors), p=priors / priors.sum()))
+        self.state, self.steps, self.cost = self.problem.initial_state, 0, 0.0
+        return self._observe("", -1), self._info()
+
+    def step(self, action: int | str) -> tuple[GridObservation, dict]:
+        """Apply ``action`` (index or name) in the true model; returns the new observation."""
+        if self.true_model < 0:
+            raise RuntimeError("step: call reset() first")
+        a = self._action_index(action)
+        self.cost += float(self.problem.action_costs(np.array([self.state]))[0, a])
+        self.state, z = self.problem.sample_world(self.state, self.true_model, a, self._rng)
+        self.steps += 1
+        return self._observe(self.problem.action_names[a], z), self._info()
+
+    # ------------------------------------------------------------------------ helpers
+    def _observe(self, action: str, z: int) -> GridObservation:
+        problem, s = self.problem, self.state
+        return GridObservation(
+            step=self.steps, last_action=action, state=s, state_name=problem.state_name(s),
+            target_cells=problem.target_cells(s), sensor_cell=problem.sensor_cell(s),
+            observation=z, observation_name=problem.observation_name(z),
+            detections=problem.detections(s, z) if z >= 0 else (),
+            terminal=bool(problem.unsafe_states(np.array([s]))[0]),
+        )
+
+    def _info(self) -> dict:
+        m = self.true_model
+        return {"true_model": self.problem.model_names[m], "true_values": dict(self.problem.model_values[m]),
+                "cost": self.cost}
+
+    def _model_index(self, model: str | int) -> int:
+        names = self.problem.model_names
+        if isinstance(model, str):
+            if model not in names:
+                raise ValueError(f"unknown true model {model!r} (choose from {', '.join(names)})")
+            return names.index(model)
+        if not 0 <= int(model) < len(names):
+            raise ValueError(f"true model index {model} is outside 0..{len(names) - 1}")
+        return int(model)
+
+    def _action_index(self, action: int | str) -> int:
+        names = self.problem.action_names
+        if isinstance(action, str):
+            if action not in names:
+                raise ValueError(f"unknown action {action!r} (choose from {', '.join(names)})")
+            return names.index(action)
+        if not 0 <= int(action) < len(names):
+            raise ValueError(f"action index {action} is outside 0..{len(names) - 1}")
+        return int(action)

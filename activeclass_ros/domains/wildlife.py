@@ -1,0 +1,435 @@
+"""Wildlife classification (paper Section 5.3): a UAV classifies two animals on an N x N grid.
+
+World (deterministic given the layout, identical in the four models):
+
+* the grid has random obstacles, each cell independently with probability
+  ``obstacle_density`` (drawn from ``seed``, like everything in the layout);
+* the UAV starts in a random free cell of the largest connected free region and moves
+  north, east, south or west (the actions); a move into the border or an obstacle is
+  a no-op.  Every move costs 1 (there is no cost bound by default);
+* each animal starts in a random free cell with a random axis (vertical or horizontal) and
+  heading, and walks back and forth along its axis: when the cell ahead is the border or
+  an obstacle it turns around and steps the other way in the same step (it stays only
+  when both sides are blocked).
+
+Models: each animal is a ``kangaroo`` or ``other`` (prior ``kangaroo_prior``), so there are
+four joint models ``t1+t2``.  They differ only in the observation ``z = (o_1, o_2)``
+emitted after every step: ``o_j`` is correct with probability::
+
+    acc(d) = max(max_accuracy - exp(-accuracy_decay / d), 0.5),   acc(0) = max_accuracy,
+
+where ``d`` is the Euclidean distance between the cell centres of the UAV and animal ``j``
+after the step, and ``acc = 0.5`` (a fair coin) when an obstacle blocks the line of sight
+(the Bresenham line, :func:`~activeclass_ros.domains.grid.line_of_sight`).  With the
+paper's constants ``acc(d) = 0.5`` for ``d >= 5.01``, so only obstacles within that radius
+matter and they are looked up in a table of precomputed offsets.  The belief update is
+eq. (2) with ``O_i(z | s')`` (the transition factor is common to all models and cancels).
+
+State encoding (an ``int64``): with ``C = N^2`` cells and an animal's sub-state
+``cell * 2 + heading`` (``heading`` 0: towards +row/+col, 1: towards -row/-col)::
+
+    s = uav + C * (animal_1 + 2 C * animal_2).
+
+The joint state is never enumerated: :meth:`WildlifeProblem.expand` computes the at most
+four successors of many nodes at once and :meth:`WildlifeProblem.rollout` runs the random
+rollouts of MCTS, both in compiled kernels (numba; plain Python where it is missing).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.belief_graph import njit
+from ..core.model import THRESHOLD_TOLERANCE, Task
+from ..core.problem import ClassificationProblem, Expansion, Node, _cost_slack
+from .config import ConfigReader, apply_overrides, read_scenario_file
+from .env import Detection
+from .grid import MOVES, Cell, Grid, line_cells, line_of_sight, random_obstacles
+
+TYPES = ("kangaroo", "other")
+ANIMALS = ("animal_1", "animal_2")
+ACTIONS = tuple(name for name, _ in MOVES)
+ATTRIBUTES = ("joint",) + ANIMALS
+CONFIG_KEYS = {"name", "grid_size", "obstacle_density", "seed", "attribute", "threshold", "kangaroo_prior",
+               "max_accuracy", "accuracy_decay", "horizon", "cost_bound"}
+#: The largest grid whose joint state fits the int64 encoding comfortably.
+MAX_GRID_SIZE = 1000
+_STATE_NAME = re.compile(r"uav=r(\d+)c(\d+) a1=r(\d+)c(\d+)([NESW]) a2=r(\d+)c(\d+)([NESW])")
+
+@dataclass(frozen=True)
+class DetectionModel:
+    """``acc(d) = max(max_accuracy - exp(-decay / d), 0.5)``, ``acc(0) = max_accuracy`` (Sec. 5.3)."""
+
+    max_accuracy: float = 0.95
+    decay: float = 4.0
+
+    @property
+    def radius(self) -> float:
+        """Distance from which ``acc = 0.5``: ``decay / ln(1 / (max_accuracy - 0.5))``."""
+        return self.decay / math.log(1.0 / (self.max_accuracy - 0.5))
+
+    def accuracy(self, distance: np.ndarray) -> np.ndarray:
+        d = np.asarray(distance, dtype=float)
+        with np.errstate(divide="ignore"):
+            acc = self.max_accuracy - np.exp(-self.decay / d)
+        return np.maximum(np.where(d > 0, acc, self.max_accuracy), 0.5)
+
+
+@dataclass(frozen=True)
+class WildlifeLayout:
+    """Obstacles, the UAV's start, and each animal's start cell, axis (0: vertical) and heading."""
+
+    grid: Grid
+    uav_start: Cell
+    animal_starts: tuple[Cell, Cell]
+    animal_axes: tuple[int, int]
+    animal_headings: tuple[int, int]  # 0: towards +row/+col, 1: towards -row/-col
+
+    @staticmethod
+    def random(size: int, density: float, seed: int) -> "WildlifeLayout":
+        """Draw a layout; the UAV starts in the largest connected free region."""
+        rng = np.random.default_rng(seed)
+        grid = random_obstacles(size, density, rng)
+        free = grid.free_cells
+        if len(free) == 0:
+            raise ValueError(f"wildlife: seed {seed} gives a grid without free cells (lower obstacle_density)")
+        labels = grid.components()
+        largest = np.bincount(labels[free]).argmax()
+        uav = grid.cell(rng.choice(free[labels[free] == largest]))
+        animals = tuple(grid.cell(c) for c in rng.choice(free, size=2))
+        axes = tuple(int(x) for x in rng.integers(0, 2, size=2))
+        headings = tuple(int(x) for x in rng.integers(0, 2, size=2))
+        return WildlifeLayout(grid, uav, animals, axes, headings)
+
+
+class WildlifeProblem(ClassificationProblem):
+    """The belief MDP of Section 5.3 over integer-encoded joint states."""
+
+    def __init__(self, layout: WildlifeLayout, detection: DetectionModel, task: Task,
+                 kangaroo_prior: float = 0.5, name: str = "wildlife"):
+        self.layout = layout
+        self.detection = detection
+        self.name = name
+        self.model_names = tuple(f"{a}+{b}" for a in TYPES for b in TYPES)
+        self.model_values = tuple({"joint": f"{a}+{b}", ANIMALS[0]: a, ANIMALS[1]: b} for a in TYPES for b in TYPES)
+        single = np.array([kangaroo_prior, 1.0 - kangaroo_prior])
+        self.priors = np.outer(single, single).ravel()
+        self.action_names = ACTIONS
+        grid = layout.grid
+        self.n_cells = grid.n_cells
+        self._uav_next = grid.move_table
+        self._animal_next = [self._bounce_table(axis) for axis in layout.animal_axes]
+        subs = [grid.index(c) * 2 + h for c, h in zip(layout.animal_starts, layout.animal_headings)]
+        self.initial_state = self.encode(grid.index(layout.uav_start), *subs)
+        self._world = (self.n_cells, self._uav_next, np.stack(self._animal_next))  # for the kernels
+        self._build_sight_table()
+        super().__init__(task)
+
+    # ------------------------------------------------------------------ state encoding
+    def encode(self, uav, animal_1, animal_2):
+        c = self.n_cells
+        return uav + c * (animal_1 + 2 * c * animal_2)
+
+    def decode(self, state):
+        """``(uav cell, animal_1 sub-state, animal_2 sub-state)``; works on ints and arrays."""
+        c = self.n_cells
+        rest, uav = divmod(state, c)
+        animal_2, animal_1 = divmod(rest, 2 * c)
+        return uav, animal_1, animal_2
+
+    def _bounce_table(self, axis: int) -> np.ndarray:
+        """``(2C,)`` next sub-state of a back-and-forth walker along ``axis`` (0: vertical)."""
+        grid = self.layout.grid
+        forward, backward = (2, 0) if axis == 0 else (1, 3)  # MOVES: north, east, south, west
+        moves = grid.move_table
+        cells = np.arange(self.n_cells)
+        out = np.empty(2 * self.n_cells, dtype=np.int64)
+        for heading, (ahead, behind) in enumerate(((forward, backward), (backward, forward))):
+            step = moves[:, ahead]
+            back = moves[:, behind]
+            go_on = step != cells
+            turn = np.where(back != cells, back, cells)
+            out[cells * 2 + heading] = np.where(go_on, step * 2 + heading, turn * 2 + (1 - heading))
+        return out
+
+    def next_states(self, states: np.ndarray, action: int) -> np.ndarray:
+        """The deterministic successor of each state under ``action``."""
+        uav, a1, a2 = self.decode(np.asarray(states, dtype=np.int64))
+        return self.encode(self._uav_next[uav, action], self._animal_next[0][a1], self._animal_next[1][a2])
+
+    # ------------------------------------------------------------------ detection model
+    def _build_sight_table(self) -> None:
+        """Accuracy (with line of sight) and the in-between cells of every offset within range."""
+        reach = int(math.floor(self.detection.radius)) if self.detection.max_accuracy > 0.5 else 0
+        self._reach = reach
+        span = np.arange(-reach, reach + 1)
+        dr, dc = np.meshgrid(span, span, indexing="ij")
+        self._offset_accuracy = self.detection.accuracy(np.hypot(dr, dc)).ravel()
+        between = [line_cells((0, 0), (int(r), int(c)))[1:-1] for r, c in zip(dr.ravel(), dc.ravel())]
+        width = max(1, max(len(b) for b in between))
+        self._between = np.zeros((len(between), width, 2), dtype=np.int64)
+        self._between_valid = np.zeros((len(between), width), dtype=bool)
+        for k, cells in enumerate(between):
+            if cells:
+                self._between[k, :len(cells)] = cells
+                self._between_valid[k, :len(cells)] = True
+        self._sight = (self.layout.grid.n_cols, reach, self._offset_accuracy, self._between,
+                       self._between_valid, self.layout.grid.blocked)
+
+    def accuracies(self, uav: np.ndarray, animal: np.ndarray) -> np.ndarray:
+        """Probability that an animal's type is observed correctly, per (UAV cell, animal cell) pair."""
+        return _accuracies(np.asarray(uav, dtype=np.int64), np.asarray(animal, dtype=np.int64), *self._sight)
+
+    def detection_accuracies(self, states: np.ndarray) -> np.ndarray:
+        """``(n, 2)`` accuracy of each animal's observation in each state (UAV after the move)."""
+        uav, a1, a2 = self.decode(np.asarray(states, dtype=np.int64))
+        return np.column_stack([self.accuracies(uav, a1 // 2), self.accuracies(uav, a2 // 2)])
+
+    def observation_likelihood(self, states: np.ndarray) -> np.ndarray:
+        """``O_i(z | s')`` for each state: ``(n, 4 models, 4 observations)``."""
+        return _likelihood_table(self.detection_accuracies(states))
+
+    # ------------------------------------------------------------------ ClassificationProblem
+    def action_costs(self, states: np.ndarray) -> np.ndarray:
+        return np.ones((len(np.atleast_1d(states)), len(ACTIONS)))
+
+    def unsafe_states(self, states: np.ndarray) -> np.ndarray:
+        return np.zeros(len(np.atleast_1d(states)), dtype=bool)
+
+    def expand(self, states: np.ndarray, beliefs: np.ndarray, action: int) -> Expansion:
+        """The successors of eqs. (1)-(2), compiled.  Outcomes that differ only in the type
+        reported for an animal seen at accuracy 0.5 have the same posterior and are merged into
+        one (whose ``observation`` reports that animal as a kangaroo)."""
+        parent, prob, nxt, z, posterior = _expand(np.asarray(states, dtype=np.int64), np.asarray(beliefs, dtype=float),
+                                                  action, *self._world, *self._sight)
+        return Expansion(parent=parent, prob=prob, next_state=nxt, observation=z, next_belief=posterior)
+
+    def likelihood(self, state: int, action: int, next_state: int, observation: int) -> np.ndarray:
+        if int(self.next_states(np.array([state]), action)[0]) != next_state:
+            return np.zeros(4)
+        if not 0 <= observation < 4:
+            raise ValueError(f"wildlife: observation {observation} is outside 0..3")
+        return self.observation_likelihood(np.array([next_state]))[0, :, observation]
+
+    def sample_world(self, state: int, model: int, action: int, rng: np.random.Generator) -> tuple[int, int]:
+        nxt = int(self.next_states(np.array([state]), action)[0])
+        uav, a1, a2 = self.decode(nxt)
+        z = 0
+        for j, sub in enumerate((a1, a2)):
+            true_type = (model >> (1 - j)) & 1
+            correct = rng.random() < _pair_accuracy(uav, sub // 2, *self._sight)
+            z = 2 * z + (true_type if correct else 1 - true_type)
+        return nxt, z
+
+    def rollout(self, node: Node, rng: np.random.Generator) -> float:
+        """Simulate of Algorithm 3 from ``node``: uniformly random moves until a terminal node.
+
+        Returns 1 if the belief reaches ``G`` within the horizon (and the cost bound), else 0.
+        Each step draws ``s'`` and ``z`` from eq. (1) -- the model from the belief, then its
+        observation -- and applies eq. (2), in a compiled loop (about 0.5 us per step).
+        """
+        uniforms = rng.random(4 * max(self.horizon - node.step, 0))
+        limit = self.cost_bound + _cost_slack(self.cost_bound)
+        return _rollout(node.state, np.asarray(node.belief, dtype=float), node.cost, node.step, uniforms,
+                        self.horizon, limit, self.goal_matrix, self.goal_thresholds - THRESHOLD_TOLERANCE,
+                        *self._world, *self._sight)
+
+    # ------------------------------------------------------------------ names and grid view
+    def state_name(self, state: int) -> str:
+        uav, *subs = self.decode(int(state))
+        grid = self.layout.grid
+        heads = []
+        for j, sub in enumerate(subs):
+            axis = self.layout.animal_axes[j]
+            arrow = ("S", "N")[sub % 2] if axis == 0 else ("E", "W")[sub % 2]
+            heads.append("a{}=r{}c{}{}".format(j + 1, *grid.cell(sub // 2), arrow))
+        return "uav=r{}c{} ".format(*grid.cell(uav)) + " ".join(heads)
+
+    def state_from_name(self, name: str) -> int:
+        """Inverse of :meth:`state_name` (for decoding reports); raises ``ValueError``."""
+        match = _STATE_NAME.fullmatch(name.strip())
+        grid = self.layout.grid
+        if match is None:
+            raise ValueError(f"wildlife state {name!r}: expected 'uav=r<row>c<col> a1=r<row>c<col><N|E|S|W> a2=...'")
+        r, c, r1, c1, h1, r2, c2, h2 = match.groups()
+        subs = []
+        for j, (row, col, head) in enumerate(((r1, c1, h1), (r2, c2, h2))):
+            axis_heads = "SN" if self.layout.animal_axes[j] == 0 else "EW"
+            if head not in axis_heads:
+                raise ValueError(f"wildlife state {name!r}: animal {j + 1} walks {'NS' if axis_heads == 'SN' else 'EW'}")
+            subs.append((int(row), int(col), axis_heads.index(head)))
+        for row, col in [(int(r), int(c))] + [(row, col) for row, col, _ in subs]:
+            if not grid.is_free((row, col)):
+                raise ValueError(f"wildlife state {name!r}: cell ({row}, {col}) is outside the grid or an obstacle")
+        return self.encode(grid.index((int(r), int(c))), *(grid.index((row, col)) * 2 + h for row, col, h in subs))
+
+    def observation_from_name(self, name: str) -> int:
+        """Inverse of :meth:`observation_name`; raises ``ValueError``."""
+        for z in range(4):
+            if self.observation_name(z) == name.strip():
+                return z
+        raise ValueError(f"wildlife observation {name!r}: expected e.g. {self.observation_name(1)!r}")
+
+    def observation_name(self, observation: int) -> str:
+        if observation < 0:
+            return ""
+        return ",".join(f"{ANIMALS[j]}={TYPES[(observation >> (1 - j)) & 1]}" for j in range(2))
+
+    def target_cells(self, state: int) -> tuple[Cell, ...]:
+        _, a1, a2 = self.decode(int(state))
+        return self.layout.grid.cell(a1 // 2), self.layout.grid.cell(a2 // 2)
+
+    def sensor_cell(self, state: int) -> Cell | None:
+        return self.layout.grid.cell(self.decode(int(state))[0])
+
+    def detections(self, state: int, observation: int) -> tuple[Detection, ...]:
+        uav = self.sensor_cell(state)
+        out = []
+        for j, cell in enumerate(self.target_cells(state)):
+            distance = math.dist(uav, cell)
+            out.append(Detection(ANIMALS[j], TYPES[(observation >> (1 - j)) & 1], distance,
+                                 line_of_sight(self.layout.grid, uav, cell), cell))
+        return tuple(out)
+
+    @staticmethod
+    def from_config(config: dict[str, Any]) -> "WildlifeProblem":
+        read = ConfigReader(config, "wildlife")
+        read.check_keys(CONFIG_KEYS)
+        size = read.integer("grid_size", 2, MAX_GRID_SIZE)
+        layout = WildlifeLayout.random(size, read.number("obstacle_density", 0.0, 0.9), read.integer("seed"))
+        detection = DetectionModel(read.number("max_accuracy", 0.5, 1.0), read.number("accuracy_decay", 0.0))
+        attribute = read.raw("attribute")
+        if attribute not in ATTRIBUTES:
+            raise read.fail("attribute", f"{attribute!r} is not one of {', '.join(ATTRIBUTES)}")
+        threshold = read.threshold("threshold")
+        values = [f"{a}+{b}" for a in TYPES for b in TYPES] if attribute == "joint" else list(TYPES)
+        task = Task(attribute=attribute, thresholds={v: threshold for v in values},
+                    horizon=read.integer("horizon"), cost_bound=read.optional_number("cost_bound"))
+        prior = read.number("kangaroo_prior", 0.0, 1.0)
+        return WildlifeProblem(layout, detection, task, prior, name=str(read.raw("name")))
+
+
+# ---------------------------------------------------------------------- compiled kernels
+# Models m = 2 t_1 + t_2 and observations z = 2 o_1 + o_2, with type 0 = kangaroo, 1 = other.
+@njit(cache=True)
+def _pair_accuracy(uav, animal, n_cols, reach, offset_accuracy, between, between_valid, blocked):
+    """Detection accuracy of one (UAV cell, animal cell) pair: the offset's ``acc(d)``, or 0.5
+    out of range or when an obstacle lies strictly between them on the Bresenham line."""
+    ur, uc = uav // n_cols, uav % n_cols
+    dr, dc = animal // n_cols - ur, animal % n_cols - uc
+    if abs(dr) > reach or abs(dc) > reach:
+        return 0.5
+    k = (dr + reach) * (2 * reach + 1) + dc + reach
+    for i in range(between.shape[1]):
+        if between_valid[k, i] and blocked[ur + between[k, i, 0], uc + between[k, i, 1]]:
+            return 0.5
+    return offset_accuracy[k]
+
+
+@njit(cache=True)
+def _accuracies(uav, animal, n_cols, reach, offset_accuracy, between, between_valid, blocked):
+    out = np.empty(len(uav))
+    for i in range(len(uav)):
+        out[i] = _pair_accuracy(uav[i], animal[i], n_cols, reach, offset_accuracy, between, between_valid, blocked)
+    return out
+
+
+@njit(cache=True)
+def _weights(belief, p1, p2, z, out):
+    """``out[m] = b(m) O_m(z | s')`` for the accuracies ``p1, p2`` of the two animals; returns the sum."""
+    x1 = p1 if z >> 1 == 0 else 1.0 - p1  # P(o_1 | kangaroo); P(o_1 | other) = 1 - x1
+    x2 = p2 if z & 1 == 0 else 1.0 - p2
+    out[0] = belief[0] * x1 * x2
+    out[1] = belief[1] * x1 * (1.0 - x2)
+    out[2] = belief[2] * (1.0 - x1) * x2
+    out[3] = belief[3] * (1.0 - x1) * (1.0 - x2)
+    return out[0] + out[1] + out[2] + out[3]
+
+
+@njit(cache=True)
+def _likelihood_table(acc):
+    """``O_m(z | s')`` from the ``(n, 2)`` accuracies: ``(n, 4 models, 4 observations)``."""
+    out = np.empty((len(acc), 4, 4))
+    ones = np.ones(4)
+    for i in range(len(acc)):
+        for z in range(4):
+            _weights(ones, acc[i, 0], acc[i, 1], z, out[i, :, z])
+    return out
+
+
+@njit(cache=True)
+def _step(state, action, n_cells, uav_next, animal_next):
+    """The deterministic successor state and the UAV and animal cells in it."""
+    rest = state // n_cells
+    uav = uav_next[state % n_cells, action]
+    a1, a2 = animal_next[0, rest % (2 * n_cells)], animal_next[1, rest // (2 * n_cells)]
+    return uav + n_cells * (a1 + 2 * n_cells * a2), uav, a1 // 2, a2 // 2
+
+
+@njit(cache=True)
+def _expand(states, beliefs, action, n_cells, uav_next, animal_next, n_cols, reach, offset_accuracy, between,
+            between_valid, blocked):
+    """:meth:`WildlifeProblem.expand`: ``(parent, prob, next_state, observation, posterior)``."""
+    n = len(states)
+    parent, prob = np.empty(4 * n, dtype=np.int64), np.empty(4 * n)
+    next_state, observation = np.empty(4 * n, dtype=np.int64), np.empty(4 * n, dtype=np.int64)
+    posterior = np.empty((4 * n, 4))
+    k = 0
+    for i in range(n):
+        nxt, uav, c1, c2 = _step(states[i], action, n_cells, uav_next, animal_next)
+        p1 = _pair_accuracy(uav, c1, n_cols, reach, offset_accuracy, between, between_valid, blocked)
+        p2 = _pair_accuracy(uav, c2, n_cols, reach, offset_accuracy, between, between_valid, blocked)
+        folded = (2.0 if p1 == 0.5 else 1.0) * (2.0 if p2 == 0.5 else 1.0)
+        for z in range(4):
+            if (p1 == 0.5 and z >> 1 == 1) or (p2 == 0.5 and z & 1 == 1):
+                continue  # merged into the outcome that reports a kangaroo
+            total = _weights(beliefs[i], p1, p2, z, posterior[k])
+            if total <= 0.0:
+                continue
+            posterior[k] /= total  # eq. (2)
+            parent[k], prob[k], next_state[k], observation[k] = i, total * folded, nxt, z  # eq. (1)
+            k += 1
+    return parent[:k], prob[:k], next_state[:k], observation[:k], posterior[:k]
+
+
+@njit(cache=True)
+def _rollout(state, belief, cost, step, uniforms, horizon, cost_limit, goal_matrix, goal_floor, n_cells, uav_next,
+             animal_next, n_cols, reach, offset_accuracy, between, between_valid, blocked):
+    """:meth:`WildlifeProblem.rollout`: four uniforms per step (action, model, o_1, o_2)."""
+    b = belief.copy()
+    u = 0
+    while True:
+        for g in range(goal_matrix.shape[0]):
+            mass = 0.0
+            for m in range(4):
+                mass += goal_matrix[g, m] * b[m]
+            if mass >= goal_floor[g]:
+                return 1.0
+        if step >= horizon or cost + 1.0 > cost_limit:
+            return 0.0
+        state, uav, c1, c2 = _step(state, min(int(uniforms[u] * 4), 3), n_cells, uav_next, animal_next)
+        p1 = _pair_accuracy(uav, c1, n_cols, reach, offset_accuracy, between, between_valid, blocked)
+        p2 = _pair_accuracy(uav, c2, n_cols, reach, offset_accuracy, between, between_valid, blocked)
+        model, mass = 3, 0.0  # the model from b, then its observation: a draw from eq. (1)
+        for m in range(3):
+            mass += b[m]
+            if uniforms[u + 1] < mass:
+                model = m
+                break
+        o1 = (model >> 1) if uniforms[u + 2] < p1 else 1 - (model >> 1)
+        o2 = (model & 1) if uniforms[u + 3] < p2 else 1 - (model & 1)
+        b /= _weights(b, p1, p2, 2 * o1 + o2, b)  # eq. (2)
+        step += 1
+        cost += 1.0
+        u += 4
+
+
+def build_wildlife(path: Path, overrides: dict[str, Any]) -> WildlifeProblem:
+    """The wildlife scenario from its YAML file with ``--set`` overrides applied."""
+    return WildlifeProblem.from_config(apply_overrides(read_scenario_file(path), overrides))

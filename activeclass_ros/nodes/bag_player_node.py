@@ -1,0 +1,121 @@
+"""Bag player node: republishes a bag's topics onto the live graph at the recorded timing.
+
+``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S] [--delay S] [--ros-args ...]``.  Messages go out
+as recorded (serialized CDR, no decode), in log-time order, spaced by their recorded gaps
+divided by ``--rate``, with the QoS of :mod:`activeclass_ros.ros_interface` (latched topics
+stay transient local).  A topic whose recorded definition differs from the installed one is
+refused with one line, since subscribers would misread its bytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from .. import ros_interface as ri
+from ..bag.errors import BagError
+from ..bag.playback import playback_schedule
+from ..bag.reader import Bag, read_bag
+from .recorder_node import message_class
+
+NODE_NAME = "bag_player"
+
+
+def parse_arguments(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="bag_player", description=__doc__.splitlines()[0])
+    p.add_argument("bag", help="the .mcap file")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor (2: twice as fast; inf: no waiting)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: every activeclass topic)")
+    p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
+                   help="first wait (at most this long) until every republished topic has a subscriber")
+    p.add_argument("--delay", type=float, default=0.5, help="then wait this long before the first message")
+    return p.parse_args(argv)
+
+
+def playable_topics(bag: Bag, wanted: list[str] | None) -> list[ri.Topic]:
+    """The interface topics to republish; :class:`BagError` for an unknown or unreadable one."""
+    known = {t.name: t for t in ri.TOPICS}
+    recorded = {c.topic for c in bag.channels.values()}
+    names = wanted or [t for t in known if t in recorded]
+    for name in names:
+        if name not in known:
+            raise BagError(f"--topics {name}: not an activeclass topic ({', '.join(known)})")
+        if name not in recorded:
+            raise BagError(f"{bag.path}: has no topic {name} (it has {', '.join(sorted(recorded)) or 'none'})")
+    topics = [known[n] for n in names]
+    bag.require_definitions((t.type_name for t in topics), "republishing")
+    return topics
+
+
+class BagPlayerNode(Node):
+    """One raw publisher per topic; :meth:`play` sends the schedule."""
+
+    def __init__(self, bag: Bag, topics: list[ri.Topic], **node_options):
+        super().__init__(NODE_NAME, **node_options)
+        self.bag = bag
+        self.publishers_by_topic = {t.name: self.create_publisher(message_class(t.type_name), t.name, t.qos)
+                                    for t in topics}
+
+    def wait_for_subscribers(self, timeout: float) -> bool:
+        """Until every publisher has a subscriber, at most ``timeout`` seconds; whether they all do."""
+        end = time.monotonic() + timeout
+        while not all(p.get_subscription_count() for p in self.publishers_by_topic.values()):
+            if time.monotonic() >= end:
+                return False
+            time.sleep(0.05)
+        return True
+
+    def play(self, rate: float, delay: float) -> int:
+        messages = [m for m in self.bag.messages if m.topic in self.publishers_by_topic]
+        time.sleep(delay)
+        start = time.monotonic()
+        sent = 0
+        for offset, message in playback_schedule(messages, rate):
+            wait = start + offset - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            if not rclpy.ok():
+                break
+            self.publishers_by_topic[message.topic].publish(message.data)
+            sent += 1
+        self.get_logger().info(f"republished {sent} messages from {self.bag.path} at rate {rate:g}")
+        return sent
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv if args is None else args
+    options = parse_arguments(remove_ros_args(argv)[1:])
+    logger = rclpy.logging.get_logger(NODE_NAME)
+    try:
+        bag = read_bag(options.bag)
+        topics = playable_topics(bag, options.topics)
+        if not bag.complete:
+            logger.warning(f"{options.bag}: {bag.damage}; playing the {len(bag.messages)} messages before it")
+        if not options.rate > 0:
+            raise BagError(f"--rate {options.rate:g}: must be positive")
+    except (BagError, OSError) as err:
+        logger.fatal(str(err))
+        return 2
+    rclpy.init(args=argv)
+    node = BagPlayerNode(bag, topics)
+    try:
+        if options.wait_for_subscribers > 0 and not node.wait_for_subscribers(options.wait_for_subscribers):
+            logger.warning(f"not every topic has a subscriber after {options.wait_for_subscribers:g} s; playing anyway")
+        node.play(options.rate, options.delay)
+        time.sleep(0.2)  # let the last (reliable) messages leave before the node goes
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

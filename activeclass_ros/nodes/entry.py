@@ -1,0 +1,51 @@
+"""The ``main()`` of every node: ``--help``, start-up errors, spin, clean shutdown."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.utilities import remove_ros_args
+
+from .params import ParameterError, Spec
+
+
+def parameter_help(specs: tuple[Spec, ...]) -> str:
+    lines = ["parameters (--ros-args -p name:=value, or --params-file FILE):"]
+    for spec in specs:
+        default = "[]" if isinstance(spec.default, Parameter.Type) else repr(spec.default)
+        lines.append(f"  {spec.name} (default {default}): {spec.description}")
+    return "\n".join(lines)
+
+
+def run_node(make_node: Callable[[], Node], name: str, description: str, specs: tuple[Spec, ...],
+             args: list[str] | None = None) -> int:
+    """Build the node and spin it until Ctrl-C or an external shutdown; the exit status.
+
+    Non-ROS arguments are only ``-h``/``--help``; an invalid parameter logs one fatal line
+    and returns 2.
+    """
+    argv = sys.argv if args is None else args
+    parser = argparse.ArgumentParser(prog=name, description=description, epilog=parameter_help(specs),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as err:
+        rclpy.logging.get_logger(name).fatal(str(err))
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,117 @@
+"""Episode driver: the evaluator of ``activeclass demo`` and the node tests.
+
+Starts episodes through ``/activeclass/reset_episode`` and records, in an
+:class:`~activeclass_ros.tracking.EpisodeLog`, the ground truth, every observation and action
+stamp and every decision.  It spins its own context and executor, so it can live inside a
+command-line process or a test.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
+from activeclass_msgs.srv import ResetEpisode
+
+from .. import ros_interface as ri
+from ..tracking import EpisodeLog
+from .messages import seconds
+
+#: Seconds per executor wait while waiting for something.
+SPIN_STEP = 0.02
+
+
+class DriverError(RuntimeError):
+    """The nodes did not come up or answer in time."""
+
+
+class EpisodeDriver:
+    """Context manager: a node on ``domain_id`` that runs and records episodes.
+
+    ``check_alive()`` is called while waiting; it raises when a node process has died.
+    """
+
+    def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node("episode_driver", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.check_alive = check_alive
+        self.log = EpisodeLog()
+        node = self.node
+        self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
+        self.observation_sub = node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC,
+                                                        self._on_observation, ri.OBSERVATION_QOS)
+        self.action_sub = node.create_subscription(PlannedAction, ri.ACTION_TOPIC, self._on_action, ri.ACTION_QOS)
+        node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, self._on_decision, ri.DECISION_QOS)
+        node.create_subscription(GroundTruth, ri.GROUND_TRUTH_TOPIC, self._on_truth, ri.GROUND_TRUTH_QOS)
+
+    def __enter__(self) -> "EpisodeDriver":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_observation(self, msg: TargetObservation) -> None:
+        self.log.observation(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp))
+
+    def _on_action(self, msg: PlannedAction) -> None:
+        self.log.action(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp), msg.planning_time)
+
+    def _on_decision(self, msg: ClassificationDecision) -> None:
+        self.log.decision(msg.target_id, msg.episode, msg.attribute, msg.value, msg.outcome_name, msg.steps, msg.cost)
+
+    def _on_truth(self, msg: GroundTruth) -> None:
+        self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)))
+
+    # ------------------------------------------------------------------ waiting
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``done()`` or ``timeout`` seconds; whether ``done()`` became true."""
+        end = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > end:
+                return False
+            self.check_alive()
+            self.executor.spin_once(timeout_sec=SPIN_STEP)
+        return True
+
+    def wait_until_ready(self, timeout: float) -> None:
+        """Until the simulator's service and the classifier's action publisher are matched."""
+        ready = self.spin_until(lambda: self.reset_client.service_is_ready()
+                                and self.action_sub.get_publisher_count() > 0
+                                and self.observation_sub.get_publisher_count() > 0, timeout)
+        if not ready:
+            raise DriverError(f"the simulator and classifier nodes did not come up within {timeout:g} s")
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, seed: int = -1, true_model: str = "", episode: int = 0, timeout: float = 10.0
+              ) -> ResetEpisode.Response:
+        future = self.reset_client.call_async(ResetEpisode.Request(seed=seed, true_model=true_model, episode=episode))
+        if not self.spin_until(future.done, timeout):
+            raise DriverError(f"no answer from {ri.RESET_EPISODE_SERVICE} within {timeout:g} s")
+        return future.result()
+
+    def run_episode(self, target_ids: tuple[str, ...], timeout: float, **reset_args) -> int:
+        """Start one episode and wait for every target's decision; its number."""
+        response = self.reset(**reset_args)
+        if not response.success:
+            raise DriverError(f"reset refused: {response.message}")
+        for target_id in target_ids:
+            self.log.expect(target_id, response.episode)
+        self.spin_until(lambda: all(self.log.decided(t, response.episode) for t in target_ids), timeout)
+        return response.episode
+
+    def run_episodes(self, count: int, target_ids: tuple[str, ...], timeout: float) -> EpisodeLog:
+        for _ in range(count):
+            self.run_episode(target_ids, timeout)
+        return self.log

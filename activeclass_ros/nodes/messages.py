@@ -1,0 +1,97 @@
+"""Conversions between ``activeclass_msgs`` messages and the plain values of the core."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+
+from activeclass_msgs.msg import (Belief, ClassificationDecision, GroundTruth, PlannedAction,
+                                  TargetObservation, TypeDetection)
+
+from ..core.planner import PlanResult
+from ..environment import DetectionReport, TargetReport
+from ..tracking import BeliefSnapshot, Decision
+
+FRAME_ID = "map"
+
+
+def seconds(stamp: Time) -> float:
+    """A header stamp in seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _point(p: tuple[float, float, float]) -> Point:
+    return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+
+def _xyz(p: Point) -> tuple[float, float, float]:
+    return p.x, p.y, p.z
+
+
+def observation_msg(report: TargetReport, stamp: Time) -> TargetObservation:
+    msg = TargetObservation(
+        target_id=report.target_id, scenario=report.scenario, episode=report.episode, step=report.step,
+        state=report.state, row=report.row, col=report.col, position=_point(report.position),
+        sensor_position=_point(report.sensor_position), observation=report.observation,
+        last_action=report.last_action, terminal=report.terminal)
+    msg.detections = [TypeDetection(animal_id=d.animal_id, observed_type=d.observed_type, distance=float(d.distance),
+                                    line_of_sight=d.line_of_sight, position=_point(d.position))
+                      for d in report.detections]
+    for part in (msg, *msg.detections):
+        part.header.stamp, part.header.frame_id = stamp, FRAME_ID
+    return msg
+
+
+def report_from_msg(msg: TargetObservation) -> TargetReport:
+    return TargetReport(
+        target_id=msg.target_id, episode=msg.episode, step=msg.step, state=msg.state,
+        observation=msg.observation, last_action=msg.last_action, row=msg.row, col=msg.col,
+        position=_xyz(msg.position), sensor_position=_xyz(msg.sensor_position),
+        detections=tuple(DetectionReport(d.animal_id, d.observed_type, d.distance, d.line_of_sight, _xyz(d.position))
+                         for d in msg.detections),
+        terminal=msg.terminal, scenario=msg.scenario)
+
+
+def belief_msg(belief: BeliefSnapshot, stamp: Time) -> Belief:
+    msg = Belief(
+        target_id=belief.target_id, episode=belief.episode, step=belief.step,
+        model_names=list(belief.model_names), probabilities=list(belief.probabilities),
+        attribute=belief.attribute, values=list(belief.values), marginals=list(belief.marginals),
+        thresholds=list(belief.thresholds), accumulated_cost=belief.cost, cost_bound=belief.cost_bound,
+        horizon=belief.horizon, status=belief.status.value, status_detail=belief.detail)
+    msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
+    return msg
+
+
+def rejection_msg(report: TargetReport, detail: str, stamp: Time) -> Belief:
+    """The belief-topic status of a report for a target that has no belief yet."""
+    msg = Belief(target_id=report.target_id, episode=report.episode, step=report.step,
+                 status=Belief.STATUS_REJECTED, status_detail=detail)
+    msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
+    return msg
+
+
+def action_msg(target_id: str, episode: int, step: int, action: str, planner: str, result: PlanResult,
+               stamp: Time) -> PlannedAction:
+    msg = PlannedAction(target_id=target_id, episode=episode, step=step, action=action, planner=planner,
+                        value_estimate=float(result.value), simulations=int(result.simulations),
+                        planning_time=float(result.seconds))
+    msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
+    return msg
+
+
+def decision_msg(decision: Decision, stamp: Time) -> ClassificationDecision:
+    msg = ClassificationDecision(
+        target_id=decision.target_id, episode=decision.episode, attribute=decision.attribute,
+        value=decision.value, confidence=float(decision.confidence), steps=decision.steps,
+        cost=float(decision.cost), outcome=int(decision.outcome), outcome_name=decision.outcome.name)
+    msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
+    return msg
+
+
+def ground_truth_msg(target_id: str, episode: int, model_name: str, attributes: dict[str, str],
+                     stamp: Time) -> GroundTruth:
+    msg = GroundTruth(target_id=target_id, episode=episode, model_name=model_name,
+                      attribute_names=list(attributes), attribute_values=list(attributes.values()))
+    msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
+    return msg

@@ -1,0 +1,166 @@
+"""Recorder node: writes every activeclass topic to an MCAP bag (ROS 2 profile) as it arrives.
+
+Subscriptions are raw (``raw=True``): the serialized CDR bytes go into the bag untouched,
+with the receive time as log time and the source time as publish time.  The bag starts
+with the run metadata (:mod:`activeclass_ros.bag.metadata`) built from the same scenario
+parameters as the simulator and the classifier, and is flushed every ``flush_interval``
+seconds, so a recorder killed with SIGKILL loses at most that much
+(``activeclass bag recover`` completes the file).  SIGINT/SIGTERM finish it cleanly.
+
+Parameters: the problem selection of the other nodes (``scenario``, ``model_path``,
+``overrides``), ``output`` (the .mcap path), ``planner``, ``seed``, ``run_parameters``
+(``key=value`` strings stored in the metadata) and ``flush_interval``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from .. import ros_interface as ri
+from ..bag.errors import BagError
+from ..bag.metadata import RUN_RECORD
+from ..bag.scenario import run_metadata
+from ..bag.writer import DEFAULT_FLUSH_INTERVAL, BagWriter, offered_qos_profiles
+from ..core.model import ModelError
+from ..scenarios import parse_overrides
+from .params import PROBLEM_SPECS, ParameterError, Spec, declare
+
+NODE_NAME = "recorder"
+#: Scheduling priority below the loop's nodes: on a busy machine the simulator and classifier get
+#: the CPU first; the recorder only has to keep up (its reliable queues hold 50 messages a topic).
+NICENESS = 5
+
+RECORDER_SPECS = PROBLEM_SPECS + (
+    Spec("output", "activeclass.mcap", "the MCAP file to write (overwritten)"),
+    Spec("planner", "", "planner of the recorded run (metadata only)"),
+    Spec("seed", 0, "seed of the recorded run (metadata only)", low=0, high=2**31 - 1),
+    Spec("run_parameters", Parameter.Type.STRING_ARRAY, "further key=value settings of the run (metadata only)"),
+    Spec("flush_interval", DEFAULT_FLUSH_INTERVAL, "seconds between flushes: at most this is lost on a crash",
+         low=0.01, high=60.0),
+)
+
+
+def channel_metadata(qos: QoSProfile) -> dict[str, str]:
+    """rosbag2's ``offered_qos_profiles`` for a topic of :mod:`activeclass_ros.ros_interface`."""
+    return {"offered_qos_profiles": offered_qos_profiles(
+        reliable=qos.reliability == ReliabilityPolicy.RELIABLE,
+        transient_local=qos.durability == DurabilityPolicy.TRANSIENT_LOCAL, depth=qos.depth)}
+
+
+def recorder_parameters(output: str, *, scenario: str = "", model_path: str = "",
+                        overrides: dict[str, Any] | None = None, planner: str = "", seed: int = 0,
+                        run_parameters: dict[str, Any] | None = None) -> dict[str, str]:
+    """``name -> value`` of ``-p name:=value`` for a recorder of a run (``activeclass demo --record``).
+
+    ``overrides`` must be the classifier's effective scenario overrides (its ``horizon``,
+    ``cost_bound`` and ``thresholds`` parameters included) for ``activeclass replay`` to
+    reproduce it; ``run_parameters`` should hold the classifier's ``samples`` and ``deadline``.
+    """
+    def array(items: dict[str, Any]) -> str:  # YAML flow sequence of quoted key=value strings
+        return "[" + ", ".join(json.dumps(f"{k}={json.dumps(v)}") for k, v in items.items()) + "]"
+
+    params = {"output": json.dumps(output), "planner": json.dumps(planner), "seed": str(int(seed))}
+    if overrides:  # an empty array has no type on the command line: leave the default
+        params["overrides"] = array(overrides)
+    if run_parameters:
+        params["run_parameters"] = array(run_parameters)
+    if scenario:
+        params["scenario"] = json.dumps(scenario)
+    if model_path:
+        params["model_path"] = json.dumps(model_path)
+    return params
+
+
+def recorder_arguments(output: str, **run: Any) -> list[str]:
+    """The ``--ros-args`` of :func:`recorder_parameters` (for ``python -m ...recorder_node``)."""
+    args = ["--ros-args"]
+    for name, value in recorder_parameters(output, **run).items():
+        args += ["-p", f"{name}:={value}"]
+    return args
+
+
+def recorder_subscribed(node: Node) -> bool:
+    """Whether a recorder node (seen from ``node``'s graph) subscribes to every interface topic."""
+    return all(any(info.node_name == NODE_NAME for info in node.get_subscriptions_info_by_topic(topic.name))
+               for topic in ri.TOPICS)
+
+
+class RecorderNode(Node):
+    """Raw subscriptions to :data:`~activeclass_ros.ros_interface.TOPICS` -> :class:`BagWriter`."""
+
+    def __init__(self, **node_options):
+        super().__init__(NODE_NAME, **node_options)
+        values = declare(self, RECORDER_SPECS)
+        try:
+            run = run_metadata(values["model_path"] or values["scenario"], parse_overrides(list(values["overrides"])),
+                               planner=values["planner"], seed=values["seed"],
+                               parameters=parse_overrides(list(values["run_parameters"])))
+        except (ModelError, BagError) as err:
+            raise ParameterError(f"parameters scenario/model_path/overrides: {err}") from None
+        self.writer = BagWriter(values["output"], metadata={RUN_RECORD: run.to_record()},
+                                flush_interval=values["flush_interval"])
+        for topic in ri.TOPICS:
+            channel = self.writer.add_topic(topic.name, topic.type_name, channel_metadata=channel_metadata(topic.qos))
+            msg_type = message_class(topic.type_name)
+            self.create_subscription(msg_type, topic.name, self._writer_for(channel), topic.qos, raw=True)
+        self.create_timer(values["flush_interval"], self.writer.flush_if_due)
+        self.get_logger().info(f"recording {len(ri.TOPICS)} topics of {run.scenario!r} to {values['output']}")
+
+    def _writer_for(self, channel: int):
+        def write(data: bytes, info) -> None:
+            self.writer.write(channel, data, info["received_timestamp"], info["source_timestamp"])
+        return write
+
+    def close(self) -> None:
+        self.writer.close()
+        self.get_logger().info(f"wrote {self.writer.message_count} messages to {self.writer.path}")
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the generated Python class (``pkg.msg.Type``)."""
+    package, _, name = type_name.split("/")
+    module = __import__(f"{package}.msg", fromlist=[name])
+    return getattr(module, name)
+
+
+def _stop(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def main(args: list[str] | None = None) -> int:
+    """``recorder --ros-args -p output:=run.mcap -p scenario:=intruder ...``."""
+    os.nice(NICENESS)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)
+    # SIGTERM finishes the bag like SIGINT; the flush timer wakes the executor, so the handler
+    # runs within flush_interval (rclpy's own SIGTERM handler would end the process unflushed).
+    signal.signal(signal.SIGTERM, _stop)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, OSError) as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(str(err))
+        return 2
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

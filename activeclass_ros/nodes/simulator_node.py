@@ -1,0 +1,153 @@
+"""Simulator node: plays one scenario's targets from their true models.
+
+Publishes each target's report on ``/activeclass/observation`` and its true model on the
+latched ``/activeclass/ground_truth``; applies the actions of ``/activeclass/action``.  In
+``lockstep`` mode (default) a target moves one step per action received; in ``timer`` mode
+every ``step_period`` seconds, with ``default_action`` when no action for the current step
+arrived in time.  A target stops when the world ends its episode or its decision arrives on
+``/activeclass/decision``.  ``/activeclass/reset_episode`` starts a new episode; with
+``auto_episodes > 0`` the node also starts that many by itself, one after the other.  The
+step-0 reports of an episode go out once a classifier is connected.  The episode logic is
+:class:`~activeclass_ros.environment.Simulation`; parameters: ``config/params/simulator.yaml``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+
+from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
+from activeclass_msgs.srv import ResetEpisode
+
+from .. import ros_interface as ri
+from ..environment import RejectedAction, Simulation, TargetReport
+from . import messages
+from .entry import run_node
+from .params import PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem
+
+NODE_NAME = "simulator"
+#: Seconds between checks for a connected classifier (and for starting automatic episodes).
+POLL_PERIOD = 0.02
+
+SIMULATOR_SPECS = PROBLEM_SPECS + (
+    Spec("target_ids", Parameter.Type.STRING_ARRAY, "ids of the simulated targets; empty: t0 .. t<n_targets-1>"),
+    Spec("n_targets", 1, "number of targets when target_ids is empty", low=1, high=1000),
+    Spec("true_model", "", "true model of every target; empty: drawn from the prior per target and episode"),
+    Spec("seed", 0, "random seed of the targets' motion and model draws", low=0, high=2**31 - 1),
+    Spec("mode", "lockstep", "lockstep: one step per action; timer: one step per step_period",
+         choices=("lockstep", "timer")),
+    Spec("step_period", 0.5, "seconds per step in timer mode", low=0.001, high=3600.0),
+    Spec("default_action", "", "action applied in timer mode when none arrived in time; empty: the first action"),
+    Spec("max_steps", 0, "the world ends an episode after this many steps; 0: the scenario's H", low=0, high=10**6),
+    Spec("auto_episodes", 0, "episodes started without the reset service, one after the other; 0: none",
+         low=0, high=10**9),
+)
+
+
+class SimulatorNode(Node):
+    """Adapter: action / decision / reset messages -> :class:`Simulation` -> observation messages."""
+
+    def __init__(self, **node_options):
+        super().__init__(NODE_NAME, **node_options)
+        values = declare(self, SIMULATOR_SPECS)
+        problem = load_selected_problem(values)
+        target_ids = values["target_ids"] or tuple(f"t{k}" for k in range(values["n_targets"]))
+        try:
+            self.sim = Simulation(problem, target_ids, values["max_steps"] or problem.horizon,
+                                  values["seed"], values["true_model"])
+        except ValueError as err:
+            raise ParameterError(f"parameters target_ids/true_model: {err}") from None
+        default = values["default_action"] or problem.action_names[0]
+        if default not in problem.action_names:
+            raise ParameterError(f"parameter default_action: {default!r} is not one of {', '.join(problem.action_names)}")
+        self.default_action = problem.action_names.index(default)
+        self.auto_episodes_left = values["auto_episodes"]
+        self.unsent: list[TargetReport] = []  # step-0 reports waiting for a classifier
+        self.episode_started = self.get_clock().now()
+
+        self.observation_pub = self.create_publisher(TargetObservation, ri.OBSERVATION_TOPIC, ri.OBSERVATION_QOS)
+        self.truth_pub = self.create_publisher(GroundTruth, ri.GROUND_TRUTH_TOPIC, ri.GROUND_TRUTH_QOS)
+        self.action_sub = self.create_subscription(PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS)
+        self.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS)
+        self.create_service(ResetEpisode, ri.RESET_EPISODE_SERVICE, self.on_reset)
+        self.create_timer(POLL_PERIOD, self.poll)
+        self.lockstep = values["mode"] == "lockstep"
+        self.step_timer = None if self.lockstep else self.create_timer(values["step_period"], self.tick)
+        self.get_logger().info(f"simulating {problem.name!r} with targets {', '.join(target_ids)} "
+                               f"({values['mode']}); waiting for a reset or automatic episode")
+
+    # ------------------------------------------------------------------ episodes
+    def start_episode(self, episode: int = 0, seed: int = -1, true_model: str = "") -> int:
+        reports = self.sim.start_episode(episode, seed, true_model)
+        self.episode_started = self.get_clock().now()
+        stamp = self.episode_started.to_msg()
+        for truth in self.sim.ground_truth():
+            self.truth_pub.publish(messages.ground_truth_msg(truth.target_id, truth.episode, truth.model_name,
+                                                             truth.attributes, stamp))
+        self.unsent = reports
+        self.get_logger().info(f"episode {self.sim.episode} started")
+        self.poll()
+        return self.sim.episode
+
+    def classifier_connected(self) -> bool:
+        return self.observation_pub.get_subscription_count() > 0 and self.action_sub.get_publisher_count() > 0
+
+    def poll(self) -> None:
+        """Send waiting step-0 reports once a classifier listens; start automatic episodes."""
+        if self.unsent and self.classifier_connected():
+            reports, self.unsent = self.unsent, []
+            for report in reports:
+                self.publish(report)
+            if self.step_timer is not None:
+                self.step_timer.reset()  # a full step_period for the first action
+        if not self.unsent and not self.sim.active and self.auto_episodes_left > 0:
+            self.auto_episodes_left -= 1
+            self.start_episode()
+
+    def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response) -> ResetEpisode.Response:
+        try:
+            response.episode = self.start_episode(request.episode, request.seed, request.true_model)
+            response.success, response.message = True, f"episode {response.episode} started"
+        except ValueError as err:
+            self.get_logger().warning(f"reset refused: {err}")
+            response.success, response.message, response.episode = False, str(err), max(self.sim.episode, 0)
+        return response
+
+    # ------------------------------------------------------------------ steps
+    def on_action(self, msg: PlannedAction) -> None:
+        try:
+            action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action)
+        except RejectedAction as err:
+            self.get_logger().warning(f"ignored action: {err}")
+            return
+        if self.lockstep:
+            self.publish(self.sim.step(msg.target_id, action))
+        else:
+            self.sim.queue(msg.target_id, msg.step, action)
+
+    def tick(self) -> None:
+        """Timer mode: step every active target with its queued or the default action."""
+        if not self.unsent:
+            for report in self.sim.step_all(self.default_action):
+                self.publish(report)
+
+    def on_decision(self, msg: ClassificationDecision) -> None:
+        if Time.from_msg(msg.header.stamp) < self.episode_started:
+            return  # latched from before this episode (an earlier run with the same numbers)
+        if self.sim.end_target(msg.target_id, msg.episode):
+            self.get_logger().info(f"target {msg.target_id!r} episode {msg.episode}: {msg.outcome_name} {msg.value}")
+
+    def publish(self, report: TargetReport) -> None:
+        self.observation_pub.publish(messages.observation_msg(report, self.get_clock().now().to_msg()))
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run activeclass_ros simulator [--ros-args ...]``."""
+    return run_node(SimulatorNode, NODE_NAME, __doc__, SIMULATOR_SPECS, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

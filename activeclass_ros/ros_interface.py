@@ -1,0 +1,64 @@
+"""The project-wide ROS 2 interface: topic and service names, message types and QoS profiles.
+
+Every node, the recorder and the tests import these; nothing else spells a topic name.
+
+==========================  =====================================  ===============================
+name                        type                                   QoS
+==========================  =====================================  ===============================
+/activeclass/observation    activeclass_msgs/TargetObservation     reliable, volatile, keep last 50
+/activeclass/action         activeclass_msgs/PlannedAction         reliable, volatile, keep last 50
+/activeclass/belief         activeclass_msgs/Belief                reliable, volatile, keep last 50
+/activeclass/decision       activeclass_msgs/ClassificationDecision  reliable, transient local, 50
+/activeclass/ground_truth   activeclass_msgs/GroundTruth           reliable, transient local, 50
+/activeclass/reset_episode  activeclass_msgs/ResetEpisode (srv)    services default
+==========================  =====================================  ===============================
+
+Why: a lost observation or action stalls a lock-step episode, so both are reliable; 50 keeps a
+burst of several targets queued.  Decisions and ground truth are *latched* (transient local):
+an evaluator or recorder that starts late still gets the last 50 of them.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+OBSERVATION_TOPIC = "/activeclass/observation"
+ACTION_TOPIC = "/activeclass/action"
+BELIEF_TOPIC = "/activeclass/belief"
+DECISION_TOPIC = "/activeclass/decision"
+GROUND_TRUTH_TOPIC = "/activeclass/ground_truth"
+RESET_EPISODE_SERVICE = "/activeclass/reset_episode"
+
+#: Queue depth of every topic: enough for one step of many targets, or many latched episodes.
+DEPTH = 50
+
+
+def _reliable(durability: DurabilityPolicy) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+OBSERVATION_QOS = _reliable(DurabilityPolicy.VOLATILE)
+ACTION_QOS = _reliable(DurabilityPolicy.VOLATILE)
+BELIEF_QOS = _reliable(DurabilityPolicy.VOLATILE)
+DECISION_QOS = _reliable(DurabilityPolicy.TRANSIENT_LOCAL)
+GROUND_TRUTH_QOS = _reliable(DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Topic(NamedTuple):
+    """A topic of the interface: its name, ROS type name (as rosbag2/MCAP write it) and QoS."""
+
+    name: str
+    type_name: str
+    qos: QoSProfile
+
+
+TOPICS: tuple[Topic, ...] = (
+    Topic(OBSERVATION_TOPIC, "activeclass_msgs/msg/TargetObservation", OBSERVATION_QOS),
+    Topic(ACTION_TOPIC, "activeclass_msgs/msg/PlannedAction", ACTION_QOS),
+    Topic(BELIEF_TOPIC, "activeclass_msgs/msg/Belief", BELIEF_QOS),
+    Topic(DECISION_TOPIC, "activeclass_msgs/msg/ClassificationDecision", DECISION_QOS),
+    Topic(GROUND_TRUTH_TOPIC, "activeclass_msgs/msg/GroundTruth", GROUND_TRUTH_QOS),
+)

@@ -1,0 +1,15 @@
+# Parameters of the classifier node (docs/ros.md). Every parameter is read-only after start;
+# override one with --ros-args -p name:=value (doubles need a decimal point: 0.2, not 1).
+classifier:
+  ros__parameters:
+    scenario: intruder      # medical | intruder | wildlife (ignored when model_path is set)
+    model_path: ""          # a YAML model file (docs/model_format.md); empty: the scenario
+    # overrides: ["gamma=0.2"]     # scenario settings, like `activeclass solve --set`
+    planner: mcts           # exact | ams | mcts
+    samples: 1000           # MCTS simulations / CB-AMS samples per decision
+    deadline: 0.1           # seconds per step, observation received -> action published; 0: none
+    # thresholds: [0.9]     # lambda: one for every value, or one per value; unset: the scenario's
+    horizon: -1             # H; -1: the scenario's
+    cost_bound: -1.0        # D (.inf: none); -1: the scenario's
+    seed: 0                 # planner seed (each target's planner derives its own)
+    # target_ids: ["t0", "t1"]     # accepted targets; unset: any target announced at step 0

@@ -1,0 +1,265 @@
+"""The bag module without a ROS graph: schemas, writer, tolerant reader, recovery, metadata, CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.msg import get_types_from_msg
+
+from activeclass_ros.bag import BagError, BagWriter, RunMetadata, read_bag
+from activeclass_ros.bag.metadata import BAG_FORMAT, RUN_RECORD
+from activeclass_ros.bag.playback import playback_schedule
+from activeclass_ros.bag.recovery import bag_summary, default_recovery_path, recover_bag
+from activeclass_ros.bag.scenario import rebuild_problem, run_metadata
+from activeclass_ros.bag.schemas import SEPARATOR, SchemaError, dependencies, message_definition
+from activeclass_ros.bag.types import BELIEF_TYPE, OBSERVATION_TYPE
+from activeclass_ros.bag.writer import offered_qos_profiles
+from activeclass_ros.cli import main
+
+BAGS = Path(__file__).resolve().parents[1] / "bags"
+OBS_TOPIC = "/activeclass/observation"
+BELIEF_TOPIC = "/activeclass/belief"
+
+
+def typestore():
+    store = get_typestore(Stores.EMPTY)
+    for type_name in (OBSERVATION_TYPE, BELIEF_TYPE):
+        store.register(get_types_from_msg(message_definition(type_name), type_name))
+    return store
+
+
+def observation(store, step: int):
+    cls = store.types[OBSERVATION_TYPE]
+    point, header, time = (store.types["geometry_msgs/msg/Point"], store.types["std_msgs/msg/Header"],
+                           store.types["builtin_interfaces/msg/Time"])
+    return cls(header=header(stamp=time(sec=step, nanosec=0), frame_id="map"), target_id="t0", scenario="medical",
+               episode=1, step=step, state="s1", row=-1, col=-1, position=point(x=0.0, y=0.0, z=0.0),
+               sensor_position=point(x=0.0, y=0.0, z=0.0), observation="", detections=[],
+               last_action="a1" if step else "", terminal=False)
+
+
+def write_bag(path: Path, count: int = 50, *, run: RunMetadata | None = None, flush_interval: float = 0.5,
+              close: bool = True) -> BagWriter:
+    """A bag of ``count`` observations 10 ms apart (a clock that advances 0.1 s per message)."""
+    store = typestore()
+    ticks = iter(range(10**9))
+    writer = BagWriter(path, metadata={RUN_RECORD: (run or medical_run()).to_record()},
+                       flush_interval=flush_interval, clock=lambda: next(ticks) * 0.1)
+    channel = writer.add_topic(OBS_TOPIC, OBSERVATION_TYPE, channel_metadata={
+        "offered_qos_profiles": offered_qos_profiles(reliable=True, transient_local=False, depth=50)})
+    writer.add_topic(BELIEF_TOPIC, BELIEF_TYPE)
+    for step in range(count):
+        data = bytes(store.serialize_cdr(observation(store, step), OBSERVATION_TYPE))
+        writer.write(channel, data, 10**9 + step * 10**7, 10**9 + step * 10**7 - 1000)
+    if close:
+        writer.close()
+    return writer
+
+
+def medical_run() -> RunMetadata:
+    return run_metadata("medical", {"horizon": 5}, planner="exact", seed=3, parameters={"samples": 10})
+
+
+# ------------------------------------------------------------------------------ schemas
+def test_schema_is_ros2msg_with_dependencies_once():
+    text = message_definition(OBSERVATION_TYPE)
+    blocks = text.split(f"\n{SEPARATOR}\n")
+    assert blocks[0].startswith("# What the simulator")
+    names = [b.splitlines()[0] for b in blocks[1:]]
+    assert names == ["MSG: activeclass_msgs/TypeDetection", "MSG: geometry_msgs/Point", "MSG: std_msgs/Header",
+                     "MSG: builtin_interfaces/Time"]
+    assert len(set(names)) == len(names)
+    # rosbags parses it into the full type tree
+    types = get_types_from_msg(text, OBSERVATION_TYPE)
+    assert set(types) >= {OBSERVATION_TYPE, "activeclass_msgs/msg/TypeDetection", "std_msgs/msg/Header"}
+
+
+def test_dependencies_skip_primitives_constants_and_arrays():
+    text = 'string A="x"\nuint8 B=1\nfloat64[] p\nstd_msgs/Header h\nTypeDetection[3] d  # c\n'
+    assert dependencies(text, "pkg") == ["pkg/TypeDetection", "std_msgs/Header"]
+
+
+def test_unknown_type_is_one_clear_error():
+    with pytest.raises(SchemaError, match="no definition of nope_msgs/msg/Thing"):
+        message_definition("nope_msgs/msg/Thing")
+    with pytest.raises(SchemaError, match="not a message type name"):
+        message_definition("Thing")
+
+
+# ------------------------------------------------------------------------------ write / read
+def test_round_trip_keeps_metadata_channels_and_messages(tmp_path):
+    path = tmp_path / "run.mcap"
+    write_bag(path, 30)
+    bag = read_bag(path)
+    assert bag.complete and bag.damage == ""
+    assert bag.topic_counts() == {OBS_TOPIC: 30, BELIEF_TOPIC: 0}
+    assert [bag.decode(m).step for m in bag.messages] == list(range(30))
+    assert bag.messages[3].log_time - bag.messages[3].publish_time == 1000
+    run = bag.run
+    assert (run.scenario, run.planner, run.seed, run.overrides, run.bag_format) == (
+        "medical", "exact", 3, {"horizon": 5}, BAG_FORMAT)
+    assert rebuild_problem(run).horizon == 5
+    with AnyReader([path]) as reader:  # the same file through rosbags
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts == {OBS_TOPIC: 30, BELIEF_TOPIC: 0}
+        qos = next(c for c in reader.connections if c.topic == OBS_TOPIC).ext.offered_qos_profiles
+        assert qos[0].reliability.name == "RELIABLE" and qos[0].depth == 50
+
+
+def test_flushes_every_interval(tmp_path):
+    """The writer's clock ticks 0.1 s per look: with a 0.5 s interval at most ~5 messages wait."""
+    path = tmp_path / "open.mcap"
+    writer = write_bag(path, 43, close=False)
+    partial = read_bag(path)  # the writer is still open: no footer yet
+    assert not partial.complete
+    assert 43 - 5 <= len(partial.messages) <= 43
+    writer.close()
+    assert len(read_bag(path).messages) == 43
+    never = tmp_path / "never.mcap"
+    writer = write_bag(never, 43, flush_interval=float("inf"), close=False)
+    assert read_bag(never).messages == []  # nothing flushed yet: all in the open chunk
+    writer.close()
+
+
+def test_every_truncation_reads_a_prefix(tmp_path):
+    """Cut a bag at every byte: the reader never fails and returns a gap-free prefix."""
+    path = tmp_path / "full.mcap"
+    write_bag(path, 25, flush_interval=0.0)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    seen = []
+    for size in range(200, len(data), 37):  # past the header and metadata
+        cut.write_bytes(data[:size])
+        bag = read_bag(cut)
+        steps = [bag.decode(m).step for m in bag.messages]
+        assert steps == list(range(len(steps)))
+        assert not bag.complete and bag.damage
+        seen.append(len(steps))
+    assert seen == sorted(seen) and seen[-1] == 25
+
+
+def test_recover_makes_a_truncated_bag_complete(tmp_path):
+    path = tmp_path / "killed.mcap"
+    write_bag(path, 40, close=False)  # like a killed recorder: no summary, no footer
+    with pytest.raises(Exception):
+        with AnyReader([path]):
+            pass
+    result = recover_bag(path)
+    assert result.output == default_recovery_path(path) == tmp_path / "killed.recovered.mcap"
+    assert result.damage and result.messages >= 30
+    recovered = read_bag(result.output)
+    assert recovered.complete
+    assert recovered.metadata == read_bag(path).metadata
+    with AnyReader([result.output]) as reader:
+        assert sum(c.msgcount for c in reader.connections) == result.messages
+    with pytest.raises(BagError, match="must not overwrite"):
+        recover_bag(path, path)
+
+
+def test_summary_lists_topics_and_state(tmp_path):
+    path = tmp_path / "run.mcap"
+    write_bag(path, 10)
+    summary = bag_summary(read_bag(path))
+    assert summary["complete"] and summary["messages"] == 10
+    assert summary["duration_s"] == pytest.approx(0.09)
+    assert {t["topic"]: t["messages"] for t in summary["topics"]} == {OBS_TOPIC: 10, BELIEF_TOPIC: 0}
+    assert summary["metadata"][RUN_RECORD]["scenario"] == "medical"
+
+
+def test_playback_schedule_scales_gaps(tmp_path):
+    path = tmp_path / "run.mcap"
+    write_bag(path, 5)
+    offsets = [round(t, 6) for t, _ in playback_schedule(read_bag(path).messages, rate=2.0)]
+    assert offsets == [0.0, 0.005, 0.01, 0.015, 0.02]
+    with pytest.raises(ValueError, match="positive"):
+        list(playback_schedule([], rate=0))
+
+
+# ------------------------------------------------------------------------------ bad input
+def test_not_mcap_and_wrong_profile(tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"hello, this is not a bag at all")
+    with pytest.raises(BagError, match="not an MCAP file"):
+        read_bag(junk)
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    with pytest.raises(BagError, match="not an MCAP file"):
+        read_bag(empty)
+    from mcap.writer import Writer
+    other = tmp_path / "ros1.mcap"
+    with open(other, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros1", library="x")
+        w.finish()
+    with pytest.raises(BagError, match="profile 'ros1'"):
+        read_bag(other)
+
+
+def test_other_bag_format_version_and_missing_metadata(tmp_path):
+    record = medical_run().to_record()
+    newer = tmp_path / "newer.mcap"
+    with BagWriter(newer, metadata={RUN_RECORD: {**record, "bag_format": "activeclass-bag/9",
+                                                 "package_version": "9.0.0"}}):
+        pass
+    with pytest.raises(BagError, match=r"bag format 'activeclass-bag/9' by activeclass_ros 9.0.0"):
+        read_bag(newer).run
+    bare = tmp_path / "bare.mcap"
+    with BagWriter(bare):
+        pass
+    with pytest.raises(BagError, match="not recorded by activeclass"):
+        read_bag(bare).run
+
+
+def test_missing_topic_and_other_definition(tmp_path):
+    path = tmp_path / "run.mcap"
+    write_bag(path, 3)
+    bag = read_bag(path)
+    with pytest.raises(BagError, match="no activeclass_msgs/msg/PlannedAction topic .replay needs it"):
+        bag.require(["activeclass_msgs/msg/PlannedAction"], "replay")
+    with pytest.raises(BagError, match="topic /activeclass/belief has no messages"):
+        bag.require([BELIEF_TYPE], "view")
+    old = tmp_path / "old.mcap"
+    definition = message_definition(BELIEF_TYPE).replace("float64[] marginals\n", "")
+    with BagWriter(old, metadata={RUN_RECORD: {**medical_run().to_record(), "package_version": "0.0.1"}}) as writer:
+        writer.add_topic(BELIEF_TOPIC, BELIEF_TYPE, definition=definition)
+    with pytest.raises(BagError, match=r"another definition of activeclass_msgs/msg/Belief \(activeclass_ros 0.0.1\)"):
+        read_bag(old).require_definitions([BELIEF_TYPE], "view")
+
+
+# ------------------------------------------------------------------------------ CLI
+def test_cli_info_and_recover(tmp_path, capsys):
+    path = tmp_path / "killed.mcap"
+    write_bag(path, 20, close=False)
+    assert main(["bag", "info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "INCOMPLETE" in out and "activeclass bag recover" in out and "scenario: medical" in out
+    assert main(["bag", "recover", str(path), "-o", str(tmp_path / "fixed.mcap")]) == 0
+    assert "messages recovered" in capsys.readouterr().out
+    assert main(["bag", "info", "--json", str(tmp_path / "fixed.mcap")]) == 0
+    assert json.loads(capsys.readouterr().out)["complete"] is True
+
+
+def test_cli_one_line_errors(tmp_path, capsys):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"x" * 100)
+    for command in (["bag", "info"], ["replay"], ["view"]):
+        assert main([*command, str(junk)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "not an MCAP file" in err
+    assert main(["bag", "info", str(tmp_path / "missing.mcap")]) == 2
+    assert "No such file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["intruder", "wildlife", "medical"])
+def test_sample_bags_are_small_complete_and_self_describing(name):
+    path = BAGS / f"{name}.mcap"
+    assert path.stat().st_size < 300_000
+    bag = read_bag(path)
+    assert bag.complete
+    assert bag.run.scenario == name
+    assert all(count > 0 for count in bag.topic_counts().values()), bag.topic_counts()
+    rebuild_problem(bag.run)

@@ -1,0 +1,148 @@
+"""MCTS (Algorithm 3) against the exact optimum; the anytime contract; the shared planner interface."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from activeclass_ros.core import mcts
+from activeclass_ros.core.exact import solve_exact
+from activeclass_ros.core.explicit_problem import ExplicitProblem
+from activeclass_ros.core.mcts import MCTSPlanner
+from activeclass_ros.core.model_file import load_model_file
+from activeclass_ros.core.problem import Node, Status
+from activeclass_ros.core.solvers import PLANNER_NAMES, make_planner
+from activeclass_ros.scenarios import config_dir
+from random_models import random_problem
+from test_ams import RANDOM_CASES
+
+
+@pytest.fixture(scope="module")
+def medical() -> ExplicitProblem:
+    return ExplicitProblem(*load_model_file(config_dir() / "models" / "medical.yaml"))
+
+
+@pytest.fixture(scope="module")
+def medical_exact(medical):
+    return solve_exact(medical)
+
+
+def test_bellman_backup_converges_to_mu_star(medical, medical_exact):
+    errors = []
+    for samples in (300, 3000, 20000):
+        result = MCTSPlanner(medical, samples=samples, seed=2).plan(medical.root())
+        errors.append(abs(result.value - medical_exact.value))
+    assert errors[-1] < 0.002 < errors[0]
+    assert result.action == medical_exact.action
+
+
+def test_running_mean_backup_converges_from_below(medical, medical_exact):
+    """Algorithm 3's running mean averages in the random rollouts: it approaches mu* from below."""
+    values = [MCTSPlanner(medical, samples=n, seed=2, backup="mean").plan(medical.root()).value
+              for n in (1000, 100_000)]
+    assert values[0] < values[1] < medical_exact.value
+    assert medical_exact.value - values[1] < 0.015
+
+
+@pytest.mark.parametrize("seed,options", RANDOM_CASES)
+def test_random_models_value_and_action_match_exact(seed, options):
+    problem = random_problem(seed, **options)
+    exact = solve_exact(problem)
+    assert 0.05 < exact.value < 0.99
+    result = MCTSPlanner(problem, samples=3000, seed=seed).plan(problem.root())
+    assert abs(result.value - exact.value) < 0.02
+    assert exact.layers[0].q_values[0][result.action] > exact.value - 0.01
+
+
+def test_deadline_is_honoured_with_the_best_action_so_far(medical):
+    planner = MCTSPlanner(medical, samples=10**9, seed=0, time_limit=0.05)
+    start = time.perf_counter()
+    result = planner.plan(medical.root())
+    assert time.perf_counter() - start < 0.05 + 0.25  # the clock is read every ~2 ms of simulation
+    assert 0 < result.simulations < 10**9
+    assert result.action in medical.available_actions(medical.root())
+    late = planner.plan(medical.root(), deadline=time.perf_counter() - 1.0)  # already past
+    assert late.simulations >= 1 and late.action is not None
+
+
+def test_without_deadline_exactly_the_budget_runs(medical):
+    assert MCTSPlanner(medical, samples=777, seed=0).plan(medical.root()).simulations == 777
+
+
+def test_subtree_of_the_reached_node_is_reused(medical):
+    planner = MCTSPlanner(medical, samples=2000, seed=5)
+    first = planner.plan(medical.root())
+    succ = medical.successors(medical.root(), first.action)
+    k = int(np.flatnonzero(medical.status(succ.next_state, succ.next_belief) == Status.OPEN)[0])
+    child = medical.step_node(medical.root(), first.action, succ.next_state[k], succ.observation[k],
+                              succ.next_belief[k])
+    planner.advance(medical.root(), first.action, child)
+    visits_before = int(planner.visits[planner.graph.node_id(child)])
+    second = planner.plan(child)
+    assert visits_before > 0
+    assert second.stats["root_visits"] == visits_before + 2000
+    planner.reset()
+    assert planner.plan(child).stats["root_visits"] == 2000  # a new episode starts afresh
+
+
+def test_same_seed_same_answer_whatever_the_cache_holds(medical):
+    fresh = MCTSPlanner(medical, samples=500, seed=21).plan(medical.root())
+    warmed = MCTSPlanner(medical, samples=5000, seed=1)
+    warmed.plan(medical.root())  # the belief graph now holds the whole unfolding
+    warmed.samples = 500
+    warmed.reset(seed=21)
+    again = warmed.plan(medical.root())
+    assert again.stats["action_values"] == fresh.stats["action_values"]
+    assert again.stats["action_visits"] == fresh.stats["action_visits"]
+    other = MCTSPlanner(medical, samples=500, seed=22).plan(medical.root())
+    assert other.stats["action_visits"] != fresh.stats["action_visits"]
+
+
+def test_compiled_and_plain_python_kernels_agree(medical, monkeypatch):
+    compiled = MCTSPlanner(medical, samples=150, seed=8).plan(medical.root())
+    if not hasattr(mcts._search, "py_func"):
+        pytest.skip("numba is not installed: the kernel already runs as plain Python")
+    monkeypatch.setattr(mcts, "_search", mcts._search.py_func)
+    plain = MCTSPlanner(medical, samples=150, seed=8).plan(medical.root())
+    assert plain.stats["action_values"] == compiled.stats["action_values"]
+    assert plain.stats["action_visits"] == compiled.stats["action_visits"]
+
+
+def test_bad_arguments_are_rejected(medical):
+    with pytest.raises(ValueError, match="backup"):
+        MCTSPlanner(medical, backup="max")
+    with pytest.raises(ValueError, match="at least one simulation"):
+        MCTSPlanner(medical, samples=0)
+
+
+# ---------------------------------------------------------------------- the shared interface
+def terminal_nodes(problem) -> dict[str, Node]:
+    """A node of the medical example for each reason a planner cannot act."""
+    s1, s3 = problem.model.state_index["s1"], problem.model.state_index["s3"]
+    return {
+        "goal": Node(s1, np.array([0.9, 0.1]), 0.0, 0),  # b(1) >= lambda_1 = 0.8
+        "unsafe": Node(s3, problem.priors.copy(), 0.0, 0),  # s3 is outside B_safe
+        "horizon": Node(s1, problem.priors.copy(), 0.0, problem.horizon),
+        "cost": Node(s1, problem.priors.copy(), problem.cost_bound + 0.5, 0),  # even a3 (cost 0) is over D
+    }
+
+
+@pytest.mark.parametrize("name", PLANNER_NAMES)
+@pytest.mark.parametrize("reason", ["goal", "unsafe", "horizon", "cost"])
+def test_planner_at_a_terminal_or_action_less_node_answers_clearly(medical, name, reason):
+    planner = make_planner(name, medical, samples=50, seed=0)
+    result = planner.plan(terminal_nodes(medical)[reason])
+    assert result.action is None
+    assert result.stats["terminal"] == reason and result.reason.startswith(reason[:4])
+    assert result.value == (1.0 if reason == "goal" else 0.0)
+
+
+@pytest.mark.parametrize("name", PLANNER_NAMES)
+def test_every_planner_returns_an_available_action_and_a_probability(medical, medical_exact, name):
+    result = make_planner(name, medical, samples=300, seed=0).plan(medical.root())
+    assert result.action in medical.available_actions(medical.root())
+    assert 0.0 <= result.value <= 1.0 and result.seconds > 0.0
+    assert abs(result.value - medical_exact.value) < 0.05
+    assert (result.simulations > 0) == (name != "exact")

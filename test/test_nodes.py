@@ -1,0 +1,293 @@
+"""The simulator and classifier nodes as separate processes on a private ROS domain.
+
+Every test gets its own random ``ROS_DOMAIN_ID``, discovery limited to this host and the
+UDPv4 transport only (no shared-memory files left behind by a killed process).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import subprocess
+import sys
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
+pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; run scripts/build_msgs.sh")
+
+from geometry_msgs.msg import Point  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from activeclass_msgs.msg import Belief, PlannedAction, TargetObservation  # noqa: E402
+
+from activeclass_ros import ros_interface as ri  # noqa: E402
+from activeclass_ros.cli.demo import NodeProcess, isolated_environment  # noqa: E402
+from activeclass_ros.core.exact import solve_exact  # noqa: E402
+from activeclass_ros.environment import SimulatedTarget  # noqa: E402
+from activeclass_ros.nodes import messages  # noqa: E402
+from activeclass_ros.nodes.classifier_node import ClassifierNode  # noqa: E402
+from activeclass_ros.nodes.episode_driver import EpisodeDriver  # noqa: E402
+from activeclass_ros.nodes.params import ParameterError  # noqa: E402
+from activeclass_ros.nodes.simulator_node import SimulatorNode  # noqa: E402
+from activeclass_ros.scenarios import config_dir, load_problem  # noqa: E402
+
+pytestmark = pytest.mark.ros
+PARAMS = config_dir() / "params"
+
+
+@pytest.fixture
+def domain(monkeypatch) -> int:
+    """A random ROS domain for this test, joined by the test process and the nodes it starts."""
+    domain_id = random.randint(1, 101)
+    for key, value in isolated_environment(domain_id).items():
+        monkeypatch.setenv(key, value)
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
+    return domain_id
+
+
+@pytest.fixture
+def start(tmp_path, domain):
+    """``start("simulator", scenario=...)``: a node process, stopped (SIGINT) after the test."""
+    started: list[NodeProcess] = []
+
+    def launch(name: str, **overrides) -> NodeProcess:
+        node = NodeProcess(f"{name}_node", PARAMS / f"{name}.yaml", overrides, dict(os.environ), tmp_path)
+        started.append(node)
+        return node
+
+    yield launch
+    for node in started:
+        node.stop()
+        assert node.process.returncode == 0, f"{node.name} did not shut down cleanly:\n{node.tail()}"
+
+
+def driver_for(domain: int, *nodes: NodeProcess) -> EpisodeDriver:
+    return EpisodeDriver(domain, check_alive=lambda: [n.check_alive() for n in nodes])
+
+
+# ------------------------------------------------------------------------------ episodes
+@pytest.mark.parametrize("planner", ["exact", "mcts"])
+def test_episodes_complete_and_decisions_match_the_truth(domain, start, planner):
+    problem = load_problem("intruder")
+    p_max = solve_exact(problem, problem.root()).value  # ~0.81: P(reach G within H and D)
+    nodes = [start("simulator", scenario="intruder", n_targets=2, seed=11),
+             start("classifier", scenario="intruder", planner=planner, samples=1000, deadline=0.5)]
+    with driver_for(domain, *nodes) as driver:
+        driver.wait_until_ready(60.0)
+        log = driver.run_episodes(12, ("t0", "t1"), timeout=30.0)
+    summary = log.summary()
+    assert summary["target_episodes"] == 24 and summary["decisions"] == 24, summary
+    # 24 episodes: the classified share is within ~3 standard deviations of P_max, and a
+    # classification at lambda = 0.9 is right about 90% of the time
+    assert abs(summary["classified_rate"] - p_max) < 0.3, summary
+    classified = summary["outcomes"].get("CLASSIFIED", 0)
+    assert summary["success_rate"] * 24 >= 0.75 * classified, summary
+    assert set(log.truths) == set(log.results)
+    assert summary["timed_actions"] > 24 and summary["latency_p50"] > 0
+
+
+def test_reset_service(domain, start):
+    nodes = [start("simulator", scenario="medical"), start("classifier", scenario="medical", planner="exact")]
+    with driver_for(domain, *nodes) as driver:
+        driver.wait_until_ready(60.0)
+        first = driver.run_episode(("t0",), 20.0, true_model="d2", episode=4)
+        refused = driver.reset(episode=4)
+        unknown = driver.reset(true_model="d7")
+        second = driver.run_episode(("t0",), 20.0, seed=3)
+        driver.spin_until(lambda: len(driver.log.truths) == 2, 5.0)
+    assert first == 4 and second == 5
+    assert not refused.success and "must increase" in refused.message
+    assert not unknown.success and "d7" in unknown.message
+    assert driver.log.truths[("t0", 4)] == {"disease": "2"}
+    assert driver.log.decided("t0", 4) and driver.log.decided("t0", 5)
+
+
+def test_auto_episodes_without_reset_calls(domain, start):
+    nodes = [start("simulator", scenario="intruder", auto_episodes=3),
+             start("classifier", scenario="intruder", planner="exact")]
+    with driver_for(domain, *nodes) as driver:
+        assert driver.spin_until(lambda: all(driver.log.decided("t0", k) for k in range(3)), 60.0)
+
+
+def test_timer_mode_applies_the_default_action_when_no_action_arrives(domain, start):
+    start("simulator", scenario="intruder", mode="timer", step_period=0.3, default_action="alarm",
+          true_model="animal")
+    with Probe(domain) as probe:  # its action publisher makes it look like a classifier
+        assert probe.spin_until(probe.reset_client.service_is_ready, 30.0)
+        future = probe.reset_client.call_async(probe.reset_request())
+        assert probe.spin_until(future.done, 10.0) and future.result().success
+        assert probe.spin_until(lambda: len(probe.observations) >= 2, 10.0)
+        probe.publish_action(probe.observations[-1], "observe")
+        assert probe.spin_until(lambda: len(probe.observations) >= 4, 10.0)
+    steps = {o.step: o.last_action for o in probe.observations}
+    assert steps[1] == "alarm"  # nothing was sent for step 0
+    assert steps[probe.acted_on + 1] == "observe" and steps[probe.acted_on + 2] == "alarm"
+
+
+# ------------------------------------------------------------------------------ bad input
+class Probe:
+    """A test node that plays the simulator (observations) or the classifier (actions)."""
+
+    def __init__(self, domain_id: int):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.observations: list[TargetObservation] = []
+        self.beliefs: list[Belief] = []
+        self.actions: list[PlannedAction] = []
+        self.acted_on = -1
+        node = self.node
+        self.observation_pub = node.create_publisher(TargetObservation, ri.OBSERVATION_TOPIC, ri.OBSERVATION_QOS)
+        self.action_pub = node.create_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
+        node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC, self.observations.append, ri.OBSERVATION_QOS)
+        self.belief_sub = node.create_subscription(Belief, ri.BELIEF_TOPIC, self.beliefs.append, ri.BELIEF_QOS)
+        self.action_sub = node.create_subscription(PlannedAction, ri.ACTION_TOPIC, self.actions.append, ri.ACTION_QOS)
+        from activeclass_msgs.srv import ResetEpisode
+        self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
+        self.reset_request = ResetEpisode.Request
+
+    def __enter__(self) -> "Probe":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def spin_until(self, done, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > end:
+                return False
+            self.executor.spin_once(timeout_sec=0.02)
+        return True
+
+    def publish_action(self, observation: TargetObservation, action: str) -> None:
+        self.acted_on = observation.step
+        self.action_pub.publish(PlannedAction(target_id=observation.target_id, episode=observation.episode,
+                                              step=observation.step, action=action))
+
+    def send(self, msg: TargetObservation, timeout: float = 10.0) -> Belief:
+        """Publish one observation; the belief message the classifier answers with."""
+        count = len(self.beliefs)
+        self.observation_pub.publish(msg)
+        assert self.spin_until(lambda: len(self.beliefs) > count, timeout), "no belief answer"
+        return self.beliefs[count]
+
+
+def test_bad_observations_over_the_topic_are_rejected(domain, start):
+    problem = load_problem("intruder")
+    classifier = start("classifier", scenario="intruder", planner="exact")
+    world = SimulatedTarget(problem, "t0", problem.horizon)
+    stamp = rclpy.clock.Clock().now().to_msg()
+
+    def msg(report, **fields):
+        out = messages.observation_msg(report, stamp)
+        for key, value in fields.items():
+            setattr(out, key, value)
+        return out
+
+    with Probe(domain) as probe:
+        assert probe.spin_until(lambda: probe.observation_pub.get_subscription_count() > 0
+                                and probe.belief_sub.get_publisher_count() > 0
+                                and probe.action_sub.get_publisher_count() > 0, 60.0)
+        classifier.check_alive()
+        first = world.reset(0, seed=1, true_model=0)
+        answer = probe.send(msg(first))
+        assert answer.status == Belief.STATUS_OK
+        assert probe.spin_until(lambda: probe.actions, 10.0)
+        action = problem.action_names.index(probe.actions[-1].action)
+        good = world.step(action)
+        impossible = "r0c0" if good.state != "r0c0" else "r0c1"
+        cases = {
+            "NaN position": msg(good, position=Point(x=math.nan, y=1.0, z=0.0)),
+            "out-of-grid cell": msg(good, row=12, col=3),
+            "unknown state": msg(good, state="r42c0", row=-1, col=-1),
+            "impossible under every model": msg(good, state=impossible, row=int(impossible[1]), col=int(impossible[3]),
+                                                position=Point(x=int(impossible[3]) + 0.5, y=int(impossible[1]) + 0.5)),
+            "unknown target id": msg(good, target_id="intruder-99"),
+            "skipped step": msg(good, step=3),
+            "unknown action": msg(good, last_action="teleport"),
+        }
+        answers = {name: probe.send(m) for name, m in cases.items()}
+        accepted = probe.send(msg(good))
+        repeated = probe.send(msg(good))
+        classifier.check_alive()
+    for name, belief in answers.items():
+        assert belief.status == Belief.STATUS_REJECTED and belief.status_detail, name
+        if name != "unknown target id":  # the last good belief: the prior of step 0
+            assert (belief.step, list(belief.probabilities)) == (0, list(problem.priors)), name
+    assert answers["unknown target id"].probabilities.tolist() == []
+    assert accepted.status in (Belief.STATUS_OK, Belief.STATUS_TERMINAL) and accepted.step == 1
+    assert repeated.status in (Belief.STATUS_REJECTED, Belief.STATUS_TERMINAL)
+    log = classifier.log_path.read_text()
+    assert log.count("rejected observation") >= len(cases)
+
+
+# ------------------------------------------------------------------------------ parameters
+@pytest.fixture
+def context(domain):
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("node_class, name, value, message", [
+    (ClassifierNode, "planner", "greedy", "not one of exact, ams, mcts"),
+    (ClassifierNode, "samples", 0, "samples"),
+    (ClassifierNode, "deadline", -0.5, "deadline"),
+    (ClassifierNode, "deadline", math.nan, "deadline"),
+    (ClassifierNode, "deadline", "soon", "deadline"),
+    (ClassifierNode, "thresholds", [0.4], "outside (0.5, 1]"),
+    (ClassifierNode, "thresholds", [0.9, 0.9, 0.9], "give 1 or 2 values"),
+    (ClassifierNode, "horizon", -2, "horizon"),
+    (ClassifierNode, "scenario", "mars", "not one of"),
+    (ClassifierNode, "model_path", "/no/such/model.yaml", "no such model file"),
+    (ClassifierNode, "overrides", ["gamma"], "expected key=value"),
+    (SimulatorNode, "mode", "fast", "not one of lockstep, timer"),
+    (SimulatorNode, "step_period", 0.0, "step_period"),
+    (SimulatorNode, "default_action", "shout", "not one of observe, alarm"),
+    (SimulatorNode, "true_model", "alien", "true model 'alien'"),
+    (SimulatorNode, "target_ids", ["a", "a"], "all distinct"),
+    (SimulatorNode, "n_targets", 0, "n_targets"),
+])
+def test_invalid_parameters_are_refused(context, node_class, name, value, message):
+    overrides = [Parameter("planner", value="exact")] if node_class is ClassifierNode and name != "planner" else []
+    with pytest.raises(ParameterError) as err:
+        node_class(context=context, parameter_overrides=overrides + [Parameter(name, value=value)])
+    assert message in str(err.value) and name.split("_")[0] in str(err.value)
+
+
+def test_valid_parameters_configure_the_task(context):
+    node = ClassifierNode(context=context, parameter_overrides=[
+        Parameter("planner", value="exact"), Parameter("thresholds", value=[0.95]), Parameter("horizon", value=4),
+        Parameter("cost_bound", value=math.inf), Parameter("deadline", value=1)])
+    try:
+        task = node.problem.task
+        assert task.thresholds == {"human": 0.95, "animal": 0.95} and task.horizon == 4
+        assert math.isinf(task.cost_bound) and node.deadline == 1.0
+    finally:
+        node.destroy_node()
+
+
+def test_bad_parameter_exits_with_one_line(domain):
+    result = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.classifier_node", "--ros-args",
+                             "-p", "planner:=greedy"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "parameter planner: 'greedy' is not one of" in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("module", ["simulator_node", "classifier_node"])
+def test_help(module):
+    result = subprocess.run([sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--help"],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and "parameters" in result.stdout and "scenario" in result.stdout

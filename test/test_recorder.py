@@ -1,0 +1,291 @@
+"""The recorder node on a live (isolated) ROS graph: clean stop, SIGKILL, and the bag player.
+
+Each test runs its processes on its own random ROS domain, localhost only.  A small
+publisher process plays the simulator/classifier side with known messages, so every
+recorded message can be checked field by field; ``test_demo_record`` records the real
+``activeclass demo`` when it is available.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
+pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; run scripts/build_msgs.sh")
+
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+
+from activeclass_ros import ros_interface as ri  # noqa: E402
+from activeclass_ros.bag import read_bag  # noqa: E402
+from activeclass_ros.bag.recovery import recover_bag  # noqa: E402
+from activeclass_ros.bag.replay import replay_bag  # noqa: E402
+from activeclass_ros.nodes.recorder_node import message_class, recorder_arguments  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+#: Publishes every interface topic with step-numbered messages; prints "SENT <step> <time_ns>".
+PUBLISHER = textwrap.dedent("""
+    import sys, time
+    import rclpy
+    from activeclass_msgs.msg import (Belief, ClassificationDecision, GroundTruth, PlannedAction,
+                                      TargetObservation, TypeDetection)
+    from activeclass_ros import ros_interface as ri
+    count, period = int(sys.argv[1]), float(sys.argv[2])
+    rclpy.init()
+    node = rclpy.create_node("fake_loop")
+    pubs = {t.name: node.create_publisher(type_, t.name, t.qos) for t, type_ in zip(ri.TOPICS, (
+        TargetObservation, PlannedAction, Belief, ClassificationDecision, GroundTruth))}
+    deadline = time.monotonic() + 30
+    while any(p.get_subscription_count() == 0 for p in pubs.values()):
+        if time.monotonic() > deadline:
+            sys.exit("the recorder never subscribed")
+        time.sleep(0.05)
+    pubs[ri.GROUND_TRUTH_TOPIC].publish(GroundTruth(target_id="t0", episode=1, model_name="human",
+                                                    attribute_names=["class"], attribute_values=["human"]))
+    for step in range(count):
+        obs = TargetObservation(target_id="t0", scenario="intruder", episode=1, step=step, state=f"r{step}c0",
+                                row=step, col=0, last_action="observe")
+        obs.position.x, obs.position.y = 0.5, step + 0.5
+        obs.detections = [TypeDetection(animal_id="a1", observed_type="kangaroo", distance=float(step))]
+        pubs[ri.OBSERVATION_TOPIC].publish(obs)
+        pubs[ri.ACTION_TOPIC].publish(PlannedAction(target_id="t0", episode=1, step=step, action="alarm",
+                                                    planner="exact", planning_time=0.001 * step))
+        pubs[ri.BELIEF_TOPIC].publish(Belief(target_id="t0", episode=1, step=step, model_names=["human", "animal"],
+                                             probabilities=[0.5 + step / (2 * count), 0.5 - step / (2 * count)]))
+        print(f"SENT {step} {time.time_ns()}", flush=True)
+        time.sleep(period)
+    pubs[ri.DECISION_TOPIC].publish(ClassificationDecision(target_id="t0", episode=1, value="human",
+                                                           outcome=0, outcome_name="CLASSIFIED"))
+    print("DONE", flush=True)
+    time.sleep(1.0)
+""")
+
+
+def ros_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(random.randint(1, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+def start_recorder(output: Path, env: dict[str, str], flush_interval: float = 0.5) -> subprocess.Popen:
+    args = recorder_arguments(str(output), scenario="intruder", overrides={"gamma": 0.2}, planner="exact", seed=7,
+                              run_parameters={"episodes": 1})
+    return subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.recorder_node", *args,
+                             "-p", f"flush_interval:={flush_interval}"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def wait_for_file(path: Path, process: subprocess.Popen, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists() or path.stat().st_size == 0:
+        if process.poll() is not None:
+            pytest.fail(f"recorder exited early:\n{process.stdout.read()}")
+        assert time.monotonic() < deadline, "the recorder never created its bag"
+        time.sleep(0.05)
+
+
+def run_publisher(env, count: int, period: float) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", PUBLISHER, str(count), str(period)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stop(process: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> str:
+    process.send_signal(sig)
+    try:
+        out, _ = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, _ = process.communicate()
+        pytest.fail(f"process did not stop on {sig!r}:\n{out}")
+    return out or ""
+
+
+def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
+    env, bag_path, count = ros_env(), tmp_path / "run.mcap", 40
+    recorder = start_recorder(bag_path, env)
+    try:
+        wait_for_file(bag_path, recorder)
+        publisher = run_publisher(env, count, 0.01)
+        out, err = publisher.communicate(timeout=60)
+        assert publisher.returncode == 0, err
+        assert "DONE" in out
+    finally:
+        log = stop(recorder)
+    assert recorder.returncode == 0, log
+
+    bag = read_bag(bag_path)
+    assert bag.complete, bag.damage
+    run = bag.run
+    assert (run.scenario, run.planner, run.seed, run.overrides, run.parameters) == (
+        "intruder", "exact", 7, {"gamma": 0.2}, {"episodes": 1})
+    assert "gamma: 0.2" in run.scenario_config
+    expected = {ri.OBSERVATION_TOPIC: count, ri.ACTION_TOPIC: count, ri.BELIEF_TOPIC: count,
+                ri.DECISION_TOPIC: 1, ri.GROUND_TRUTH_TOPIC: 1}
+    assert bag.topic_counts() == expected
+
+    with AnyReader([bag_path]) as reader:  # rosbags, from the bag's own schemas
+        got = {c.topic: c.msgcount for c in reader.connections}
+        assert got == expected
+        latched = {c.topic for c in reader.connections
+                   if c.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"}
+        assert latched == {ri.DECISION_TOPIC, ri.GROUND_TRUTH_TOPIC}
+        steps = [reader.deserialize(raw, c.msgtype).step
+                 for c, _, raw in reader.messages() if c.topic == ri.OBSERVATION_TOPIC]
+        assert steps == list(range(count))
+
+    types = {t.name: message_class(t.type_name) for t in ri.TOPICS}
+    decoded = [deserialize_message(m.data, types[m.topic]) for m in bag.messages]  # rclpy
+    observations = [m for m, raw in zip(decoded, bag.messages) if raw.topic == ri.OBSERVATION_TOPIC]
+    assert [(o.step, o.row, o.position.y, o.detections[0].distance) for o in observations] == [
+        (i, i, i + 0.5, float(i)) for i in range(count)]
+    beliefs = [m for m, raw in zip(decoded, bag.messages) if raw.topic == ri.BELIEF_TOPIC]
+    assert [b.probabilities[0] for b in beliefs] == pytest.approx([0.5 + i / (2 * count) for i in range(count)])
+    decision = next(m for m, raw in zip(decoded, bag.messages) if raw.topic == ri.DECISION_TOPIC)
+    assert (decision.value, decision.outcome_name) == ("human", "CLASSIFIED")
+    assert all(m.publish_time <= m.log_time + 10**9 for m in bag.messages)
+
+
+@pytest.mark.slow
+def test_demo_record_reads_back_with_rosbags_and_rclpy_and_replays(tmp_path):
+    """`activeclass demo --record`: every topic and message, in both readers, and a faithful replay."""
+    bag_path, episodes = tmp_path / "demo.mcap", 3
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
+    demo = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "demo", "--scenario", "medical",
+                           "--planner", "exact", "--episodes", str(episodes), "--deadline", "0",
+                           "--domain-id", str(random.randint(1, 200)), "--record", str(bag_path)],
+                          env=env, capture_output=True, text=True, timeout=240)
+    assert demo.returncode == 0, demo.stdout + demo.stderr
+    bag = read_bag(bag_path)
+    assert bag.complete and bag.run.scenario == "medical" and bag.run.parameters["episodes"] == episodes
+    counts = bag.topic_counts()
+    assert counts[ri.DECISION_TOPIC] == counts[ri.GROUND_TRUTH_TOPIC] == episodes
+    assert counts[ri.BELIEF_TOPIC] == counts[ri.OBSERVATION_TOPIC] > 0
+    assert counts[ri.ACTION_TOPIC] == counts[ri.OBSERVATION_TOPIC] - episodes  # no action after a decision
+
+    types = {t.name: message_class(t.type_name) for t in ri.TOPICS}
+    with AnyReader([bag_path]) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == counts
+        by_rosbags = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
+    by_rclpy = [(m.topic, deserialize_message(m.data, types[m.topic])) for m in bag.messages]
+    assert len(by_rosbags) == len(by_rclpy) == sum(counts.values())
+    key = {ri.OBSERVATION_TOPIC: lambda m: (m.target_id, m.episode, m.step, m.state, m.last_action),
+           ri.ACTION_TOPIC: lambda m: (m.target_id, m.episode, m.step, m.action),
+           ri.BELIEF_TOPIC: lambda m: (m.target_id, m.episode, m.step, tuple(m.probabilities)),
+           ri.DECISION_TOPIC: lambda m: (m.target_id, m.episode, m.value, m.outcome_name),
+           ri.GROUND_TRUTH_TOPIC: lambda m: (m.target_id, m.episode, m.model_name)}
+    assert sorted((t, key[t](m)) for t, m in by_rosbags) == sorted((t, key[t](m)) for t, m in by_rclpy)
+    report = replay_bag(bag)
+    assert report.identical, report.differences()
+
+
+def test_sigkill_loses_at_most_about_a_second(tmp_path):
+    env, bag_path = ros_env(), tmp_path / "killed.mcap"
+    recorder = start_recorder(bag_path, env, flush_interval=0.5)
+    publisher = None
+    try:
+        wait_for_file(bag_path, recorder)
+        publisher = run_publisher(env, 100000, 0.02)
+        sent: dict[int, int] = {}
+        deadline = time.monotonic() + 60
+        while len(sent) < 150:  # about 3 s of a 50 Hz loop
+            line = publisher.stdout.readline()
+            assert line, f"publisher stopped: {publisher.stderr.read()}"
+            if line.startswith("SENT"):
+                _, step, stamp = line.split()
+                sent[int(step)] = int(stamp)
+            assert time.monotonic() < deadline
+        killed_at = time.time_ns()
+        recorder.send_signal(signal.SIGKILL)
+        recorder.wait(timeout=10)
+    finally:
+        if publisher is not None:
+            publisher.kill()
+            publisher.wait()
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait()
+
+    bag = read_bag(bag_path)  # readable as it is
+    assert not bag.complete
+    steps = sorted(_observation_steps(bag))
+    assert steps, bag.damage
+    assert steps == list(range(len(steps))), "the kept messages are a gap-free prefix"
+    lost = [step for step, stamp in sent.items() if step not in set(steps) and stamp < killed_at - 1.2e9]
+    assert lost == [], f"messages older than ~1 s before the kill were lost: {lost[:5]}..."
+
+    recovery = recover_bag(bag_path)
+    with AnyReader([recovery.output]) as reader:  # complete again for every other tool
+        assert sum(c.msgcount for c in reader.connections) == len(bag.messages)
+
+
+def _observation_steps(bag):
+    return [bag.decode(m).step for m in bag.of_type("activeclass_msgs/msg/TargetObservation")]
+
+
+@pytest.mark.slow
+def test_bag_player_republishes_at_rate(tmp_path):
+    env, bag_path, count = ros_env(), tmp_path / "source.mcap", 20
+    recorder = start_recorder(bag_path, env)
+    try:
+        wait_for_file(bag_path, recorder)
+        publisher = run_publisher(env, count, 0.05)  # about 1 s of messages
+        publisher.communicate(timeout=60)
+    finally:
+        stop(recorder)
+    source = read_bag(bag_path)
+
+    env = ros_env()  # a fresh graph: record what the player sends
+    copy_path = tmp_path / "copy.mcap"
+    recorder = start_recorder(copy_path, env)
+    try:
+        wait_for_file(copy_path, recorder)
+        player = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
+                                 "--rate", "2", "--wait-for-subscribers", "30", "--delay", "1.0"], env=env,
+                                capture_output=True, text=True, timeout=90)
+        assert player.returncode == 0, player.stderr
+        time.sleep(0.5)
+    finally:
+        stop(recorder, signal.SIGTERM)  # SIGTERM finishes the bag like SIGINT
+    copy = read_bag(copy_path)
+    assert copy.complete, copy.damage
+    assert copy.topic_counts() == source.topic_counts()
+    assert [m.data for m in copy.messages if m.topic == ri.OBSERVATION_TOPIC] == [
+        m.data for m in source.messages if m.topic == ri.OBSERVATION_TOPIC]
+    span = lambda bag: (lambda t: (max(t) - min(t)) / 1e9)(  # noqa: E731
+        [m.log_time for m in bag.messages if m.topic == ri.OBSERVATION_TOPIC])
+    assert span(copy) == pytest.approx(span(source) / 2, abs=0.25)
+
+
+def test_bag_player_refuses_missing_topic(tmp_path):
+    from activeclass_ros.bag import BagWriter
+    path = tmp_path / "empty.mcap"
+    with BagWriter(path) as writer:
+        writer.add_topic(ri.OBSERVATION_TOPIC, "activeclass_msgs/msg/TargetObservation")
+    result = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(path),
+                             "--topics", ri.BELIEF_TOPIC], env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "has no topic /activeclass/belief" in result.stderr + result.stdout
+    assert "Traceback" not in result.stderr
+
+
+def test_recorder_reports_bad_scenario(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.recorder_node",
+                             *recorder_arguments(str(tmp_path / "x.mcap"), scenario="intruder",
+                                                 overrides={"no_such_key": 1})],
+                            env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "no_such_key" in result.stderr + result.stdout
+    assert "Traceback" not in result.stderr

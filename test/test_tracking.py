@@ -1,0 +1,324 @@
+"""The ROS-free core of the nodes: report decoding, per-target tracking, simulation, outcomes."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from activeclass_ros.core.problem import Node
+from activeclass_ros.core.solvers import make_planner
+from activeclass_ros.environment import (InvalidReport, RejectedAction, ReportDecoder, Simulation, SimulatedTarget,
+                                         TargetReport)
+from activeclass_ros.scenarios import load_problem
+from activeclass_ros.tracking import (BeliefStatus, EpisodeLog, Outcome, Tracker, episode_outcome)
+
+
+@pytest.fixture(scope="module")
+def intruder():
+    return load_problem("intruder")
+
+
+@pytest.fixture(scope="module")
+def medical():
+    return load_problem("medical")
+
+
+@pytest.fixture(scope="module")
+def wildlife():
+    return load_problem("wildlife")
+
+
+def exact_tracker(problem, expected=()):
+    return Tracker(problem, lambda target_id: make_planner("exact", problem), expected)
+
+
+def play(problem, tracker, sim, episodes):
+    """Closed loop without ROS: every target of every episode until its decision."""
+    decisions = []
+    for _ in range(episodes):
+        for report in sim.start_episode():
+            while True:
+                update = tracker.observe(report)
+                assert update.status != BeliefStatus.REJECTED, update.detail
+                if update.decision is not None:
+                    decisions.append((update.decision, sim.targets[report.target_id].true_model))
+                    sim.end_target(report.target_id, report.episode)
+                    break
+                report = sim.step(report.target_id, tracker.plan(report.target_id).action)
+    return decisions
+
+
+# ------------------------------------------------------------------------------ closed loop
+@pytest.mark.parametrize("scenario", ["medical", "intruder"])
+def test_closed_loop_decisions_match_the_truth(scenario):
+    problem = load_problem(scenario)
+    decisions = play(problem, exact_tracker(problem), Simulation(problem, ("a", "b"), problem.horizon, seed=3), 15)
+    assert len(decisions) == 30
+    classified = [(d, m) for d, m in decisions if d.outcome == Outcome.CLASSIFIED]
+    correct = sum(d.value == problem.model_values[m][problem.task.attribute] for d, m in classified)
+    assert len(classified) >= 15 and correct >= 0.75 * len(classified)
+    for d, _ in decisions:
+        assert d.steps <= problem.horizon and d.cost <= problem.cost_bound
+        assert (d.value != "") == (d.outcome == Outcome.CLASSIFIED)
+
+
+def test_targets_have_their_own_belief(intruder):
+    tracker = exact_tracker(intruder)
+    sim = Simulation(intruder, ("a", "b"), intruder.horizon, seed=1, true_model="human")
+    a0, b0 = sim.start_episode()
+    tracker.observe(a0), tracker.observe(b0)
+    alarm = intruder.action_names.index("alarm")
+    update = tracker.observe(sim.step("a", alarm))
+    assert update.status == BeliefStatus.OK and update.belief.step == 1
+    assert tracker.sessions["b"].node.step == 0
+    np.testing.assert_allclose(tracker.sessions["b"].node.belief, intruder.priors)
+
+
+# ------------------------------------------------------------------------------ rejections
+def started(problem, target="t"):
+    """A tracker with target ``t`` started in episode 0, and a true step-1 report for it."""
+    tracker = exact_tracker(problem)
+    world = SimulatedTarget(problem, target, problem.horizon)
+    assert tracker.observe(world.reset(0, seed=5, true_model=0)).status == BeliefStatus.OK
+    return tracker, world.step(0)
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(position=(math.nan, 0.0, 0.0)), "position"),
+    (dict(sensor_position=(0.0, math.inf, 0.0)), "sensor_position"),
+    (dict(row=8, col=0), "outside the 8x8 grid"),
+    (dict(row=-3, col=2), "outside the 8x8 grid"),
+    (dict(row=0, col=0), "not the cell of state"),
+    (dict(state="r9c9"), "not a state"),
+    (dict(state="nowhere"), "not a state"),
+    (dict(last_action="dance"), "not an action"),
+    (dict(observation="z"), "not an observation"),
+    (dict(step=2), "step 2 skips"),
+    (dict(episode=4), "episode 4 is not the current episode 0"),
+    (dict(target_id="ghost"), "unknown target 'ghost'"),
+    (dict(state="r0c0", row=0, col=0, position=(0.5, 0.5, 0.0)), "impossible observation"),
+])
+def test_bad_reports_are_rejected_and_the_belief_kept(intruder, change, message):
+    tracker, report = started(intruder)
+    before = tracker.sessions["t"].node
+    update = tracker.observe(dataclasses.replace(report, **change))
+    assert update.status == BeliefStatus.REJECTED and message in update.detail
+    assert not update.plan_next and update.decision is None
+    assert tracker.sessions["t"].node is before
+    # the session goes on with the next good report
+    assert tracker.observe(report).status == BeliefStatus.OK
+
+
+def test_repeated_steps_are_rejected(intruder):
+    tracker, report = started(intruder)
+    first = dataclasses.replace(report, step=0, last_action="", observation="")
+    assert "step 0 repeated" in tracker.observe(first).detail
+    assert tracker.observe(report).status == BeliefStatus.OK
+    assert "step 1 repeats" in tracker.observe(report).detail
+
+
+def test_unknown_target_has_no_belief(intruder):
+    update = exact_tracker(intruder).observe(TargetReport("ghost", 0, 3, "r7c7"))
+    assert update.status == BeliefStatus.REJECTED and update.belief is None
+
+
+def test_expected_targets_only(intruder):
+    tracker = exact_tracker(intruder, expected=("t0",))
+    report = SimulatedTarget(intruder, "t9", intruder.horizon).reset(0, seed=1, true_model=None)
+    update = tracker.observe(report)
+    assert update.status == BeliefStatus.REJECTED and "not one of the expected targets" in update.detail
+    assert tracker.observe(dataclasses.replace(report, target_id="t0")).status == BeliefStatus.OK
+
+
+def test_a_decided_episode_number_may_start_again(medical):
+    tracker, _ = started(medical)
+    for step in range(1, 6):
+        update = tracker.observe(TargetReport("t", 0, step, "s1", last_action="a1"))
+    assert update.decision is not None
+    assert tracker.observe(TargetReport("t", 0, 0, "s1")).status == BeliefStatus.OK  # a restarted simulator
+
+
+def test_new_episode_restarts_from_the_prior(intruder):
+    tracker, report = started(intruder)
+    tracker.observe(report)
+    assert tracker.observe(dataclasses.replace(report, episode=7, step=0, last_action="")).status == BeliefStatus.OK
+    session = tracker.sessions["t"]
+    assert (session.episode, session.node.step) == (7, 0)
+    np.testing.assert_allclose(session.node.belief, intruder.priors)
+
+
+def test_medical_transition_impossible_under_every_model(medical):
+    tracker, report = started(medical)
+    update = tracker.observe(dataclasses.replace(report, state="s3"))  # s1 -> s3 has probability 0
+    assert update.status == BeliefStatus.REJECTED and "zero likelihood" in update.detail
+    assert "cell (2, 2): model 'medical' has no grid" in tracker.observe(dataclasses.replace(report, row=2, col=2)).detail
+
+
+# ------------------------------------------------------------------------------ outcomes
+def test_episode_outcomes(medical):
+    prior = medical.priors
+    assert episode_outcome(medical, Node(0, np.array([0.9, 0.1]))) == Outcome.CLASSIFIED
+    assert episode_outcome(medical, Node(2, prior)) == Outcome.UNSAFE
+    assert episode_outcome(medical, Node(0, prior, 0.0, medical.horizon)) == Outcome.HORIZON_REACHED
+    assert episode_outcome(medical, Node(1, prior, medical.cost_bound, 1)) is None  # a3 costs nothing
+
+
+def test_cost_exhausted_outcome(intruder):
+    start = intruder.initial_state
+    assert episode_outcome(intruder, Node(start, intruder.priors, intruder.cost_bound, 2)) == Outcome.COST_EXHAUSTED
+
+
+def test_decision_and_terminal_after_it(medical):
+    tracker, _ = started(medical)
+    # s1 -a1-> s1 has probability 0.8 under d1, 0.6 under d2: a few such steps classify d1
+    update = None
+    for step in range(1, medical.horizon + 1):
+        update = tracker.observe(TargetReport("t", 0, step, "s1", last_action="a1"))
+        if update.decision is not None:
+            break
+    assert update.decision is not None and update.status == BeliefStatus.TERMINAL
+    assert (update.decision.outcome, update.decision.value) == (Outcome.CLASSIFIED, "1")
+    late = tracker.observe(TargetReport("t", 0, step + 1, "s1", last_action="a1"))
+    assert late.status == BeliefStatus.TERMINAL and late.decision is None
+
+
+def test_world_terminal_report_ends_the_episode(intruder):
+    tracker, report = started(intruder)
+    update = tracker.observe(dataclasses.replace(report, terminal=True))
+    assert update.decision is not None and update.decision.outcome in (Outcome.HORIZON_REACHED, Outcome.CLASSIFIED)
+
+
+# ------------------------------------------------------------------------------ simulation
+def test_simulation_episodes_and_actions(intruder):
+    sim = Simulation(intruder, ("a", "b"), max_steps=3, seed=0)
+    reports = sim.start_episode()
+    assert [r.episode for r in reports] == [0, 0] and sim.active == {"a", "b"}
+    with pytest.raises(RejectedAction, match="unknown target"):
+        sim.check_action("c", 0, 0, "observe")
+    with pytest.raises(RejectedAction, match="step 1"):
+        sim.check_action("a", 0, 1, "observe")
+    with pytest.raises(RejectedAction, match="unknown action"):
+        sim.check_action("a", 0, 0, "shout")
+    with pytest.raises(RejectedAction, match="episode 1 is not running"):
+        sim.check_action("a", 1, 0, "observe")
+    for step in range(3):
+        report = sim.step("a", sim.check_action("a", 0, step, "observe"))
+    assert report.terminal and sim.active == {"b"}  # max_steps reached (or S_green)
+    assert sim.end_target("b", 0) and not sim.end_target("b", 0) and not sim.active
+
+
+def test_timer_mode_steps_with_queued_or_default_actions(intruder):
+    sim = Simulation(intruder, ("a", "b"), max_steps=6, seed=0)
+    sim.start_episode()
+    alarm, observe = intruder.action_names.index("alarm"), intruder.action_names.index("observe")
+    sim.queue("a", 0, alarm)
+    sim.queue("b", 5, alarm)  # stale: b is at step 0
+    reports = sim.step_all(default_action=observe)
+    assert [(r.target_id, r.step, r.last_action) for r in reports] == [("a", 1, "alarm"), ("b", 1, "observe")]
+    assert [r.last_action for r in sim.step_all(default_action=observe)] == ["observe", "observe"]
+
+
+def test_episode_numbers_increase(medical):
+    sim = Simulation(medical, ("a",), 6, seed=0)
+    assert sim.start_episode()[0].episode == 0
+    assert sim.start_episode(episode=5)[0].episode == 5
+    assert sim.start_episode()[0].episode == 6
+    with pytest.raises(ValueError, match="must increase"):
+        sim.start_episode(episode=3)
+    with pytest.raises(ValueError, match="true model 'd9'"):
+        sim.start_episode(true_model="d9")
+
+
+def test_simulation_is_reproducible_and_targets_differ(intruder):
+    def run(seed):
+        sim = Simulation(intruder, ("a", "b", "c", "d"), intruder.horizon, seed)
+        paths = []
+        for _ in range(3):
+            sim.start_episode()
+            models = tuple(t.true_model for t in sim.targets.values())
+            moves = tuple(sim.step(tid, 0).state for tid in sorted(sim.active))
+            paths.append((models, moves))
+        return paths
+
+    assert run(1) == run(1) != run(2)
+    sim = Simulation(intruder, ("a",), intruder.horizon, seed=1)
+    first = [sim.start_episode(seed=9) and sim.step("a", 1).state for _ in range(2)]
+    assert first[0] == first[1]  # reset with a seed restarts the stream
+
+
+def test_ground_truth_follows_the_true_model(intruder):
+    sim = Simulation(intruder, ("a",), intruder.horizon, seed=0, true_model="animal")
+    sim.start_episode()
+    (truth,) = sim.ground_truth()
+    assert (truth.target_id, truth.episode, truth.model_name, truth.attributes) == ("a", 0, "animal", {"class": "animal"})
+    sim.start_episode(true_model="human")
+    assert sim.ground_truth()[0].model_name == "human"
+
+
+# ------------------------------------------------------------------------------ wildlife reports
+def test_wildlife_reports_round_trip(wildlife):
+    target = SimulatedTarget(wildlife, "survey", wildlife.horizon)
+    decoder = ReportDecoder(wildlife)
+    report = target.reset(0, seed=2, true_model=1)
+    assert (report.row, report.col) == (-1, -1) and report.sensor_position != (0.0, 0.0, 0.0)
+    assert decoder.decode(report).state == wildlife.initial_state
+    for action in range(4):
+        report = target.step(action)
+        decoded = decoder.decode(report)
+        assert (decoded.state, decoded.action) == (target.env.state, action)
+        assert len(report.detections) == 2 and decoded.observation >= 0
+
+
+def test_wildlife_bad_reports(wildlife):
+    target = SimulatedTarget(wildlife, "survey", wildlife.horizon)
+    decoder = ReportDecoder(wildlife)
+    target.reset(0, seed=2, true_model=1)
+    report = target.step(0)
+    animal = report.detections[0]
+    flipped = "other" if animal.observed_type == "kangaroo" else "kangaroo"
+    bad = [
+        dataclasses.replace(report, detections=(dataclasses.replace(animal, observed_type=flipped),) + report.detections[1:]),
+        dataclasses.replace(report, detections=(dataclasses.replace(animal, distance=math.nan),) + report.detections[1:]),
+        dataclasses.replace(report, detections=(dataclasses.replace(animal, position=(55.5, 0.5, 0.0)),) + report.detections[1:]),
+        dataclasses.replace(report, state=report.state.replace("a1=", "a1=r99c99 x=")),
+        dataclasses.replace(report, state=report.state[:-1] + ("N" if report.state[-1] in "EW" else "E")),  # wrong axis
+        dataclasses.replace(report, observation=""),
+    ]
+    for case in bad:
+        with pytest.raises(InvalidReport):
+            decoder.decode(case)
+
+
+# ------------------------------------------------------------------------------ evaluation
+def test_episode_log_summary():
+    log = EpisodeLog()
+    for k, (value, outcome) in enumerate([("human", "CLASSIFIED"), ("animal", "CLASSIFIED"), ("", "UNSAFE")]):
+        log.truth("t", k, {"class": "human"})
+        log.decision("t", k, "class", value, outcome, steps=k + 1, cost=2.0 * k)
+    log.truth("t", 3, {"class": "human"})
+    log.expect("t", 3)  # never decided
+    for step, (seen, acted) in enumerate([(1.0, 1.01), (2.0, 2.03), (3.0, 3.02)]):
+        log.observation("t", 0, step, seen)
+        log.action("t", 0, step, acted, 0.005)
+    log.observation("t", 0, 3, 4.0)  # the decision step has no action
+    s = log.summary()
+    assert s["target_episodes"] == 4 and s["decisions"] == 3
+    assert s["success_rate"] == 0.25 and s["classified_rate"] == 0.5
+    assert s["success_ci90"][0] < 0.25 < s["success_ci90"][1]
+    assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "TIMEOUT": 1}
+    assert s["mean_steps"] == 2.0 and s["mean_cost"] == 2.0
+    assert s["timed_actions"] == 3 and s["latency_p50"] == pytest.approx(0.02)
+    assert s["planning_time_p95"] == pytest.approx(0.005)
+
+
+def test_constants_match_the_messages():
+    msg = pytest.importorskip("activeclass_msgs.msg")
+    assert {o.name: o.value for o in Outcome} == {
+        "CLASSIFIED": msg.ClassificationDecision.CLASSIFIED, "UNSAFE": msg.ClassificationDecision.UNSAFE,
+        "COST_EXHAUSTED": msg.ClassificationDecision.COST_EXHAUSTED,
+        "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED}
+    assert (BeliefStatus.OK, BeliefStatus.REJECTED, BeliefStatus.TERMINAL) == (
+        msg.Belief.STATUS_OK, msg.Belief.STATUS_REJECTED, msg.Belief.STATUS_TERMINAL)

@@ -1,0 +1,229 @@
+"""Wildlife classification (Section 5.3): motion, detection model, belief MDP, simulator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from activeclass_ros.core.model import ModelError, Task
+from activeclass_ros.core.problem import Status
+from activeclass_ros.domains.env import ClassificationEnv
+from activeclass_ros.domains.grid import Grid, line_of_sight
+from activeclass_ros.domains.wildlife import DetectionModel, WildlifeLayout, WildlifeProblem
+from activeclass_ros.scenarios import load_problem
+
+JOINT = ("kangaroo+kangaroo", "kangaroo+other", "other+kangaroo", "other+other")
+
+
+def paper_accuracy(d: float, line_of_sight: bool = True) -> float:
+    """Section 5.3, written out independently of the implementation."""
+    if not line_of_sight:
+        return 0.5
+    return 0.95 if d == 0 else max(0.95 - math.exp(-4.0 / d), 0.5)
+
+
+def hand_made(obstacles=(), uav=(2, 2), animals=((2, 4), (5, 2)), axes=(1, 0), headings=(0, 0), size=8):
+    blocked = np.zeros((size, size), dtype=bool)
+    for cell in obstacles:
+        blocked[cell] = True
+    layout = WildlifeLayout(Grid(blocked), uav, animals, axes, headings)
+    task = Task(attribute="joint", thresholds={v: 0.9 for v in JOINT}, horizon=10)
+    return WildlifeProblem(layout, DetectionModel(), task)
+
+
+def test_accuracy_formula():
+    model = DetectionModel()
+    distances = np.array([0.0, 0.5, 1.0, math.sqrt(2), 2.0, 3.0, 4.0, 5.0, 5.01, 7.0, 100.0])
+    np.testing.assert_allclose(model.accuracy(distances), [paper_accuracy(d) for d in distances])
+    assert model.radius == pytest.approx(4.0 / math.log(1 / 0.45))
+    assert model.accuracy(model.radius + 1e-9) == 0.5 < model.accuracy(model.radius - 1e-3)
+
+
+def test_observation_probabilities_match_the_formula():
+    problem = hand_made(obstacles=[(4, 2)])  # blocks the UAV's view of animal 2 at (5, 2)
+    state = problem.initial_state
+    like = problem.observation_likelihood(np.array([state]))[0]  # (models, observations)
+    p1 = paper_accuracy(2.0)  # animal 1 two cells east, clear view
+    p2 = paper_accuracy(3.0, line_of_sight=False)
+    for m, (t1, t2) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):
+        for z, (o1, o2) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):
+            expected = (p1 if o1 == t1 else 1 - p1) * (p2 if o2 == t2 else 1 - p2)
+            assert like[m, z] == pytest.approx(expected)
+    np.testing.assert_allclose(like.sum(axis=1), 1.0)
+
+
+def test_detection_distance_and_line_of_sight_in_the_observation():
+    problem = hand_made(obstacles=[(4, 2)])
+    uav_cell = problem.sensor_cell(problem.initial_state)
+    first, second = problem.detections(problem.initial_state, 2)  # z = (other, kangaroo)
+    assert (first.observed_type, second.observed_type) == ("other", "kangaroo")
+    assert first.distance == pytest.approx(math.dist(uav_cell, first.cell)) and first.line_of_sight
+    assert not second.line_of_sight
+
+
+def test_accuracy_table_agrees_with_the_bresenham_line_of_sight():
+    problem = load_problem("wildlife", {"grid_size": 30, "obstacle_density": 0.3, "seed": 4})
+    grid = problem.layout.grid
+    rng = np.random.default_rng(0)
+    uav = rng.choice(grid.free_cells, 3000)
+    near = np.clip(uav + rng.integers(-5, 6, 3000) * grid.n_cols + rng.integers(-5, 6, 3000), 0, grid.n_cells - 1)
+    acc = problem.accuracies(uav, near)
+    for u, a, got in zip(uav, near, acc):
+        cu, ca = grid.cell(u), grid.cell(a)
+        assert got == pytest.approx(paper_accuracy(math.dist(cu, ca), line_of_sight(grid, cu, ca)))
+
+
+def test_animals_walk_back_and_forth_and_bounce_off_obstacles():
+    problem = hand_made(obstacles=[(2, 6)], animals=((2, 4), (5, 2)), axes=(1, 0), headings=(0, 1))
+    state, trail = problem.initial_state, []
+    for _ in range(12):
+        state = int(problem.next_states(np.array([state]), 0)[0])
+        trail.append(problem.target_cells(state))
+    first = [cells[0] for cells in trail]
+    second = [cells[1] for cells in trail]
+    # animal 1 heads east, turns before the obstacle at (2, 6), walks to the west wall and back
+    assert first[:7] == [(2, 5), (2, 4), (2, 3), (2, 2), (2, 1), (2, 0), (2, 1)]
+    # animal 2 heads north, bounces off the top border
+    assert second[:7] == [(4, 2), (3, 2), (2, 2), (1, 2), (0, 2), (1, 2), (2, 2)]
+
+
+def test_uav_moves_and_blocked_moves_stay():
+    problem = hand_made(obstacles=[(1, 2)], uav=(2, 0))
+    state, cells = problem.initial_state, []
+    for action in ("west", "north", "east", "east", "north"):
+        state = int(problem.next_states(np.array([state]), problem.action_names.index(action))[0])
+        cells.append(problem.sensor_cell(state))
+    assert cells == [(2, 0), (1, 0), (1, 1), (1, 1), (0, 1)]  # the border, then the obstacle, block
+
+
+def test_expansion_rows_sum_to_one_and_posteriors_follow_eq_2():
+    problem = load_problem("wildlife", {"grid_size": 12, "seed": 3})
+    rng = np.random.default_rng(1)
+    nodes = [problem.root()]
+    for _ in range(30):
+        nodes.append(problem.sample_successor(nodes[-1], int(rng.integers(4)), rng))
+    states = np.array([n.state for n in nodes])
+    beliefs = np.array([n.belief for n in nodes])
+    for action in range(4):
+        succ = problem.expand(states, beliefs, action)
+        np.testing.assert_allclose(np.bincount(succ.parent, weights=succ.prob), 1.0)
+        for k in range(len(succ.prob)):
+            parent = succ.parent[k]
+            posterior = problem.update_belief(int(states[parent]), beliefs[parent], action,
+                                              int(succ.next_state[k]), int(succ.observation[k]))
+            np.testing.assert_allclose(succ.next_belief[k], posterior, atol=1e-12)
+
+
+def test_merged_outcomes_when_an_animal_is_out_of_sight():
+    problem = hand_made(animals=((2, 4), (7, 7)))  # animal 2 is far away: its reports are noise
+    succ = problem.successors(problem.root(), 1)
+    assert len(succ.prob) == 2 and set(succ.observation.tolist()) == {0, 2}  # animal 2 reported as kangaroo
+    np.testing.assert_allclose(succ.prob.sum(), 1.0)
+    full = problem.observation_likelihood(succ.next_state[:1])[0]  # (models, z), z = 2 o_1 + o_2
+    marginal = (problem.priors[:, None] * full).sum(axis=0)
+    np.testing.assert_allclose(sorted(succ.prob), sorted([marginal[0] + marginal[1], marginal[2] + marginal[3]]))
+
+
+def test_compiled_rollout_matches_sampling_the_belief_mdp():
+    """The rollout kernel (random moves until G or H) has the success rate of the same loop
+    written with :meth:`sample_successor` and the status test of the base class."""
+    problem = hand_made(animals=((2, 4), (4, 2)))
+    problem = WildlifeProblem(problem.layout, problem.detection, problem.task.replace(horizon=8))
+    rng = np.random.default_rng(4)
+    n = 2000
+    compiled = sum(problem.rollout(problem.root(), rng) for _ in range(n)) / n
+    wins = 0
+    for _ in range(n):
+        node = problem.root()
+        while problem.node_status(node) == Status.OPEN and node.step < problem.horizon:
+            node = problem.sample_successor(node, int(rng.integers(4)), rng)
+        wins += problem.node_status(node) == Status.GOAL
+    reference = wins / n
+    assert 0.05 < reference < 0.95
+    assert abs(compiled - reference) <= 4.5 * math.sqrt(2 * reference * (1 - reference) / n)
+
+
+@pytest.mark.parametrize("true_model", [0, 2])
+def test_simulator_frequencies_match_the_observation_model(true_model):
+    problem = hand_made()
+    env = ClassificationEnv(problem, true_model=true_model)
+    env.reset(seed=3)
+    n = 5000
+    counts = np.zeros(4)
+    for _ in range(n):
+        env.reset()
+        obs, _ = env.step("east")
+        counts[obs.observation] += 1
+    expected = problem.observation_likelihood(np.array([obs.state]))[0, true_model]
+    sigma = np.sqrt(expected * (1 - expected) / n)
+    assert np.all(np.abs(counts / n - expected) <= 4.5 * sigma)
+    assert obs.state == int(problem.next_states(np.array([problem.initial_state]), 1)[0])
+
+
+def test_likelihood_is_zero_off_the_deterministic_successor():
+    problem = hand_made()
+    nxt = int(problem.next_states(np.array([problem.initial_state]), 0)[0])
+    assert problem.likelihood(problem.initial_state, 1, nxt, 0).sum() == 0.0
+    assert problem.likelihood(problem.initial_state, 0, nxt, 0).sum() > 0.0
+
+
+def test_every_belief_is_safe_and_the_goal_is_a_joint_model_at_0_9():
+    problem = load_problem("wildlife")
+    states = np.full(3, problem.initial_state)
+    beliefs = np.array([[0.25] * 4, [0.9, 0.05, 0.03, 0.02], [0.5, 0.4, 0.05, 0.05]])
+    assert problem.status(states, beliefs).tolist() == [Status.OPEN, Status.GOAL, Status.OPEN]
+    assert math.isinf(problem.cost_bound)
+    np.testing.assert_allclose(problem.priors, 0.25)
+
+
+def test_per_animal_attribute():
+    problem = load_problem("wildlife", {"attribute": "animal_1"})
+    # b(animal_1 = kangaroo) = 0.5 + 0.4 = 0.9
+    assert problem.status(np.array([problem.initial_state]), np.array([[0.5, 0.4, 0.05, 0.05]]))[0] == Status.GOAL
+
+
+def test_layouts_are_seeded_and_large_grids_work():
+    a = load_problem("wildlife", {"grid_size": 100, "seed": 7})
+    b = load_problem("wildlife", {"grid_size": 100, "seed": 7})
+    c = load_problem("wildlife", {"grid_size": 100, "seed": 8})
+    assert a.initial_state == b.initial_state != c.initial_state
+    grid = a.layout.grid
+    for cell in (a.sensor_cell(a.initial_state),) + a.target_cells(a.initial_state):
+        assert grid.is_free(cell)
+    node = a.root()
+    rng = np.random.default_rng(0)
+    for step in range(200):
+        node = a.sample_successor(node, step % 4, rng)
+        for cell in (a.sensor_cell(node.state),) + a.target_cells(node.state):
+            assert grid.is_free(cell)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"grid_sise": 10}, "--set grid_sise: unknown key"),
+    ({"grid_size": 1}, "wildlife.grid_size: 1 is outside"),
+    ({"grid_size": 10.5}, "wildlife.grid_size: 10.5 is not an integer"),
+    ({"obstacle_density": 1.2}, "wildlife.obstacle_density"),
+    ({"attribute": "colour"}, "wildlife.attribute: 'colour' is not one of"),
+    ({"threshold": 1.5}, "wildlife.threshold"),
+    ({"max_accuracy": 0.4}, "wildlife.max_accuracy"),
+])
+def test_bad_configuration_is_one_clear_line(overrides, message):
+    with pytest.raises(ModelError, match=message) as err:
+        load_problem("wildlife", overrides)
+    assert "\n" not in str(err.value)
+
+
+def test_state_and_observation_names_round_trip():
+    problem = load_problem("wildlife", {"grid_size": 20, "seed": 5})
+    rng = np.random.default_rng(0)
+    node = problem.root()
+    for _ in range(40):
+        node = problem.sample_successor(node, int(rng.integers(4)), rng)
+        assert problem.state_from_name(problem.state_name(node.state)) == node.state
+    assert [problem.observation_from_name(problem.observation_name(z)) for z in range(4)] == [0, 1, 2, 3]
+    with pytest.raises(ValueError, match="expected"):
+        problem.state_from_name("uav=r1c1")
+    with pytest.raises(ValueError, match="outside the grid"):
+        problem.state_from_name("uav=r99c1 " + problem.state_name(node.state).split(" ", 1)[1])
