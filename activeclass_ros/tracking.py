@@ -1,7 +1,8 @@
 """Per-target belief tracking and receding-horizon planning, in plain Python (no ROS).
 
 The classifier node is a thin adapter over :class:`Tracker`; the offline replay tool feeds it
-the same :class:`~activeclass_ros.environment.TargetReport` values read from a recording.
+the same :class:`~activeclass_ros.environment.TargetReport` values read from a recording, with
+each target's planner built by the same :class:`PlannerSettings`.
 For every target id the tracker keeps one :class:`TargetSession`: the belief node
 ``(s, b, e, k)`` of the current episode, its planner and, once the episode is over, its
 :class:`Decision`.
@@ -22,6 +23,7 @@ the simulator marks ``terminal`` (the world stopped) also ends it, as ``HORIZON_
 
 from __future__ import annotations
 
+import zlib
 from collections import Counter
 from dataclasses import dataclass
 from enum import Enum, IntEnum
@@ -32,6 +34,7 @@ import numpy as np
 from .core.evaluation import wilson_interval
 from .core.planner import Planner, PlanResult
 from .core.problem import ClassificationProblem, ImpossibleObservation, Node, Status
+from .core.solvers import make_planner
 from .environment import InvalidReport, ReportDecoder, TargetReport
 
 
@@ -246,6 +249,33 @@ class Tracker:
         session = TargetSession(target_id, self.problem, self.make_planner(target_id))
         self.sessions[target_id] = session
         return session
+
+
+# ---------------------------------------------------------------------------- planners
+def planner_seed(seed: int, target_id: str) -> int:
+    """A per-target seed, stable across runs (the planners of two targets differ)."""
+    return (seed * 1_000_003 + zlib.crc32(target_id.encode())) % 2**31
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """How each target's planner is built and run (the classifier's ``planner``, ``samples``,
+    ``seed`` and ``deadline`` parameters); :meth:`make` is the per-target planner factory."""
+
+    planner: str
+    samples: int = 1000
+    seed: int = 0
+    deadline: float = 0.0  # seconds per step; 0: none
+
+    @property
+    def time_limit(self) -> float | None:
+        """The deadline in seconds, ``None`` for none."""
+        return self.deadline or None
+
+    def make(self, problem: ClassificationProblem, target_id: str) -> Planner:
+        """The planner of ``target_id``, seeded with :func:`planner_seed`."""
+        return make_planner(self.planner, problem, samples=self.samples, seed=planner_seed(self.seed, target_id),
+                            time_limit=self.time_limit)
 
 
 # ---------------------------------------------------------------------------- evaluation

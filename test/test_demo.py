@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+import yaml
 
 pytest.importorskip("rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
 pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; run scripts/build_msgs.sh")
@@ -39,6 +40,36 @@ def test_medical_demo_with_two_targets():
                              "--json"))
     assert summary["target_episodes"] == 6 and summary["decisions"] == 6
     assert set(summary["outcomes"]) <= {"CLASSIFIED", "UNSAFE", "COST_EXHAUSTED", "HORIZON_REACHED"}
+
+
+def test_set_and_true_model_reach_the_nodes_and_the_recording(tmp_path):
+    """``--set`` goes to both nodes and into the bag, so ``activeclass replay`` reproduces the run.
+
+    No deadline: a search the deadline cut short depends on the machine's load, not the seed.
+    """
+    from activeclass_ros.bag import read_bag
+    from activeclass_ros.bag.types import BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE
+
+    path = tmp_path / "run.mcap"
+    last_json(demo("--scenario", "medical", "--episodes", "3", "--set", "horizon=4", "--true-model", "d2",
+                   "--deadline", "0", "--record", str(path), "--json"))
+    replay = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "replay", str(path), "--json"],
+                            capture_output=True, text=True, timeout=120)
+    record = last_json(replay)
+    assert record["identical"], record["differences"]
+    assert record["decisions"] == record["decisions_agree"] == 3 and record["actions"] == record["actions_agree"] > 0
+    bag = read_bag(path)
+    assert bag.run.overrides == {"horizon": 4}
+    assert yaml.safe_load(bag.run.scenario_config)["task"]["horizon"] == 4  # what replay rebuilds
+    assert bag.run.parameters["true_model"] == "d2"
+    assert {bag.decode(m).horizon for m in bag.of_type(BELIEF_TYPE)} == {4}  # the classifier's H (scenario: 6)
+    assert all(bag.decode(m).steps <= 4 for m in bag.of_type(DECISION_TYPE))
+    assert {bag.decode(m).model_name for m in bag.of_type(GROUND_TRUTH_TYPE)} == {"d2"}
+
+
+def test_demo_refuses_a_malformed_set():
+    result = demo("--scenario", "medical", "--set", "horizon", "--episodes", "1")
+    assert result.returncode == 2 and "horizon" in result.stderr and "key=value" in result.stderr
 
 
 def test_demo_reports_a_node_that_fails_to_start():

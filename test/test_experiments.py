@@ -11,26 +11,41 @@ from activeclass_ros.experiments import EXPERIMENTS, run_experiment
 from activeclass_ros.experiments.common import ExperimentOptions, binomial90, interval90
 
 
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """Every experiment run once with ``--quick``: ``(output folder, {name: record})``."""
+    out = tmp_path_factory.mktemp("results")
+    return out, {name: run_experiment(name, ExperimentOptions(out, quick=True, progress=False)) for name in EXPERIMENTS}
+
+
 @pytest.mark.parametrize("name", sorted(EXPERIMENTS))
-def test_quick_experiment_writes_its_json_and_figures(tmp_path, name):
-    record = run_experiment(name, ExperimentOptions(tmp_path, quick=True, progress=False))
-    assert record["files"] and all((tmp_path / f).stat().st_size > 0 for f in record["files"])
+def test_quick_experiment_writes_its_json_and_figures(quick, name):
+    out, records = quick
+    record = records[name]
+    assert record["files"] and all((out / f).stat().st_size > 0 for f in record["files"])
     pngs = [f for f in record["files"] if f.endswith(".png")]
-    assert pngs and all((tmp_path / f).read_bytes()[:4] == b"\x89PNG" for f in pngs)
-    saved = json.loads((tmp_path / f"{name}.json").read_text())
+    assert pngs and all((out / f).read_bytes()[:4] == b"\x89PNG" for f in pngs)
+    saved = json.loads((out / f"{name}.json").read_text())
     assert saved["experiment"] == name and saved["quick"] is True
 
 
-def test_intruder_quick_record_is_consistent(tmp_path):
-    record = run_experiment("intruder", ExperimentOptions(tmp_path, quick=True, progress=False))
+def test_intruder_quick_record_is_consistent(quick):
+    record = quick[1]["intruder"]
     exact = record["algorithms"]["exact"]["value"]
     assert 0 < exact < 1
-    # mu* is an upper bound of every policy's success probability; the estimates are probabilities
-    for name in ("ams", "mcts"):
+    for name in ("ams", "mcts"):  # estimates are probabilities, their interval brackets the runs
         estimate = record["algorithms"][name]["value"]
-        assert 0 <= estimate["low"] <= estimate["mean"] <= estimate["high"] <= 1
-    rows = record["gamma_sweep"]
-    assert all(r["value"] <= r["value_without_safety"] + 1e-12 for r in rows)
+        assert 0 <= estimate["low"] <= estimate["high"] <= 1
+    # relaxing a constraint never lowers mu*
+    assert all(r["value"] <= min(r["value_without_safety"], r["value_without_cost_bound"]) + 1e-12
+               for r in record["gamma_sweep"])
+
+
+def test_medical_quick_exact_values_are_the_paper_example(quick):
+    rows = quick[1]["medical"]["rows"]
+    # Fig. 4: from (0.5, 0.5) under lambda_a, a2 reaches the goal with probability 0.25 in one step
+    first = next(r for r in rows if r["thresholds"] == "a" and r["horizon"] == 1 and r["safety"])
+    assert first["exact"]["value"] == pytest.approx(0.25)
 
 
 def test_cli_runs_an_experiment(tmp_path, capsys):

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
@@ -90,6 +91,38 @@ def test_episodes_complete_and_decisions_match_the_truth(domain, start, planner)
     assert summary["success_rate"] * 24 >= 0.75 * classified, summary
     assert set(log.truths) == set(log.results)
     assert summary["timed_actions"] > 24 and summary["latency_p50"] > 0
+
+
+def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
+    """``rerun:=<file>.rrd``: the belief of every step is in the recording, each episode from the prior."""
+    pytest.importorskip("rerun", reason="rerun-sdk not installed")
+    from test_view import read_rrd
+
+    problem = load_problem("medical")
+    path = tmp_path / "live.rrd"
+    nodes = [start("simulator", scenario="medical", seed=2),
+             start("classifier", scenario="medical", planner="exact", rerun=str(path))]
+    with driver_for(domain, *nodes) as driver:
+        driver.wait_until_ready(60.0)
+        log = driver.run_episodes(2, ("t0",), timeout=20.0)
+    assert log.summary()["decisions"] == 2
+    nodes[1].stop()  # SIGINT: the node closes the logger, which writes the rest
+    assert nodes[1].process.returncode == 0, nodes[1].tail()
+    assert "logging to rerun" in nodes[1].log_path.read_text()
+    rrd = read_rrd(path)
+    texts = [t[0] for t in rrd["/log"]["TextLog:text"]]
+    decisions = sum("steps, cost" in t for t in texts)
+    actions = sum("(exact, value" in t for t in texts)
+    assert decisions == 2 and actions > 0
+    observations = len(rrd["/timeline/t0/stage"]["Scalars:scalars"])
+    assert observations == actions + decisions  # every observation but the last of an episode is acted on
+    prior = problem.goal_mass(problem.priors)[0]
+    for j, value in enumerate(problem.goal_values):
+        logged = np.array([v[0] for v in rrd[f"/belief/t0/{value}"]["Scalars:scalars"]])
+        starts = np.flatnonzero(np.isnan(logged)) + 1  # a gap before each episode's step-0 belief
+        assert len(starts) == 2 and logged[starts] == pytest.approx([prior[j]] * 2)
+        beliefs = logged[~np.isnan(logged)]
+        assert len(beliefs) == observations and np.all((0 <= beliefs) & (beliefs <= 1))
 
 
 def test_reset_service(domain, start):
@@ -253,6 +286,7 @@ def context(domain):
     (ClassifierNode, "scenario", "mars", "not one of"),
     (ClassifierNode, "model_path", "/no/such/model.yaml", "no such model file"),
     (ClassifierNode, "overrides", ["gamma"], "expected key=value"),
+    (ClassifierNode, "rerun", "nowhere", "rerun sink 'nowhere'"),
     (SimulatorNode, "mode", "fast", "not one of lockstep, timer"),
     (SimulatorNode, "step_period", 0.0, "step_period"),
     (SimulatorNode, "default_action", "shout", "not one of observe, alarm"),
@@ -277,6 +311,29 @@ def test_valid_parameters_configure_the_task(context):
         assert math.isinf(task.cost_bound) and node.deadline == 1.0
     finally:
         node.destroy_node()
+
+
+def test_rerun_is_imported_only_when_asked_for(domain):
+    code = ("import sys, rclpy\n"
+            "from rclpy.parameter import Parameter\n"
+            "from activeclass_ros.nodes.classifier_node import ClassifierNode\n"
+            "rclpy.init()\n"
+            "ClassifierNode(parameter_overrides=[Parameter('planner', value='exact')]).destroy_node()\n"
+            "print('rerun' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split()[-1] == "False"
+
+
+def test_launch_overrides_are_the_params_file_and_command_line_settings(tmp_path):
+    from activeclass_ros.nodes.classifier_node import launch_overrides
+
+    params_file = tmp_path / "classifier.yaml"
+    params_file.write_text("classifier:\n  ros__parameters:\n    horizon: 5\n    thresholds: [0.95]\n")
+    overrides = launch_overrides(params_file, {"scenario": "intruder", "overrides": ["gamma=0.2"]})
+    assert overrides == {"gamma": 0.2, "horizon": 5, "thresholds.human": 0.95, "thresholds.animal": 0.95}
+    assert launch_overrides(params_file, {"scenario": "intruder", "horizon": 3})["horizon"] == 3
+    assert launch_overrides(PARAMS / "classifier.yaml", {"scenario": "medical"}) == {}
 
 
 def test_bad_parameter_exits_with_one_line(domain):

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from activeclass_ros.bag import BagError, BagWriter, read_bag
 from activeclass_ros.bag.metadata import RUN_RECORD
-from activeclass_ros.bag.replay import UNDECIDED, PlannerSettings, replay_bag
+from activeclass_ros.bag.replay import UNDECIDED, recorded_settings, replay_bag
 from activeclass_ros.bag.types import BELIEF_TYPE, DECISION_TYPE
 from activeclass_ros.cli import main
+from activeclass_ros.tracking import PlannerSettings
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 
@@ -40,7 +43,7 @@ def test_same_planner_and_seed_reproduce_the_recording(name):
     assert counts["decisions"] == counts["decisions_agree"] == bag.run.parameters["episodes"]
     assert counts["actions"] == len(bag.of_type("activeclass_msgs/msg/TargetObservation"))
     assert counts["max_belief_difference"] <= 1e-9
-    assert report.settings == PlannerSettings.recorded(bag)
+    assert report.settings == recorded_settings(bag)
 
 
 def test_wildlife_beliefs_and_decisions_follow_the_observations():
@@ -122,3 +125,18 @@ def test_cli_replay(capsys):
     capsys.readouterr()
     assert main(["replay", path, "--set", "no_such_key=1"]) == 2
     assert "no_such_key" in capsys.readouterr().err
+
+
+def test_replay_never_imports_rclpy():
+    """``activeclass replay`` runs where no ROS is installed: nothing of rclpy or the nodes is imported."""
+    code = ("import json, sys\n"
+            "import activeclass_ros.bag.replay\n"
+            "from activeclass_ros.cli import main\n"
+            f"main(['replay', {str(BAGS / 'medical.mcap')!r}, '--json'])\n"
+            "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'activeclass_msgs')\n"
+            "                        or m.startswith('activeclass_ros.nodes'))))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    replayed, imported = (json.loads(line) for line in result.stdout.strip().splitlines()[-2:])
+    assert replayed["identical"]
+    assert imported == []

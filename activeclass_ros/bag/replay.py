@@ -3,8 +3,10 @@
 The recorded observations are played, in log-time order, through the same
 :class:`~activeclass_ros.tracking.Tracker` (belief update, receding-horizon planner,
 episode ends) as the classifier node, with the problem rebuilt from the bag's metadata and
-the planner rebuilt like the node builds it.  Each step's replayed belief and action, and
-each episode's decision, are compared with what the classifier published at the time.
+each target's planner built by the same :class:`~activeclass_ros.tracking.PlannerSettings`;
+no ROS is involved (the messages are decoded by rosbags, never rclpy).  Each step's replayed
+belief and action, and each episode's decision, are compared with what the classifier
+published at the time.
 With the recorded planner, seed and settings the replay is identical (up to a planner whose
 search the *deadline* cut short, which depends on the machine: replay with ``deadline`` 0
 to take the sample budget alone).  With another planner, threshold or model setting it
@@ -23,12 +25,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..core.planner import Planner
-from ..core.problem import ClassificationProblem
-from ..core.solvers import make_planner
-from ..nodes.classifier_node import planner_seed
-from ..nodes.messages import report_from_msg
-from ..tracking import Tracker
+from ..reports import report_from_msg
+from ..tracking import PlannerSettings, Tracker
 from .errors import BagError
 from .reader import Bag
 from .scenario import rebuild_problem
@@ -39,25 +37,12 @@ BELIEF_TOLERANCE = 1e-9
 UNDECIDED = "UNDECIDED"
 
 
-@dataclass(frozen=True)
-class PlannerSettings:
-    """How the classifier built and ran each target's planner."""
-
-    planner: str
-    samples: int = 1000
-    seed: int = 0
-    deadline: float = 0.0  # seconds per step; 0: none
-
-    @staticmethod
-    def recorded(bag: Bag) -> "PlannerSettings":
-        run = bag.run
-        params = run.parameters
-        return PlannerSettings(run.planner, int(params.get("samples", 1000)), run.seed,
-                               float(params.get("deadline") or 0.0))
-
-    def make(self, problem: ClassificationProblem, target_id: str) -> Planner:
-        return make_planner(self.planner, problem, samples=self.samples, seed=planner_seed(self.seed, target_id),
-                            time_limit=self.deadline or None)
+def recorded_settings(bag: Bag) -> PlannerSettings:
+    """The planner settings the recorded classifier ran with (from the bag's run metadata)."""
+    run = bag.run
+    params = run.parameters
+    return PlannerSettings(run.planner, int(params.get("samples", 1000)), run.seed,
+                           float(params.get("deadline") or 0.0))
 
 
 @dataclass(frozen=True)
@@ -149,12 +134,12 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
                overrides: dict[str, Any] | None = None) -> ReplayReport:
     """Re-classify the bag's observations with ``settings`` (default: the recorded ones)."""
     bag.require([OBSERVATION_TYPE], "replay")
-    recorded_settings = PlannerSettings.recorded(bag)
-    settings = settings or recorded_settings
+    recorded = recorded_settings(bag)
+    settings = settings or recorded
     problem = rebuild_problem(bag.run, overrides)
-    recorded = _recorded_outputs(bag)
+    outputs = _recorded_outputs(bag)
     tracker = Tracker(problem, lambda target_id: settings.make(problem, target_id))
-    report = ReplayReport(settings, recorded_settings, dict(overrides or {}))
+    report = ReplayReport(settings, recorded, dict(overrides or {}))
     replayed_decisions: dict[tuple[str, int], str] = {}
     episode_order: list[tuple[str, int]] = []
     for message in sorted(bag.of_type(OBSERVATION_TYPE), key=lambda m: m.log_time):
@@ -162,7 +147,7 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
         key = (observation.target_id, observation.episode)
         if key not in episode_order:
             episode_order.append(key)
-        deadline = time.perf_counter() + settings.deadline if settings.deadline else None
+        deadline = None if settings.time_limit is None else time.perf_counter() + settings.time_limit
         update = tracker.observe(observation)
         action = None
         if update.plan_next:
@@ -171,15 +156,15 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
             d = update.decision
             replayed_decisions[key] = _decision_text(d.outcome.name, d.value, d.steps)
         step_key = (*key, observation.step)
-        recorded_belief = recorded["beliefs"].get(step_key)
+        recorded_belief = outputs["beliefs"].get(step_key)
         difference = None
         if recorded_belief is not None and update.belief is not None:
             replayed = update.belief.probabilities
             difference = (max(abs(a - b) for a, b in zip(recorded_belief, replayed))
                           if len(recorded_belief) == len(replayed) else math.inf)
-        report.steps.append(StepComparison(*step_key, recorded["actions"].get(step_key), action, difference))
+        report.steps.append(StepComparison(*step_key, outputs["actions"].get(step_key), action, difference))
     for key in episode_order:
-        report.episodes.append(EpisodeComparison(*key, recorded["decisions"].get(key, UNDECIDED),
+        report.episodes.append(EpisodeComparison(*key, outputs["decisions"].get(key, UNDECIDED),
                                                  replayed_decisions.get(key, UNDECIDED)))
     return report
 

@@ -1,9 +1,10 @@
 """Run the simulator and classifier nodes as two processes on a private ROS domain; summarise.
 
 Starts ``simulator`` and ``classifier`` (the same executables as ``ros2 run``) with the params
-files of ``config/params`` on a random ROS domain limited to this host, starts each episode
-through the ``/activeclass/reset_episode`` service, waits for every target's decision and
-prints the success rate (decision equals the ground truth), mean cost and steps, and the
+files of ``config/params`` (``--set`` overrides go to both as their ``overrides`` parameter) on
+a random ROS domain limited to this host, starts each episode through the
+``/activeclass/reset_episode`` service, waits for every target's decision and prints the
+success rate (decision equals the ground truth), mean cost and steps, and the
 decision latency: observation header stamp (set by the simulator when it publishes) to
 action header stamp (set by the classifier when it publishes), in seconds.
 """
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import json
 import os
 import random
 import signal
@@ -22,7 +24,7 @@ import time
 from pathlib import Path
 
 from ..core.solvers import PLANNER_NAMES
-from ..scenarios import SCENARIOS, config_dir
+from ..scenarios import SCENARIOS, config_dir, parse_overrides
 from ..tracking import TIMEOUT
 from . import CommandError
 from .common import print_json
@@ -33,6 +35,10 @@ STARTUP_TIMEOUT = 60.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", choices=tuple(SCENARIOS), default="intruder", help="scenario to play")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                   help="override a scenario or task setting in both nodes (repeatable), e.g. --set horizon=4")
+    p.add_argument("--true-model", default="", metavar="NAME",
+                   help="true model of every target (default: drawn from the prior per target and episode)")
     p.add_argument("--planner", choices=PLANNER_NAMES, default="mcts" if "mcts" in PLANNER_NAMES else "exact",
                    help="classifier planner")
     p.add_argument("--episodes", type=int, default=20, help="number of episodes")
@@ -63,15 +69,23 @@ def _die_with_parent() -> None:
 
 
 class NodeProcess:
-    """One node executable run as ``python -m activeclass_ros.nodes.<module>``, logging to a file."""
+    """One node executable run as ``python -m activeclass_ros.nodes.<module>``, logging to a file.
 
-    def __init__(self, module: str, params_file: Path, overrides: dict[str, object], env: dict[str, str],
+    ``parameters`` become ``-p name:=value``: a list as a YAML (JSON) sequence, left out when
+    empty (an empty array has no type on the command line), anything else as its text.
+    """
+
+    def __init__(self, module: str, params_file: Path, parameters: dict[str, object], env: dict[str, str],
                  log_dir: Path):
         self.name = module.removesuffix("_node")
         self.log_path = log_dir / f"{self.name}.log"
         command = [sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--ros-args", "--params-file",
                    str(params_file)]
-        for key, value in overrides.items():
+        for key, value in parameters.items():
+            if isinstance(value, (list, tuple)):
+                if not value:
+                    continue
+                value = json.dumps(list(value))
             command += ["-p", f"{key}:={value}"]
         with open(self.log_path, "w") as log:
             self.process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
@@ -105,23 +119,30 @@ def run(args: argparse.Namespace) -> int:
     os.environ.update(ros_env)  # this process joins the domain as the episode driver
     from ..nodes.episode_driver import DriverError, EpisodeDriver  # rclpy only for this command
 
+    parse_overrides(args.set)  # a malformed --set fails here, not in the nodes
     params = config_dir() / "params"
-    common = {"scenario": args.scenario, "seed": args.seed}
+    common = {"scenario": args.scenario, "seed": args.seed, "overrides": args.set}
+    true_model = {"true_model": args.true_model} if args.true_model else {}
+    simulator = {**common, "n_targets": args.targets, **true_model}
+    classifier = {**common, "planner": args.planner, "samples": args.samples, "deadline": float(args.deadline)}
+    if args.record:  # the recorded metadata describes the classifier's actual settings
+        from ..nodes.classifier_node import launch_overrides
+        from ..nodes.recorder_node import recorder_parameters
+        run_parameters = {"samples": args.samples, "deadline": float(args.deadline), "episodes": args.episodes,
+                          "targets": args.targets, **true_model}
+        recorder = recorder_parameters(str(Path(args.record).resolve()), scenario=args.scenario,
+                                       overrides=launch_overrides(params / "classifier.yaml", classifier),
+                                       planner=args.planner, seed=args.seed, run_parameters=run_parameters)
     with tempfile.TemporaryDirectory(prefix="activeclass-demo-") as log_dir:
         nodes = [
-            NodeProcess("simulator_node", params / "simulator.yaml", {**common, "n_targets": args.targets},
-                        {**os.environ, **ros_env}, Path(log_dir)),
-            NodeProcess("classifier_node", params / "classifier.yaml",
-                        {**common, "planner": args.planner, "samples": args.samples,
-                         "deadline": float(args.deadline)}, {**os.environ, **ros_env}, Path(log_dir)),
+            NodeProcess("simulator_node", params / "simulator.yaml", simulator, {**os.environ, **ros_env},
+                        Path(log_dir)),
+            NodeProcess("classifier_node", params / "classifier.yaml", classifier, {**os.environ, **ros_env},
+                        Path(log_dir)),
         ]
         if args.record:  # last in the list: stopped last, so it keeps the final decisions
-            from ..nodes.recorder_node import recorder_parameters
-            nodes.append(NodeProcess("recorder_node", params / "recorder.yaml", recorder_parameters(
-                str(Path(args.record).resolve()), scenario=args.scenario, planner=args.planner, seed=args.seed,
-                run_parameters={"samples": args.samples, "deadline": float(args.deadline),
-                                "episodes": args.episodes, "targets": args.targets}),
-                {**os.environ, **ros_env}, Path(log_dir)))
+            nodes.append(NodeProcess("recorder_node", params / "recorder.yaml", recorder, {**os.environ, **ros_env},
+                                     Path(log_dir)))
         try:
             with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes]) as driver:
                 driver.wait_until_ready(STARTUP_TIMEOUT)

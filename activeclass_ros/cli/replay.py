@@ -31,10 +31,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..bag.reader import read_bag  # the bag and planner stack only for this command
-    from ..bag.replay import PlannerSettings, replay_bag
+    from ..bag.replay import recorded_settings, replay_bag
 
     bag = read_bag(args.bag)
-    recorded = PlannerSettings.recorded(bag)
+    recorded = recorded_settings(bag)
     changes = {k: v for k, v in (("planner", args.planner), ("samples", args.samples), ("seed", args.seed),
                                  ("deadline", args.deadline)) if v is not None}
     report = replay_bag(bag, replace(recorded, **changes), parse_overrides(args.set))

@@ -18,7 +18,7 @@ observations, exactly as a deployed classifier would.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -71,18 +71,14 @@ class GridObservation:
         return None if self.sensor_cell is None else centre(self.sensor_cell)
 
 
-class GridDomain(Protocol):
-    """What a grid domain adds to :class:`ClassificationProblem` for simulators and drawings."""
-
-    def target_cells(self, state: int) -> tuple[Cell, ...]: ...
-
-    def sensor_cell(self, state: int) -> Cell | None: ...
-
-    def detections(self, state: int, observation: int) -> tuple[Detection, ...]: ...
-
-
 class ClassificationEnv:
-    """Simulator of one target (or group of targets) of a grid domain, Gymnasium style."""
+    """Simulator of one target (or group of targets) of a grid domain, Gymnasium style.
+
+    ``problem`` is a grid domain: a :class:`ClassificationProblem` that also provides
+    ``target_cells(state)``, ``sensor_cell(state)`` and ``detections(state, observation)``
+    (:class:`~activeclass_ros.domains.intruder.IntruderProblem`,
+    :class:`~activeclass_ros.domains.wildlife.WildlifeProblem`).
+    """
 
     def __init__(self, problem: ClassificationProblem, true_model: str | int | None = None):
         self.problem = problem

@@ -50,6 +50,8 @@ from .grid import Cell, Grid, parse_ascii_map
 GREEN, HIDING, START = "G", "H", "S"
 ACTIONS = ("observe", "alarm")  # a1, a2
 CLASSES = ("human", "animal")  # class 1, class 2
+#: The uniform choice among the four moves, over the outcomes (north, east, south, west, stay).
+UNIFORM_MOVES = np.array([0.25, 0.25, 0.25, 0.25, 0.0])
 CONFIG_KEYS = {"name", "map", "gamma", "animal_wander", "costs", "thresholds", "prior", "horizon", "cost_bound"}
 
 
@@ -116,8 +118,7 @@ class IntruderLayout:
 
 def move_distribution(intended: np.ndarray, gamma: float) -> np.ndarray:
     """``(1 - gamma) pi + gamma * uniform(moves)``: the randomness of Section 5.2."""
-    uniform = np.array([0.25, 0.25, 0.25, 0.25, 0.0])
-    return (1.0 - gamma) * intended + gamma * uniform
+    return (1.0 - gamma) * intended + gamma * UNIFORM_MOVES
 
 
 def intruder_model(config: dict[str, Any]) -> tuple[dict[str, Any], IntruderLayout]:
@@ -132,10 +133,8 @@ def intruder_model(config: dict[str, Any]) -> tuple[dict[str, Any], IntruderLayo
     prior = {c: read.number(f"prior.{c}", 0.0, 1.0) for c in read.mapping("prior", CLASSES)}
     cost_bound = read.optional_number("cost_bound")
 
-    n_moves = layout.outcome_cells.shape[1]
     to_green = layout.heading_for(layout.green)
-    uniform = np.full((len(layout.state_cells), n_moves), 0.25)
-    uniform[:, 4] = 0.0
+    uniform = np.broadcast_to(UNIFORM_MOVES, to_green.shape)
     intended = {
         ("human", "observe"): to_green,
         ("human", "alarm"): layout.heading_for((layout.hiding,)),

@@ -62,6 +62,7 @@ CONFIG_KEYS = {"name", "grid_size", "obstacle_density", "seed", "attribute", "th
 MAX_GRID_SIZE = 1000
 _STATE_NAME = re.compile(r"uav=r(\d+)c(\d+) a1=r(\d+)c(\d+)([NESW]) a2=r(\d+)c(\d+)([NESW])")
 
+
 @dataclass(frozen=True)
 class DetectionModel:
     """``acc(d) = max(max_accuracy - exp(-decay / d), 0.5)``, ``acc(0) = max_accuracy`` (Sec. 5.3)."""
@@ -124,19 +125,20 @@ class WildlifeProblem(ClassificationProblem):
         grid = layout.grid
         self.n_cells = grid.n_cells
         self._uav_next = grid.move_table
-        self._animal_next = [self._bounce_table(axis) for axis in layout.animal_axes]
+        self._animal_next = np.stack([self._bounce_table(axis) for axis in layout.animal_axes])
         subs = [grid.index(c) * 2 + h for c, h in zip(layout.animal_starts, layout.animal_headings)]
         self.initial_state = self.encode(grid.index(layout.uav_start), *subs)
-        self._world = (self.n_cells, self._uav_next, np.stack(self._animal_next))  # for the kernels
-        self._build_sight_table()
+        self._world = (self.n_cells, self._uav_next, self._animal_next)  # arguments of the kernels
+        self._sight = self._sight_table()
         super().__init__(task)
 
     # ------------------------------------------------------------------ state encoding
-    def encode(self, uav, animal_1, animal_2):
+    def encode(self, uav: int | np.ndarray, animal_1: int | np.ndarray, animal_2: int | np.ndarray) -> int | np.ndarray:
+        """The state of the UAV cell and the animals' sub-states; works on ints and arrays."""
         c = self.n_cells
         return uav + c * (animal_1 + 2 * c * animal_2)
 
-    def decode(self, state):
+    def decode(self, state: int | np.ndarray) -> tuple:
         """``(uav cell, animal_1 sub-state, animal_2 sub-state)``; works on ints and arrays."""
         c = self.n_cells
         rest, uav = divmod(state, c)
@@ -164,23 +166,23 @@ class WildlifeProblem(ClassificationProblem):
         return self.encode(self._uav_next[uav, action], self._animal_next[0][a1], self._animal_next[1][a2])
 
     # ------------------------------------------------------------------ detection model
-    def _build_sight_table(self) -> None:
-        """Accuracy (with line of sight) and the in-between cells of every offset within range."""
+    def _sight_table(self) -> tuple:
+        """The detection kernels' arguments: the accuracy (with line of sight) and the in-between
+        cells of every offset within range, as padded arrays, and the obstacles."""
         reach = int(math.floor(self.detection.radius)) if self.detection.max_accuracy > 0.5 else 0
-        self._reach = reach
         span = np.arange(-reach, reach + 1)
         dr, dc = np.meshgrid(span, span, indexing="ij")
-        self._offset_accuracy = self.detection.accuracy(np.hypot(dr, dc)).ravel()
+        accuracy = self.detection.accuracy(np.hypot(dr, dc)).ravel()
         between = [line_cells((0, 0), (int(r), int(c)))[1:-1] for r, c in zip(dr.ravel(), dc.ravel())]
         width = max(1, max(len(b) for b in between))
-        self._between = np.zeros((len(between), width, 2), dtype=np.int64)
-        self._between_valid = np.zeros((len(between), width), dtype=bool)
-        for k, cells in enumerate(between):
-            if cells:
-                self._between[k, :len(cells)] = cells
-                self._between_valid[k, :len(cells)] = True
-        self._sight = (self.layout.grid.n_cols, reach, self._offset_accuracy, self._between,
-                       self._between_valid, self.layout.grid.blocked)
+        cells = np.zeros((len(between), width, 2), dtype=np.int64)
+        valid = np.zeros((len(between), width), dtype=bool)
+        for k, line in enumerate(between):
+            if line:
+                cells[k, :len(line)] = line
+                valid[k, :len(line)] = True
+        grid = self.layout.grid
+        return grid.n_cols, reach, accuracy, cells, valid, grid.blocked
 
     def accuracies(self, uav: np.ndarray, animal: np.ndarray) -> np.ndarray:
         """Probability that an animal's type is observed correctly, per (UAV cell, animal cell) pair."""

@@ -90,8 +90,9 @@ def plot_values(rows, path):
             ax.plot(h, [r["exact"]["value"] for r in sel], "k-o", label="exact $\\mu^*$")
             for name, dx, style in (("ams", -0.1, "s"), ("mcts", 0.1, "^")):
                 mean = [r[name]["value"]["mean"] for r in sel]
-                low = [m - r[name]["value"]["low"] for m, r in zip(mean, sel)]
-                high = [r[name]["value"]["high"] - m for m, r in zip(mean, sel)]
+                # a skewed sample can put its mean (by round-off) just outside its 5%-95% range
+                low = [max(m - r[name]["value"]["low"], 0.0) for m, r in zip(mean, sel)]
+                high = [max(r[name]["value"]["high"] - m, 0.0) for m, r in zip(mean, sel)]
                 ax.errorbar([x + dx for x in h], mean, yerr=[low, high], fmt=style, capsize=3,
                             label=f"{name} (N={SAMPLES[name]}), 90% range")
             ax.set_title(f"$\\lambda_{key}$, {'with' if safe else 'without'} $B_{{safe}}$", fontsize=9)

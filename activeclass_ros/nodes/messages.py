@@ -1,4 +1,8 @@
-"""Conversions between ``activeclass_msgs`` messages and the plain values of the core."""
+"""Conversions between ``activeclass_msgs`` messages and the plain values of the core.
+
+Message -> report is ROS-free and lives in :mod:`activeclass_ros.reports` (the offline replay
+uses it too).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ from activeclass_msgs.msg import (Belief, ClassificationDecision, GroundTruth, P
                                   TargetObservation, TypeDetection)
 
 from ..core.planner import PlanResult
-from ..environment import DetectionReport, TargetReport
+from ..environment import TargetReport
 from ..tracking import BeliefSnapshot, Decision
 
 FRAME_ID = "map"
@@ -24,10 +28,6 @@ def _point(p: tuple[float, float, float]) -> Point:
     return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
-def _xyz(p: Point) -> tuple[float, float, float]:
-    return p.x, p.y, p.z
-
-
 def observation_msg(report: TargetReport, stamp: Time) -> TargetObservation:
     msg = TargetObservation(
         target_id=report.target_id, scenario=report.scenario, episode=report.episode, step=report.step,
@@ -40,16 +40,6 @@ def observation_msg(report: TargetReport, stamp: Time) -> TargetObservation:
     for part in (msg, *msg.detections):
         part.header.stamp, part.header.frame_id = stamp, FRAME_ID
     return msg
-
-
-def report_from_msg(msg: TargetObservation) -> TargetReport:
-    return TargetReport(
-        target_id=msg.target_id, episode=msg.episode, step=msg.step, state=msg.state,
-        observation=msg.observation, last_action=msg.last_action, row=msg.row, col=msg.col,
-        position=_xyz(msg.position), sensor_position=_xyz(msg.sensor_position),
-        detections=tuple(DetectionReport(d.animal_id, d.observed_type, d.distance, d.line_of_sight, _xyz(d.position))
-                         for d in msg.detections),
-        terminal=msg.terminal, scenario=msg.scenario)
 
 
 def belief_msg(belief: BeliefSnapshot, stamp: Time) -> Belief:

@@ -9,8 +9,10 @@ naming the parameter; the node's ``main()`` logs it and exits with status 2.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -49,6 +51,22 @@ def declare(node: Node, specs: tuple[Spec, ...]) -> dict[str, Any]:
             raise ParameterError(f"parameter {spec.name}: {err}") from None
         values[spec.name] = _validated(spec, value)
     return values
+
+
+def spec_defaults(specs: tuple[Spec, ...]) -> dict[str, Any]:
+    """``name -> default`` of ``specs`` as :func:`declare` returns an unset value (arrays: ``()``)."""
+    return {spec.name: () if isinstance(spec.default, Parameter.Type) else spec.default for spec in specs}
+
+
+def params_file_values(path: Path, node_name: str) -> dict[str, Any]:
+    """The ``ros__parameters`` a ``--params-file`` gives the node ``node_name`` (no wildcards)."""
+    try:
+        content = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ParameterError(f"params file {path}: {err}") from None
+    node = content.get(node_name) if isinstance(content, dict) else None
+    values = node.get("ros__parameters") if isinstance(node, dict) else None
+    return dict(values) if isinstance(values, dict) else {}
 
 
 def _is_double(spec: Spec) -> bool:

@@ -13,3 +13,4 @@ classifier:
     cost_bound: -1.0        # D (.inf: none); -1: the scenario's
     seed: 0                 # planner seed (each target's planner derives its own)
     # target_ids: ["t0", "t1"]     # accepted targets; unset: any target announced at step 0
+    rerun: ""               # live rerun logging: "" off | spawn | rerun+http://127.0.0.1:9876/proxy | run.rrd
