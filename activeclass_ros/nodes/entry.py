@@ -23,6 +23,16 @@ def parameter_help(specs: tuple[Spec, ...]) -> str:
     return "\n".join(lines)
 
 
+def parse_node_arguments(name: str, description: str, specs: tuple[Spec, ...],
+                         args: list[str] | None = None) -> list[str]:
+    """Answer ``-h``/``--help`` (and reject other non-ROS arguments); the full argv for rclpy."""
+    argv = sys.argv if args is None else args
+    parser = argparse.ArgumentParser(prog=name, description=description, epilog=parameter_help(specs),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.parse_args(remove_ros_args(argv)[1:])
+    return argv
+
+
 def run_node(make_node: Callable[[], Node], name: str, description: str, specs: tuple[Spec, ...],
              args: list[str] | None = None) -> int:
     """Build the node and spin it until Ctrl-C or an external shutdown; the exit status.
@@ -30,10 +40,7 @@ def run_node(make_node: Callable[[], Node], name: str, description: str, specs: 
     Non-ROS arguments are only ``-h``/``--help``; an invalid parameter logs one fatal line
     and returns 2.
     """
-    argv = sys.argv if args is None else args
-    parser = argparse.ArgumentParser(prog=name, description=description, epilog=parameter_help(specs),
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.parse_args(remove_ros_args(argv)[1:])
+    argv = parse_node_arguments(name, description, specs, args)
     rclpy.init(args=argv)
     node = None
     try:

@@ -34,6 +34,7 @@ from ..bag.scenario import run_metadata
 from ..bag.writer import DEFAULT_FLUSH_INTERVAL, BagWriter, offered_qos_profiles
 from ..core.model import ModelError
 from ..scenarios import parse_overrides
+from .entry import parse_node_arguments
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare
 
 NODE_NAME = "recorder"
@@ -140,6 +141,7 @@ def _stop(signum, frame) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """``recorder --ros-args -p output:=run.mcap -p scenario:=intruder ...``."""
+    args = parse_node_arguments(NODE_NAME, __doc__.strip().splitlines()[0], RECORDER_SPECS, args)
     os.nice(NICENESS)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)
     # SIGTERM finishes the bag like SIGINT; the flush timer wakes the executor, so the handler
