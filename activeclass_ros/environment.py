@@ -17,17 +17,14 @@ in ``detections``, the UAV in ``sensor_position``.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from .core.explicit_problem import ExplicitProblem
 from .core.problem import ClassificationProblem
 from .domains.env import ClassificationEnv, GridObservation
 from .domains.grid import Cell, Grid, centre
-from .domains.wildlife import WildlifeProblem
 
 Point = tuple[float, float, float]
 ORIGIN: Point = (0.0, 0.0, 0.0)
@@ -257,68 +254,34 @@ class Decoded(NamedTuple):
     action: int
 
 
-#: ``uav=r2c7 a1=r4c9N a2=r3c4E``: :meth:`WildlifeProblem.state_name`.
-_WILDLIFE_STATE = re.compile(r"uav=r(\d+)c(\d+) a1=r(\d+)c(\d+)([NESW]) a2=r(\d+)c(\d+)([NESW])")
-#: The heading bit of each arrow: 0 towards +row/+col (south, east), 1 towards -row/-col.
-_HEADING = {"S": 0, "E": 0, "N": 1, "W": 1}
-
-
-class ModelNames:
-    """Name -> index of a problem's states and observations (the inverse of ``state_name``)."""
-
-    def __init__(self, problem: ClassificationProblem):
-        self.problem = problem
-        if isinstance(problem, ExplicitProblem):
-            self._states = problem.model.state_index
-            self.observations = dict(problem.model.observation_index)
-        elif isinstance(problem, WildlifeProblem):
-            self._states = None
-            self.observations = {problem.observation_name(z): z for z in range(4)}  # z = (o_1, o_2), two bits
-        else:
-            raise TypeError(f"no state names known for {type(problem).__name__}")
-
-    def state(self, name: str) -> int | None:
-        if self._states is not None:
-            return self._states.get(name)
-        return self._wildlife_state(name)
-
-    def _wildlife_state(self, name: str) -> int | None:
-        """Parse a wildlife state name; ``None`` unless it names a state exactly."""
-        match = _WILDLIFE_STATE.fullmatch(name)
-        if match is None:
-            return None
-        problem = self.problem
-        grid = problem.layout.grid
-        r0, c0, r1, c1, h1, r2, c2, h2 = match.groups()
-        cells = [(int(r0), int(c0)), (int(r1), int(c1)), (int(r2), int(c2))]
-        if not all(grid.contains(c) for c in cells):
-            return None
-        state = problem.encode(grid.index(cells[0]), grid.index(cells[1]) * 2 + _HEADING[h1],
-                               grid.index(cells[2]) * 2 + _HEADING[h2])
-        return state if problem.state_name(state) == name else None  # the arrow must match the axis
-
-
 class ReportDecoder:
     """Validates a :class:`TargetReport` against the model; raises :class:`InvalidReport`."""
 
     def __init__(self, problem: ClassificationProblem):
+        for method in ("state_from_name", "observation_from_name"):
+            if not callable(getattr(problem, method, None)):
+                raise TypeError(f"{type(problem).__name__} has no {method}(): its reports cannot be decoded")
         self.problem = problem
-        self.names = ModelNames(problem)
         self.actions = {a: i for i, a in enumerate(problem.action_names)}
         self.grid = grid_of(problem)
 
     def decode(self, report: TargetReport) -> Decoded:
         problem = self.problem
         self._check_numbers(report)
-        state = self.names.state(report.state)
-        if state is None:
-            raise InvalidReport(f"state {report.state!r}: not a state of model {problem.name!r}")
-        observations = self.names.observations
-        if report.observation and report.observation not in observations:
-            raise InvalidReport(f"observation {report.observation!r}: not an observation of model {problem.name!r}")
-        observation = observations.get(report.observation, -1)
-        if report.step > 0 and observations and observation < 0:
-            raise InvalidReport(f"observation: model {problem.name!r} emits one after every step; none given")
+        try:
+            state = problem.state_from_name(report.state)
+        except ValueError as err:
+            raise InvalidReport(f"state {report.state!r}: not a state of model {problem.name!r} ({err})") from None
+        observation = -1
+        if report.observation or report.step > 0:  # step 0 comes before any observation
+            try:
+                observation = problem.observation_from_name(report.observation)
+            except ValueError as err:
+                if not report.observation:
+                    raise InvalidReport(f"observation: model {problem.name!r} emits one after every step; "
+                                        "none given") from None
+                raise InvalidReport(f"observation {report.observation!r}: not an observation of model "
+                                    f"{problem.name!r} ({err})") from None
         self._check_cells(report, state, observation)
         if report.step == 0:
             return Decoded(state, observation, -1)

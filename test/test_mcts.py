@@ -10,11 +10,12 @@ import pytest
 from activeclass_ros.core import mcts
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.explicit_problem import ExplicitProblem
+from activeclass_ros.core.belief_graph import NOT_EXPANDED
 from activeclass_ros.core.mcts import MCTSPlanner
 from activeclass_ros.core.model_file import load_model_file
 from activeclass_ros.core.problem import Node, Status
 from activeclass_ros.core.solvers import PLANNER_NAMES, make_planner
-from activeclass_ros.scenarios import config_dir
+from activeclass_ros.scenarios import config_dir, load_problem
 from random_models import random_problem
 from test_ams import RANDOM_CASES
 
@@ -146,3 +147,44 @@ def test_every_planner_returns_an_available_action_and_a_probability(medical, me
     assert 0.0 <= result.value <= 1.0 and result.seconds > 0.0
     assert abs(result.value - medical_exact.value) < 0.05
     assert (result.simulations > 0) == (name != "exact")
+
+
+# ---------------------------------------------------------------------- the problem's rollout hook
+def wildlife(rollout_hook: bool = True):
+    problem = load_problem("wildlife", {"grid_size": 8, "seed": 3})
+    if not rollout_hook:
+        problem.rollout = None  # hides the hook: rollouts enumerate successors through the graph
+    return problem
+
+
+def test_rollout_hook_simulates_the_leaves_outside_the_graph():
+    problem = wildlife()
+    calls = []
+    hook = problem.rollout
+    problem.rollout = lambda node, rng: calls.append(node.step) or hook(node, rng)
+    planner = MCTSPlanner(problem, samples=300, seed=4)
+    hooked = planner.plan(problem.root())
+    leaves = np.flatnonzero((planner.visits > 0) & (planner.graph.first_edge == NOT_EXPANDED).all(axis=1))
+    assert 0 < len(calls) <= 300 and len(calls) >= len(leaves)  # a leaf's one visit is its rollout
+    plain = MCTSPlanner(wildlife(rollout_hook=False), samples=300, seed=4).plan(problem.root())
+    assert hooked.stats["graph_nodes"] * 4 < plain.stats["graph_nodes"]
+    again = MCTSPlanner(problem, samples=300, seed=4).plan(problem.root())  # the graph now warm in neither
+    assert again.stats["action_values"] == hooked.stats["action_values"]
+    assert again.stats["action_visits"] == hooked.stats["action_visits"]
+
+
+@pytest.mark.parametrize("rollout_hook", [True, False])
+def test_first_simulation_estimates_the_random_policy_after_the_first_action(rollout_hook):
+    """A one-simulation search values action 0 by one rollout from the child it draws: over
+    many seeds its mean is the value of "action 0, then random moves", estimated directly."""
+    problem = wildlife(rollout_hook)
+    planner = MCTSPlanner(problem, samples=1, seed=0)
+    returns = []
+    for seed in range(400):
+        planner.reset(seed=seed)
+        returns.append(planner.plan(problem.root()).stats["action_values"][0])
+    rng, rollout = np.random.default_rng(99), wildlife().rollout
+    direct = [rollout(problem.sample_successor(problem.root(), 0, rng), rng) for _ in range(2000)]
+    assert 0.2 < np.mean(direct) < 0.8
+    error = np.hypot(np.std(returns) / np.sqrt(len(returns)), np.std(direct) / np.sqrt(len(direct)))
+    assert abs(np.mean(returns) - np.mean(direct)) < 4 * error

@@ -110,6 +110,11 @@ class NodeProcess:
 
 
 # ------------------------------------------------------------------------------ the run
+#: Seconds the demo waits after the recorder appears in the graph: Fast DDS usually matches in
+#: ~0.5 s, but a missed initial announcement waits for the next one (every 3 s).
+RECORDER_SETTLE_SECONDS = 3.0
+
+
 def run(args: argparse.Namespace) -> int:
     if args.episodes < 1 or args.targets < 1:
         raise CommandError("--episodes and --targets must be at least 1")
@@ -123,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
     params = config_dir() / "params"
     common = {"scenario": args.scenario, "seed": args.seed, "overrides": args.set}
     true_model = {"true_model": args.true_model} if args.true_model else {}
-    simulator = {**common, "n_targets": args.targets, **true_model}
+    # the first reports go out once the classifier, this driver and the recorder (if any) are matched
+    simulator = {**common, "n_targets": args.targets, "min_subscribers": 3 if args.record else 2, **true_model}
     classifier = {**common, "planner": args.planner, "samples": args.samples, "deadline": float(args.deadline)}
     if args.record:  # the recorded metadata describes the classifier's actual settings
         from ..nodes.classifier_node import launch_overrides
@@ -150,6 +156,9 @@ def run(args: argparse.Namespace) -> int:
                     from ..nodes.recorder_node import recorder_subscribed
                     if not driver.spin_until(lambda: recorder_subscribed(driver.node), STARTUP_TIMEOUT):
                         raise DriverError("the recorder node did not subscribe in time")
+                    # the graph shows the recorder as soon as it is discovered; give the classifier's
+                    # publishers the same discovery round to match it before the first action
+                    driver.spin_until(lambda: False, RECORDER_SETTLE_SECONDS)
                 startup = time.perf_counter() - started
                 target_ids = tuple(f"t{k}" for k in range(args.targets))
                 log = driver.run_episodes(args.episodes, target_ids, args.episode_timeout)

@@ -151,18 +151,24 @@ class BeliefGraph:
         self.n_nodes += n
 
     # ------------------------------------------------------------------ edges
-    def expand(self, g: int, action: int) -> None:
+    def expand(self, g: int, action: int, candidates: np.ndarray | None = None) -> None:
         """Enumerate the successors of node ``g`` under ``action`` (eqs. (1)-(3)).
 
         While the graph is small (:data:`PREFETCH_GRAPH_LIMIT`), recently added nodes of the
         same step that also lack ``action`` are enumerated in the same vectorised
         :meth:`~ClassificationProblem.expand` call (at most :data:`PREFETCH` nodes): the
         searches ask for them next, and one call for many nodes costs about as much as a call
-        for one.  Prefetching changes no result, only when the work is done.
+        for one.  Prefetching changes no result, only when the work is done.  A caller that
+        knows better which nodes will ask for ``action`` passes them as ``candidates``: the
+        first ``PREFETCH - 1`` of them that still lack it join ``g``'s call instead.
         """
         if self.first_edge[g, action] != NOT_EXPANDED:
             return
-        parents = self._prefetch_batch(g, action)
+        if candidates is None:
+            parents = self._prefetch_batch(g, action)
+        else:
+            others = candidates[(candidates != g) & (self.first_edge[candidates, action] == NOT_EXPANDED)]
+            parents = np.concatenate([[g], others[:PREFETCH - 1]]).astype(np.int64)
         succ = self.problem.expand(self.state[parents], self.belief[parents], action)
         order = np.argsort(succ.parent, kind="stable")
         parent, prob = succ.parent[order], succ.prob[order]

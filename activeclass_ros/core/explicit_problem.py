@@ -45,6 +45,29 @@ class ExplicitProblem(ClassificationProblem):
     def observation_name(self, observation: int) -> str:
         return "" if observation < 0 else self.model.observations[observation]
 
+    def state_from_name(self, name: str) -> int:
+        """Inverse of :meth:`state_name`; raises ``ValueError`` for a name that is not a state."""
+        state = self.model.state_index.get(name)
+        if state is None:
+            raise ValueError(f"{name!r} is not a state of model {self.name!r}")
+        return state
+
+    def observation_from_name(self, name: str) -> int:
+        """Inverse of :meth:`observation_name`; raises ``ValueError`` for an unknown name.
+
+        ``""`` (no observation) gives -1 when the model has no observations; a model that
+        emits one after every step rejects it.
+        """
+        if name == "":
+            if self.model.observations:
+                raise ValueError(f"model {self.name!r} emits an observation after every step; none given")
+            return -1
+        observation = self.model.observation_index.get(name)
+        if observation is None:
+            known = ", ".join(self.model.observations) or "none"
+            raise ValueError(f"{name!r} is not an observation of model {self.name!r} (observations: {known})")
+        return observation
+
     def expand(self, states: np.ndarray, beliefs: np.ndarray, action: int) -> Expansion:
         model = self.model
         pad_state, pad_prob = model.transitions.padded

@@ -10,6 +10,10 @@ One simulation from the root ``q0``:
 * **Simulate** (line 12): a random rollout from that node -- uniformly random available
   actions -- until a terminal node: goal -> 1; unsafe, cost bound (no affordable action)
   or horizon reached -> 0.  A terminal node met during selection returns its value at once.
+  When the problem has a ``rollout(node, rng)`` hook (see
+  :class:`~activeclass_ros.core.problem.ClassificationProblem`), the kernel pauses with
+  :data:`NEED_ROLLOUT` and the hook's return is the leaf's value: rollout nodes never join
+  the graph.
 * **Backpropagate** (lines 13-16): every ``(q, a)`` on the path gets ``N += 1`` and a new
   ``Q(q, a)`` (below).
 
@@ -37,6 +41,8 @@ Beyond the pseudocode (measured in ``docs/planners.md``):
 * **Rollout.** Each rollout step collects the probability of landing in ``G`` and goes on
   into an open child drawn with probability ``p_k / P(open)``; the return, the accumulated
   goal probability, has the expectation of the paper's 0/1 rollout and less variance.
+  With the problem's ``rollout`` hook the leaf's value is the hook's 0/1 return instead
+  (its Generator spawned from the planner's seed), and enumerations serve tree nodes only.
 * **Transpositions.** Statistics live on the nodes of a
   :class:`~activeclass_ros.core.belief_graph.BeliefGraph`: equal belief nodes share ``N``
   and ``Q``, which is sound because the value of ``(s, b, e, k)`` does not depend on the
@@ -55,14 +61,18 @@ import time
 
 import numpy as np
 
-from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED, OPEN, UNAVAILABLE, BeliefGraph,
-                           UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
+from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED, OPEN, PREFETCH_WINDOW, UNAVAILABLE,
+                           BeliefGraph, UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
 from .planner import Planner, PlanResult
 from .problem import ClassificationProblem, Node
 
 #: Indices into the kernel's resumable simulation state (integers, and the rollout's floats).
 _PHASE, _DEPTH, _ROLLOUT_NODE, _ROLLOUT_ACTION, _FINISHED = range(5)
-_SELECT, _ROLLOUT = 0, 1
+_SELECT, _ROLLOUT, _HOOKED = 0, 1, 2
+
+#: Kernel return code (beside those of :mod:`~activeclass_ros.core.belief_graph`): the leaf
+#: ``request[0]`` needs the problem's ``rollout`` hook; its return goes into ``rollout[_RETURN]``.
+NEED_ROLLOUT = 3
 _RETURN, _WEIGHT = 0, 1
 
 #: Backups: the partial Bellman backup (default) or the running mean of Algorithm 3.
@@ -74,7 +84,7 @@ _CLOCK_INTERVAL = 0.002
 
 @njit(cache=True)
 def _search(first_edge, edge_count, child, cumprob, outcome, visits, count, total, value, path_node, path_action,
-            sim, rollout, uniforms, cursor, request, target, exploration, bellman):
+            sim, rollout, uniforms, cursor, request, target, exploration, bellman, hooked):
     """Run simulations from ``path_node[0]`` until ``sim[_FINISHED] == target`` (or a pause)."""
     while sim[_FINISHED] < target:
         depth = sim[_DEPTH]
@@ -83,6 +93,9 @@ def _search(first_edge, edge_count, child, cumprob, outcome, visits, count, tota
             if outcome[g] != OPEN:  # a terminal node ends the simulation with its value
                 reward = 1.0 if outcome[g] == GOAL else 0.0
             elif depth > 0 and visits[g] == 0:  # Expand: g joins the tree; Simulate from it
+                if hooked:  # the problem's rollout hook simulates from g
+                    request[0], sim[_PHASE] = g, _HOOKED
+                    return NEED_ROLLOUT
                 sim[_PHASE], sim[_ROLLOUT_NODE], sim[_ROLLOUT_ACTION] = _ROLLOUT, g, -1
                 rollout[_RETURN], rollout[_WEIGHT] = 0.0, 1.0
                 continue
@@ -98,6 +111,8 @@ def _search(first_edge, edge_count, child, cumprob, outcome, visits, count, tota
                 cursor[0] += 1
                 sim[_DEPTH] = depth + 1
                 continue
+        elif sim[_PHASE] == _HOOKED:  # the hook's return, written by the caller
+            reward = rollout[_RETURN]
         else:  # Simulate: one step of the random rollout from the open node r
             r = sim[_ROLLOUT_NODE]
             if sim[_ROLLOUT_ACTION] < 0:
@@ -223,7 +238,10 @@ class MCTSPlanner(Planner):
         self._path_action = np.zeros(problem.horizon + 1, dtype=np.int64)
         self._rollout = np.zeros(2)
         self._request = np.zeros(2, dtype=np.int64)
+        hook = getattr(problem, "rollout", None)
+        self._rollout_hook = hook if callable(hook) else None
         self.uniforms = UniformStream(seed)
+        self._rollout_rng = self._derived_rng()
         self.reset()
         self._run_kernel(np.zeros(5, dtype=np.int64), 0)  # compile (or load) the kernel now, not in a timed decision
 
@@ -231,12 +249,17 @@ class MCTSPlanner(Planner):
         """New episode: drop the statistics (keep the graph); reseed when ``seed`` is given."""
         if seed is not None:
             self.uniforms = UniformStream(seed)
+            self._rollout_rng = self._derived_rng()
         self.graph.trim()
         n, a = self.graph.capacity, self.problem.n_actions
         self.visits = np.zeros(n, dtype=np.int64)  # n(q): passes through q, its expansion included
         self.count = np.zeros((n, a), dtype=np.int64)  # N(q, a)
         self.total = np.zeros((n, a))  # N(q, a) Q(q, a)
         self.value = np.zeros(n)  # V(q): rollout return of a leaf, max_a Q(q, a) once expanded (bellman)
+
+    def _derived_rng(self) -> np.random.Generator:
+        """The rollout hook's Generator: a child of the seed sequence of the planner's uniform stream."""
+        return np.random.default_rng(self.uniforms.rng.bit_generator.seed_seq.spawn(1)[0])
 
     def _plan(self, node: Node, deadline: float | None) -> PlanResult:
         if deadline is None and self.time_limit is not None:
@@ -255,9 +278,12 @@ class MCTSPlanner(Planner):
             started, before = time.perf_counter(), sim[_FINISHED]
             code = self._run_kernel(sim, target)
             if code == NEED_EXPANSION:
-                self.graph.expand(int(self._request[0]), int(self._request[1]))
+                self._expand(int(self._request[0]), int(self._request[1]))
             elif code == NEED_RANDOM:
                 self.uniforms.refill()
+            elif code == NEED_ROLLOUT:
+                self._rollout[_RETURN] = float(self._rollout_hook(self._leaf_node(int(self._request[0])),
+                                                                  self._rollout_rng))
             if deadline is not None:
                 now = time.perf_counter()
                 if now >= deadline and sim[_FINISHED] > 0:
@@ -267,13 +293,29 @@ class MCTSPlanner(Planner):
                     chunk = int(max(1, min(rate * min(_CLOCK_INTERVAL, deadline - now), 4 * chunk)))
         return int(sim[_FINISHED])
 
+    def _expand(self, g: int, a: int) -> None:
+        """Enumerate ``(g, a)``.  With the rollout hook only tree nodes are ever enumerated, so
+        the batch is the most recent tree nodes (``visits > 0``) that still lack ``a``."""
+        if self._rollout_hook is None:
+            self.graph.expand(g, a)
+            return
+        n = self.graph.n_nodes
+        lo = max(0, n - PREFETCH_WINDOW)
+        tree = lo + np.flatnonzero(self.visits[lo:n] > 0)
+        self.graph.expand(g, a, tree[::-1])
+
+    def _leaf_node(self, g: int) -> Node:
+        graph = self.graph
+        return Node(int(graph.state[g]), graph.belief[g].copy(), float(graph.cost[g]), int(graph.step[g]))
+
     def _run_kernel(self, sim: np.ndarray, target: int) -> int:
         n = self.graph.capacity  # the graph may have grown: grow the statistics with it
         self.visits, self.count, self.total, self.value = (
             resized(x, n, 0) for x in (self.visits, self.count, self.total, self.value))
         return _search(*self.graph.kernel_arrays(), self.visits, self.count, self.total, self.value, self._path_node,
                        self._path_action, sim, self._rollout, self.uniforms.buffer, self.uniforms.cursor,
-                       self._request, target, self.exploration, self.backup == "bellman")
+                       self._request, target, self.exploration, self.backup == "bellman",
+                       self._rollout_hook is not None)
 
     def _answer(self, root: int, finished: int) -> PlanResult:
         """The best action so far: argmax of ``Q(q0, a)``, ties to the most visited, then the lowest index."""

@@ -71,7 +71,16 @@ class Expansion:
 
 
 class ClassificationProblem(ABC):
-    """Belief-MDP view of an active classification problem: dynamics + :class:`Task`."""
+    """Belief-MDP view of an active classification problem: dynamics + :class:`Task`.
+
+    Optional hook ``rollout(node, rng) -> float`` (no default; looked up with ``getattr``):
+    the Simulate phase of Algorithm 3 from the open ``node`` -- uniformly random available
+    actions, successors drawn from eq. (1) with ``rng`` (a ``numpy.random.Generator``), until
+    a terminal node -- returning 1.0 if it reaches ``G`` and 0.0 otherwise (unsafe, cost bound,
+    horizon).  When a problem has it, :class:`~activeclass_ros.core.mcts.MCTSPlanner` calls it
+    at each new leaf instead of enumerating rollout nodes into its belief graph, which pays off
+    where a compiled simulator is much cheaper than enumerating successors (wildlife).
+    """
 
     name: str
     model_names: tuple[str, ...]

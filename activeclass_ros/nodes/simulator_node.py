@@ -44,6 +44,8 @@ SIMULATOR_SPECS = PROBLEM_SPECS + (
     Spec("max_steps", 0, "the world ends an episode after this many steps; 0: the scenario's H", low=0, high=10**6),
     Spec("auto_episodes", 0, "episodes started without the reset service, one after the other; 0: none",
          low=0, high=10**9),
+    Spec("min_subscribers", 1, "observation subscribers (classifier, recorder, ...) to wait for before an "
+         "episode's first reports go out", low=1, high=1000),
 )
 
 
@@ -65,6 +67,7 @@ class SimulatorNode(Node):
             raise ParameterError(f"parameter default_action: {default!r} is not one of {', '.join(problem.action_names)}")
         self.default_action = problem.action_names.index(default)
         self.auto_episodes_left = values["auto_episodes"]
+        self.min_subscribers = values["min_subscribers"]
         self.unsent: list[TargetReport] = []  # step-0 reports waiting for a classifier
         self.episode_started = self.get_clock().now()
 
@@ -93,7 +96,8 @@ class SimulatorNode(Node):
         return self.sim.episode
 
     def classifier_connected(self) -> bool:
-        return self.observation_pub.get_subscription_count() > 0 and self.action_sub.get_publisher_count() > 0
+        return (self.observation_pub.get_subscription_count() >= self.min_subscribers
+                and self.action_sub.get_publisher_count() > 0)
 
     def poll(self) -> None:
         """Send waiting step-0 reports once a classifier listens; start automatic episodes."""

@@ -14,3 +14,4 @@ simulator:
     default_action: ""      # timer mode, when no action arrived in time; empty: the first action
     max_steps: 0            # the world ends an episode after this many steps; 0: the scenario's H
     auto_episodes: 0        # episodes started without the reset service; 0: only by service
+    min_subscribers: 1      # observation subscribers to wait for before an episode's first reports
