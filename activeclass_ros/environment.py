@@ -258,9 +258,6 @@ class ReportDecoder:
     """Validates a :class:`TargetReport` against the model; raises :class:`InvalidReport`."""
 
     def __init__(self, problem: ClassificationProblem):
-        for method in ("state_from_name", "observation_from_name"):
-            if not callable(getattr(problem, method, None)):
-                raise TypeError(f"{type(problem).__name__} has no {method}(): its reports cannot be decoded")
         self.problem = problem
         self.actions = {a: i for i, a in enumerate(problem.action_names)}
         self.grid = grid_of(problem)

@@ -8,20 +8,7 @@ import pytest
 from activeclass_ros.core import ams
 from activeclass_ros.core.ams import CBAMSPlanner
 from activeclass_ros.core.exact import solve_exact
-from activeclass_ros.core.explicit_problem import ExplicitProblem
-from activeclass_ros.core.model_file import load_model_file
-from activeclass_ros.scenarios import config_dir
 from random_models import random_problem
-
-
-@pytest.fixture(scope="module")
-def medical() -> ExplicitProblem:
-    return ExplicitProblem(*load_model_file(config_dir() / "models" / "medical.yaml"))
-
-
-@pytest.fixture(scope="module")
-def medical_exact(medical):
-    return solve_exact(medical)
 
 
 def root_estimates(problem, samples: int, seeds, estimator: str = "max") -> np.ndarray:

@@ -9,25 +9,13 @@ import pytest
 
 from activeclass_ros.core import mcts
 from activeclass_ros.core.exact import solve_exact
-from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.belief_graph import NOT_EXPANDED
 from activeclass_ros.core.mcts import MCTSPlanner
-from activeclass_ros.core.model_file import load_model_file
 from activeclass_ros.core.problem import Node, Status
 from activeclass_ros.core.solvers import PLANNER_NAMES, make_planner
-from activeclass_ros.scenarios import config_dir, load_problem
+from activeclass_ros.scenarios import load_problem
 from random_models import random_problem
 from test_ams import RANDOM_CASES
-
-
-@pytest.fixture(scope="module")
-def medical() -> ExplicitProblem:
-    return ExplicitProblem(*load_model_file(config_dir() / "models" / "medical.yaml"))
-
-
-@pytest.fixture(scope="module")
-def medical_exact(medical):
-    return solve_exact(medical)
 
 
 def test_bellman_backup_converges_to_mu_star(medical, medical_exact):

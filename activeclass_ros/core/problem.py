@@ -128,6 +128,19 @@ class ClassificationProblem(ABC):
     def state_name(self, state: int) -> str:
         """Human-readable name of a state index."""
 
+    @abstractmethod
+    def state_from_name(self, name: str) -> int:
+        """Inverse of :meth:`state_name`; ``ValueError`` with a readable reason for an unknown name.
+
+        The classifier turns the names in a target report back into indices with this and
+        :meth:`observation_from_name`; the error message becomes the rejected-observation
+        status on the belief topic.
+        """
+
+    @abstractmethod
+    def observation_from_name(self, name: str) -> int:
+        """Inverse of :meth:`observation_name`: ``""`` is -1 only where a step may carry no observation."""
+
     def observation_name(self, observation: int) -> str:
         """Human-readable name of an extra observation (empty when there is none)."""
         return "" if observation < 0 else str(observation)
