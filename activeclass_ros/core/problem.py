@@ -6,8 +6,10 @@ accumulated cost; planners also track the step ``k`` (``H - k`` actions remain).
 a subclass supplies the dynamics (an explicit HMMDP, or a generative grid world):
 
 * :meth:`expand` enumerates the successors of many nodes under one action, with the
-  transition probability of eq. (1) and the posterior of eq. (2) -- used by the exact solver;
-* :meth:`sample_successor` draws one successor from eq. (1) -- used by CB-AMS and MCTS;
+  transition probability of eq. (1) and the posterior of eq. (2) -- used by the exact solver
+  and by the belief graph that CB-AMS and MCTS sample from;
+* :meth:`sample_successor` draws one successor from eq. (1): the plain belief-MDP simulator
+  that tests and benchmarks check the planners' sampling and the domains' rollouts against;
 * :meth:`sample_world` moves the *true* model (simulators), and :meth:`update_belief`
   applies eq. (2) to an observation received online (the classifier node).
 
