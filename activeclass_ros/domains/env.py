@@ -139,21 +139,18 @@ class ClassificationEnv:
                 "cost": self.cost}
 
     def _model_index(self, model: str | int) -> int:
-        names = self.problem.model_names
-        if isinstance(model, str):
-            if model not in names:
-                raise ValueError(f"unknown true model {model!r} (choose from {', '.join(names)})")
-            return names.index(model)
-        if not 0 <= int(model) < len(names):
-            raise ValueError(f"true model index {model} is outside 0..{len(names) - 1}")
-        return int(model)
+        return _index(model, self.problem.model_names, "true model")
 
     def _action_index(self, action: int | str) -> int:
-        names = self.problem.action_names
-        if isinstance(action, str):
-            if action not in names:
-                raise ValueError(f"unknown action {action!r} (choose from {', '.join(names)})")
-            return names.index(action)
-        if not 0 <= int(action) < len(names):
-            raise ValueError(f"action index {action} is outside 0..{len(names) - 1}")
-        return int(action)
+        return _index(action, self.problem.action_names, "action")
+
+
+def _index(key: str | int, names: tuple[str, ...], what: str) -> int:
+    """Index of ``key`` (a name from ``names`` or an index into it); ``ValueError`` otherwise."""
+    if isinstance(key, str):
+        if key not in names:
+            raise ValueError(f"unknown {what} {key!r} (choose from {', '.join(names)})")
+        return names.index(key)
+    if not 0 <= int(key) < len(names):
+        raise ValueError(f"{what} index {key} is outside 0..{len(names) - 1}")
+    return int(key)
