@@ -23,21 +23,13 @@ import numpy as np
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.solvers import make_planner
 from activeclass_ros.scenarios import load_problem
-
-
-def seconds(function, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return median(times)
+from timing import median_seconds
 
 
 def intruder(quick: bool) -> dict:
     problem = load_problem("intruder")
     solution = solve_exact(problem)
-    out = {"H6_D8_seconds": seconds(lambda: solve_exact(problem), 3 if quick else 20), "H6_D8_value": solution.value,
+    out = {"H6_D8_seconds": median_seconds(lambda: solve_exact(problem), 3 if quick else 20), "H6_D8_value": solution.value,
            "H6_D8_nodes": solution.n_nodes}
     budget = 1.0 if quick else 10.0
     for label, cost_bound in (("D8", 8.0), ("no_cost_bound", math.inf)):
@@ -79,9 +71,9 @@ def wildlife(quick: bool) -> dict:
         "mcts_1000_decision_seconds_median": median(d["seconds"] for d in decisions),
         "mcts_1000_decision_seconds_max": max(d["seconds"] for d in decisions),
         "mcts_decisions": decisions,
-        "expand_64_nodes_seconds": seconds(lambda: problem.expand(states, beliefs, 1), n // 10),
-        "sample_successor_seconds": seconds(lambda: problem.sample_successor(node, 1, rng), n),
-        "rollout_H20_seconds": seconds(lambda: problem.rollout(node, rng), n),
+        "expand_64_nodes_seconds": median_seconds(lambda: problem.expand(states, beliefs, 1), n // 10),
+        "sample_successor_seconds": median_seconds(lambda: problem.sample_successor(node, 1, rng), n),
+        "rollout_H20_seconds": median_seconds(lambda: problem.rollout(node, rng), n),
     }
 
 

@@ -60,6 +60,7 @@ from activeclass_ros.core.model import THRESHOLD_TOLERANCE
 from activeclass_ros.core.planner import terminal_result
 from activeclass_ros.core.problem import _cost_slack
 from activeclass_ros.scenarios import load_problem
+from timing import median_seconds
 
 #: The issue's targets.
 MCTS_RATE_FACTOR = 5.0  # MCTS simulations per second over POMCP's, same run
@@ -269,15 +270,6 @@ def pomcp_closed_loop(problem, samples: int, particles: int, episodes: int, seed
 
 
 # ---------------------------------------------------------------------- measurements
-def median_seconds(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
 def simulation_rates(problem, samples_list, repeat: int, particles: int) -> list[dict]:
     root = problem.root()
     rows = []
