@@ -22,7 +22,7 @@ import numpy as np
 
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.solvers import make_planner
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 from timing import median_seconds
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from activeclass_ros.core.exact import solve_exact
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
 from reference_stormpy import export_layers, stormpy_pmax  # noqa: E402

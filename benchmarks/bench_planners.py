@@ -59,7 +59,7 @@ from activeclass_ros.core.mcts import MCTSPlanner
 from activeclass_ros.core.model import THRESHOLD_TOLERANCE
 from activeclass_ros.core.planner import terminal_result
 from activeclass_ros.core.problem import _cost_slack
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 from timing import median_seconds
 
 #: The issue's targets.

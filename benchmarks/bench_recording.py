@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from activeclass_ros.bag import BagWriter, read_bag
-from activeclass_ros.bag.types import DECISION_TYPE, GROUND_TRUTH_TYPE
+from activeclass_ros.online.interface import DECISION_TYPE, GROUND_TRUTH_TYPE
 from activeclass_ros.viz.convert import bag_to_rrd
 
 ROOT = Path(__file__).resolve().parents[1]

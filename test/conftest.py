@@ -7,7 +7,7 @@ import pytest
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model_file import load_model_file
-from activeclass_ros.scenarios import config_dir
+from activeclass_ros.domains.scenarios import config_dir
 
 
 @pytest.fixture(scope="module")

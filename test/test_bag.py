@@ -16,7 +16,7 @@ from activeclass_ros.bag.playback import playback_schedule
 from activeclass_ros.bag.recovery import bag_summary, default_recovery_path, recover_bag
 from activeclass_ros.bag.scenario import rebuild_problem, run_metadata
 from activeclass_ros.bag.schemas import SEPARATOR, SchemaError, dependencies, message_definition
-from activeclass_ros.bag.types import BELIEF_TYPE, OBSERVATION_TYPE
+from activeclass_ros.online.interface import BELIEF_TYPE, OBSERVATION_TYPE
 from activeclass_ros.bag.writer import offered_qos_profiles
 from activeclass_ros.cli import main
 

@@ -48,7 +48,7 @@ def test_set_and_true_model_reach_the_nodes_and_the_recording(tmp_path):
     No deadline: a search the deadline cut short depends on the machine's load, not the seed.
     """
     from activeclass_ros.bag import read_bag
-    from activeclass_ros.bag.types import BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE
+    from activeclass_ros.online.interface import BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE
 
     path = tmp_path / "run.mcap"
     last_json(demo("--scenario", "medical", "--episodes", "3", "--set", "horizon=4", "--true-model", "d2",

@@ -14,7 +14,7 @@ from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model_file import load_model_file, model_from_dict
 from activeclass_ros.core.problem import Status
-from activeclass_ros.scenarios import config_dir
+from activeclass_ros.domains.scenarios import config_dir
 from random_models import random_model_data
 
 

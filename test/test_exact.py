@@ -25,7 +25,7 @@ from activeclass_ros.core.model_file import parse_model_text
 from activeclass_ros.core.node_merge import MERGE_RESOLUTION, merge_labels
 from activeclass_ros.core.planner import ExactPlanner
 from activeclass_ros.core.problem import Node, Status
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 
 #: The thresholds (lambda_1, lambda_2) of Fig. 5 of the paper.
 LAMBDAS = {"a": (0.8, 0.7), "b": (0.9, 0.8), "c": (0.95, 0.9)}

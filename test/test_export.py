@@ -10,7 +10,7 @@ import pytest
 from activeclass_ros.cli import main
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.model_file import load_model_file
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 
 
 def solve_json(capsys, *args) -> dict:

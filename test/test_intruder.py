@@ -12,7 +12,7 @@ from activeclass_ros.core.model import ModelError
 from activeclass_ros.core.problem import Status
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import MOVE_DELTAS, line_cells
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 
 
 def intruder(**overrides):

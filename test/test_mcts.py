@@ -13,7 +13,7 @@ from activeclass_ros.core.belief_graph import NOT_EXPANDED
 from activeclass_ros.core.mcts import MCTSPlanner
 from activeclass_ros.core.problem import Node, Status
 from activeclass_ros.core.solvers import PLANNER_NAMES, make_planner
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 from random_models import random_problem
 from test_ams import RANDOM_CASES
 

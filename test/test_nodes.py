@@ -26,16 +26,16 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from activeclass_msgs.msg import Belief, PlannedAction, TargetObservation  # noqa: E402
 
-from activeclass_ros import ros_interface as ri  # noqa: E402
+from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
 from activeclass_ros.cli.demo import NodeProcess, isolated_environment  # noqa: E402
 from activeclass_ros.core.exact import solve_exact  # noqa: E402
-from activeclass_ros.environment import SimulatedTarget  # noqa: E402
+from activeclass_ros.online.simulation import SimulatedTarget  # noqa: E402
 from activeclass_ros.nodes import messages  # noqa: E402
 from activeclass_ros.nodes.classifier_node import ClassifierNode  # noqa: E402
-from activeclass_ros.nodes.episode_driver import EpisodeDriver  # noqa: E402
+from activeclass_ros.cli.episode_driver import EpisodeDriver  # noqa: E402
 from activeclass_ros.nodes.params import ParameterError  # noqa: E402
 from activeclass_ros.nodes.simulator_node import SimulatorNode  # noqa: E402
-from activeclass_ros.scenarios import config_dir, load_problem  # noqa: E402
+from activeclass_ros.domains.scenarios import config_dir, load_problem  # noqa: E402
 
 pytestmark = pytest.mark.ros
 PARAMS = config_dir() / "params"

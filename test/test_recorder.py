@@ -25,7 +25,7 @@ pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; 
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
-from activeclass_ros import ros_interface as ri  # noqa: E402
+from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
 from activeclass_ros.bag import read_bag  # noqa: E402
 from activeclass_ros.bag.recovery import recover_bag  # noqa: E402
 from activeclass_ros.bag.replay import replay_bag  # noqa: E402
@@ -39,7 +39,7 @@ PUBLISHER = textwrap.dedent("""
     import rclpy
     from activeclass_msgs.msg import (Belief, ClassificationDecision, GroundTruth, PlannedAction,
                                       TargetObservation, TypeDetection)
-    from activeclass_ros import ros_interface as ri
+    from activeclass_ros.nodes import ros_interface as ri
     count, period = int(sys.argv[1]), float(sys.argv[2])
     rclpy.init()
     node = rclpy.create_node("fake_loop")

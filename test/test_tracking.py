@@ -10,10 +10,10 @@ import pytest
 
 from activeclass_ros.core.problem import Node
 from activeclass_ros.core.solvers import make_planner
-from activeclass_ros.environment import (InvalidReport, RejectedAction, ReportDecoder, Simulation, SimulatedTarget,
-                                         TargetReport)
-from activeclass_ros.scenarios import load_problem
-from activeclass_ros.tracking import (BeliefStatus, EpisodeLog, Outcome, Tracker, episode_outcome)
+from activeclass_ros.online.reports import InvalidReport, ReportDecoder, TargetReport
+from activeclass_ros.online.simulation import RejectedAction, Simulation, SimulatedTarget
+from activeclass_ros.domains.scenarios import load_problem
+from activeclass_ros.online.tracking import (BeliefStatus, EpisodeLog, Outcome, Tracker, episode_outcome)
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from activeclass_ros.bag import BagError, read_bag
-from activeclass_ros.bag.types import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
+from activeclass_ros.online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
 from activeclass_ros.cli import main
 from activeclass_ros.viz.convert import bag_to_rrd
 from activeclass_ros.viz.scene import HIDING_COLOUR, OBSTACLE_COLOUR, SENSITIVE_COLOUR
@@ -143,7 +143,7 @@ def test_headless_screenshot_shows_grid_colours_and_plots(intruder_rrd, tmp_path
 def test_live_logger_draws_what_view_draws(tmp_path):
     """The classifier's live logger takes rclpy messages and logs the same entities."""
     msg = pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; run scripts/build_msgs.sh")
-    from activeclass_ros.scenarios import load_problem
+    from activeclass_ros.domains.scenarios import load_problem
     from activeclass_ros.viz.live import LiveRerunLogger, type_name_of
 
     assert type_name_of(msg.Belief()) == BELIEF_TYPE

@@ -12,7 +12,7 @@ from activeclass_ros.core.problem import Status
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import Grid, line_of_sight
 from activeclass_ros.domains.wildlife import DetectionModel, WildlifeLayout, WildlifeProblem
-from activeclass_ros.scenarios import load_problem
+from activeclass_ros.domains.scenarios import load_problem
 
 JOINT = ("kangaroo+kangaroo", "kangaroo+other", "other+kangaroo", "other+other")
 

@@ -1,9 +1,9 @@
 """Offline re-classification: feed a bag's observations to the tracker, compare with the recording.
 
 The recorded observations are played, in log-time order, through the same
-:class:`~activeclass_ros.tracking.Tracker` (belief update, receding-horizon planner,
+:class:`~activeclass_ros.online.tracking.Tracker` (belief update, receding-horizon planner,
 episode ends) as the classifier node, with the problem rebuilt from the bag's metadata and
-each target's planner built by the same :class:`~activeclass_ros.tracking.PlannerSettings`;
+each target's planner built by the same :class:`~activeclass_ros.online.tracking.PlannerSettings`;
 no ROS is involved (the messages are decoded by rosbags, never rclpy).  Each step's replayed
 belief and action, and each episode's decision, are compared with what the classifier
 published at the time.
@@ -25,12 +25,12 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..reports import report_from_msg
-from ..tracking import PlannerSettings, Tracker
+from ..online.reports import report_from_msg
+from ..online.tracking import PlannerSettings, Tracker
 from .errors import BagError
 from .reader import Bag
 from .scenario import rebuild_problem
-from .types import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, OBSERVATION_TYPE
+from ..online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, OBSERVATION_TYPE
 
 #: Largest difference of a belief probability still counted as "agrees".
 BELIEF_TOLERANCE = 1e-9

@@ -21,7 +21,7 @@ from ..core.problem import ClassificationProblem
 from ..domains.config import apply_overrides, read_scenario_file
 from ..domains.intruder import IntruderProblem
 from ..domains.wildlife import WildlifeProblem
-from ..scenarios import config_dir, load_problem
+from ..domains.scenarios import config_dir, load_problem
 from .errors import BagError
 from .metadata import RunMetadata
 

@@ -8,7 +8,7 @@ import math
 
 from ..core.problem import ClassificationProblem
 from ..core.solvers import PLANNER_NAMES
-from ..scenarios import SCENARIOS, load_problem, parse_overrides
+from ..domains.scenarios import SCENARIOS, load_problem, parse_overrides
 
 
 def add_problem_arguments(p: argparse.ArgumentParser) -> None:

@@ -24,8 +24,8 @@ import time
 from pathlib import Path
 
 from ..core.solvers import PLANNER_NAMES
-from ..scenarios import SCENARIOS, config_dir, parse_overrides
-from ..tracking import TIMEOUT
+from ..domains.scenarios import SCENARIOS, config_dir, parse_overrides
+from ..online.tracking import TIMEOUT
 from . import CommandError
 from .common import print_json
 
@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     domain_id = args.domain_id if args.domain_id is not None else random.randint(1, 101)
     ros_env = isolated_environment(domain_id)
     os.environ.update(ros_env)  # this process joins the domain as the episode driver
-    from ..nodes.episode_driver import DriverError, EpisodeDriver  # rclpy only for this command
+    from .episode_driver import DriverError, EpisodeDriver  # rclpy only for this command
 
     parse_overrides(args.set)  # a malformed --set fails here, not in the nodes
     params = config_dir() / "params"

@@ -13,7 +13,7 @@ import argparse
 from dataclasses import replace
 
 from ..core.solvers import PLANNER_NAMES
-from ..scenarios import parse_overrides
+from ..domains.scenarios import parse_overrides
 from .common import print_json
 
 

@@ -23,7 +23,7 @@ from ..core.planner import Planner, terminal_result
 from ..core.problem import ClassificationProblem
 from ..core.solvers import make_planner
 from ..domains.env import ClassificationEnv, GridObservation
-from ..scenarios import load_problem
+from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, machine, write_json
 from .plots import GREEN, HIDING, START, draw_belief, draw_cells, draw_trail, plt, save
 

@@ -17,7 +17,7 @@ import numpy as np
 from ..core.evaluation import evaluate
 from ..core.exact import solve_exact
 from ..core.solvers import make_planner
-from ..scenarios import load_problem
+from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, interval90, machine, progress, timed, write_json
 from .plots import GREEN, HIDING, START, draw_cells, plt, save
 

@@ -13,7 +13,7 @@ from statistics import median
 
 from ..core.exact import solve_exact
 from ..core.solvers import make_planner
-from ..scenarios import load_problem
+from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, interval90, machine, progress, timed, write_json
 from .plots import plt, save
 

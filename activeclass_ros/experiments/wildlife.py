@@ -15,7 +15,7 @@ import numpy as np
 
 from ..core.evaluation import episode_streams, run_episode
 from ..core.solvers import make_planner
-from ..scenarios import load_problem
+from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, binomial90, machine, progress, write_json
 from .plots import plt, save
 

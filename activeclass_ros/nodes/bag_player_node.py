@@ -2,7 +2,7 @@
 
 ``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S] [--delay S] [--ros-args ...]``.  Messages go out
 as recorded (serialized CDR, no decode), in log-time order, spaced by their recorded gaps
-divided by ``--rate``, with the QoS of :mod:`activeclass_ros.ros_interface` (latched topics
+divided by ``--rate``, with the QoS of :mod:`activeclass_ros.nodes.ros_interface` (latched topics
 stay transient local).  A topic whose recorded definition differs from the installed one is
 refused with one line, since subscribers would misread its bytes.
 """
@@ -18,7 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from .. import ros_interface as ri
+from . import ros_interface as ri
 from ..bag.errors import BagError
 from ..bag.playback import playback_schedule
 from ..bag.reader import Bag, read_bag

@@ -1,7 +1,7 @@
 """Classifier node: belief tracking and receding-horizon planning for every target.
 
 Subscribes to ``/activeclass/observation``; for each report it updates the target's belief
-(eq. (2)) with :class:`~activeclass_ros.tracking.Tracker`, plans the next action under the
+(eq. (2)) with :class:`~activeclass_ros.online.tracking.Tracker`, plans the next action under the
 per-step ``deadline`` and publishes it on ``/activeclass/action``, then the belief on
 ``/activeclass/belief``; when the episode ends it publishes the latched
 ``/activeclass/decision``.  A bad report is logged, reported on the belief topic with status
@@ -24,12 +24,12 @@ from rclpy.parameter import Parameter
 
 from activeclass_msgs.msg import Belief, ClassificationDecision, PlannedAction, TargetObservation
 
-from .. import ros_interface as ri
+from . import ros_interface as ri
 from ..core.problem import ClassificationProblem
 from ..core.solvers import PLANNER_NAMES
-from ..reports import report_from_msg
-from ..scenarios import parse_overrides
-from ..tracking import BeliefStatus, PlannerSettings, Tracker, Update
+from ..online.reports import report_from_msg
+from ..domains.scenarios import parse_overrides
+from ..online.tracking import BeliefStatus, PlannerSettings, Tracker, Update
 from . import messages
 from .entry import run_node
 from .params import (PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem, params_file_values,

@@ -1,6 +1,6 @@
 """Conversions between ``activeclass_msgs`` messages and the plain values of the core.
 
-Message -> report is ROS-free and lives in :mod:`activeclass_ros.reports` (the offline replay
+Message -> report is ROS-free and lives in :mod:`activeclass_ros.online.reports` (the offline replay
 uses it too).
 """
 
@@ -13,8 +13,8 @@ from activeclass_msgs.msg import (Belief, ClassificationDecision, GroundTruth, P
                                   TargetObservation, TypeDetection)
 
 from ..core.planner import PlanResult
-from ..environment import TargetReport
-from ..tracking import BeliefSnapshot, Decision
+from ..online.reports import TargetReport
+from ..online.tracking import BeliefSnapshot, Decision
 
 FRAME_ID = "map"
 

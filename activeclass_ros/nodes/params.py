@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..core.problem import ClassificationProblem
-from ..scenarios import SCENARIOS, load_problem, parse_overrides
+from ..domains.scenarios import SCENARIOS, load_problem, parse_overrides
 
 
 class ParameterError(ValueError):

@@ -27,13 +27,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from .. import ros_interface as ri
+from . import ros_interface as ri
 from ..bag.errors import BagError
 from ..bag.metadata import RUN_RECORD
 from ..bag.scenario import run_metadata
 from ..bag.writer import DEFAULT_FLUSH_INTERVAL, BagWriter, offered_qos_profiles
 from ..core.model import ModelError
-from ..scenarios import parse_overrides
+from ..domains.scenarios import parse_overrides
 from .entry import parse_node_arguments
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare
 
@@ -53,7 +53,7 @@ RECORDER_SPECS = PROBLEM_SPECS + (
 
 
 def channel_metadata(qos: QoSProfile) -> dict[str, str]:
-    """rosbag2's ``offered_qos_profiles`` for a topic of :mod:`activeclass_ros.ros_interface`."""
+    """rosbag2's ``offered_qos_profiles`` for a topic of :mod:`activeclass_ros.nodes.ros_interface`."""
     return {"offered_qos_profiles": offered_qos_profiles(
         reliable=qos.reliability == ReliabilityPolicy.RELIABLE,
         transient_local=qos.durability == DurabilityPolicy.TRANSIENT_LOCAL, depth=qos.depth)}
@@ -98,7 +98,7 @@ def recorder_subscribed(node: Node) -> bool:
 
 
 class RecorderNode(Node):
-    """Raw subscriptions to :data:`~activeclass_ros.ros_interface.TOPICS` -> :class:`BagWriter`."""
+    """Raw subscriptions to :data:`~activeclass_ros.nodes.ros_interface.TOPICS` -> :class:`BagWriter`."""
 
     def __init__(self, **node_options):
         super().__init__(NODE_NAME, **node_options)

@@ -8,7 +8,7 @@ arrived in time.  A target stops when the world ends its episode or its decision
 ``/activeclass/decision``.  ``/activeclass/reset_episode`` starts a new episode; with
 ``auto_episodes > 0`` the node also starts that many by itself, one after the other.  The
 step-0 reports of an episode go out once a classifier is connected.  The episode logic is
-:class:`~activeclass_ros.environment.Simulation`; parameters: ``config/params/simulator.yaml``.
+:class:`~activeclass_ros.online.simulation.Simulation`; parameters: ``config/params/simulator.yaml``.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ from rclpy.time import Time
 from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
 from activeclass_msgs.srv import ResetEpisode
 
-from .. import ros_interface as ri
-from ..environment import RejectedAction, Simulation, TargetReport
+from . import ros_interface as ri
+from ..online.reports import TargetReport
+from ..online.simulation import RejectedAction, Simulation
 from . import messages
 from .entry import run_node
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem

@@ -13,7 +13,7 @@ import rerun as rr
 
 from ..bag.reader import Bag
 from ..bag.scenario import rebuild_problem
-from ..bag.types import OBSERVATION_TYPE
+from ..online.interface import OBSERVATION_TYPE
 from ..core.problem import ClassificationProblem
 from .blueprint import activeclass_blueprint
 from .rerun_log import RerunLog

@@ -30,7 +30,7 @@ from typing import Any, Callable
 import numpy as np
 import rerun as rr
 
-from ..bag.types import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
+from ..online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
 from ..core.problem import ClassificationProblem
 from .scene import grid_scene
 

@@ -1,7 +1,7 @@
 """Per-target belief tracking and receding-horizon planning, in plain Python (no ROS).
 
 The classifier node is a thin adapter over :class:`Tracker`; the offline replay tool feeds it
-the same :class:`~activeclass_ros.environment.TargetReport` values read from a recording, with
+the same :class:`~activeclass_ros.online.reports.TargetReport` values read from a recording, with
 each target's planner built by the same :class:`PlannerSettings`.
 For every target id the tracker keeps one :class:`TargetSession`: the belief node
 ``(s, b, e, k)`` of the current episode, its planner and, once the episode is over, its
@@ -10,7 +10,7 @@ For every target id the tracker keeps one :class:`TargetSession`: the belief nod
 An episode of a target starts with its step-0 report (any episode number but that of the
 current, undecided episode) and then advances one step per report.  A report is *rejected* -- the session
 keeps its last good belief -- when it does not decode against the model (see
-:class:`~activeclass_ros.environment.ReportDecoder`), names a target never started, skips or
+:class:`~activeclass_ros.online.reports.ReportDecoder`), names a target never started, skips or
 repeats a step, belongs to another episode, or is impossible under every model with
 positive belief (eq. (2)).  A report after the episode's decision changes nothing either;
 it gets the status ``terminal``.
@@ -31,11 +31,11 @@ from typing import Callable
 
 import numpy as np
 
-from .core.evaluation import wilson_interval
-from .core.planner import Planner, PlanResult
-from .core.problem import ClassificationProblem, ImpossibleObservation, Node, Status
-from .core.solvers import make_planner
-from .environment import InvalidReport, ReportDecoder, TargetReport
+from ..core.evaluation import wilson_interval
+from ..core.planner import Planner, PlanResult
+from ..core.problem import ClassificationProblem, ImpossibleObservation, Node, Status
+from ..core.solvers import make_planner
+from .reports import InvalidReport, ReportDecoder, TargetReport
 
 
 class Outcome(IntEnum):

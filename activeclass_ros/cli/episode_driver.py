@@ -1,7 +1,7 @@
 """Episode driver: the evaluator of ``activeclass demo`` and the node tests.
 
 Starts episodes through ``/activeclass/reset_episode`` and records, in an
-:class:`~activeclass_ros.tracking.EpisodeLog`, the ground truth, every observation and action
+:class:`~activeclass_ros.online.tracking.EpisodeLog`, the ground truth, every observation and action
 stamp and every decision.  It spins its own context and executor, so it can live inside a
 command-line process or a test.
 """
@@ -19,9 +19,9 @@ from rclpy.node import Node
 from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
 from activeclass_msgs.srv import ResetEpisode
 
-from .. import ros_interface as ri
-from ..tracking import EpisodeLog
-from .messages import seconds
+from ..nodes import ros_interface as ri
+from ..online.tracking import EpisodeLog
+from ..nodes.messages import seconds
 
 #: Seconds per executor wait while waiting for something.
 SPIN_STEP = 0.02

@@ -1,6 +1,8 @@
 """The project-wide ROS 2 interface: topic and service names, message types and QoS profiles.
 
-Every node, the recorder and the tests import these; nothing else spells a topic name.
+Every node, the recorder and the tests import these.  The names themselves are spelled once, in
+the ROS-free :mod:`activeclass_ros.online.interface` (the bag tools use it too); this module
+adds the QoS profiles.
 
 ==========================  =====================================  ===============================
 name                        type                                   QoS
@@ -24,12 +26,9 @@ from typing import NamedTuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-OBSERVATION_TOPIC = "/activeclass/observation"
-ACTION_TOPIC = "/activeclass/action"
-BELIEF_TOPIC = "/activeclass/belief"
-DECISION_TOPIC = "/activeclass/decision"
-GROUND_TRUTH_TOPIC = "/activeclass/ground_truth"
-RESET_EPISODE_SERVICE = "/activeclass/reset_episode"
+from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_TYPE, DECISION_TOPIC,  # noqa: F401
+                                DECISION_TYPE, GROUND_TRUTH_TOPIC, GROUND_TRUTH_TYPE, OBSERVATION_TOPIC,
+                                OBSERVATION_TYPE, RESET_EPISODE_SERVICE)
 
 #: Queue depth of every topic: enough for one step of many targets, or many latched episodes.
 DEPTH = 50
@@ -56,9 +55,9 @@ class Topic(NamedTuple):
 
 
 TOPICS: tuple[Topic, ...] = (
-    Topic(OBSERVATION_TOPIC, "activeclass_msgs/msg/TargetObservation", OBSERVATION_QOS),
-    Topic(ACTION_TOPIC, "activeclass_msgs/msg/PlannedAction", ACTION_QOS),
-    Topic(BELIEF_TOPIC, "activeclass_msgs/msg/Belief", BELIEF_QOS),
-    Topic(DECISION_TOPIC, "activeclass_msgs/msg/ClassificationDecision", DECISION_QOS),
-    Topic(GROUND_TRUTH_TOPIC, "activeclass_msgs/msg/GroundTruth", GROUND_TRUTH_QOS),
+    Topic(OBSERVATION_TOPIC, OBSERVATION_TYPE, OBSERVATION_QOS),
+    Topic(ACTION_TOPIC, ACTION_TYPE, ACTION_QOS),
+    Topic(BELIEF_TOPIC, BELIEF_TYPE, BELIEF_QOS),
+    Topic(DECISION_TOPIC, DECISION_TYPE, DECISION_QOS),
+    Topic(GROUND_TRUTH_TOPIC, GROUND_TRUTH_TYPE, GROUND_TRUTH_QOS),
 )

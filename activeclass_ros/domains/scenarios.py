@@ -14,11 +14,11 @@ from typing import Any, Callable
 
 import yaml
 
-from .core.explicit_problem import ExplicitProblem
-from .core.model import ModelError
-from .core.model_file import load_model_file
-from .core.problem import ClassificationProblem
-from .domains.intruder import build_intruder
+from ..core.explicit_problem import ExplicitProblem
+from ..core.model import ModelError
+from ..core.model_file import load_model_file
+from ..core.problem import ClassificationProblem
+from .intruder import build_intruder
 
 PACKAGE = "activeclass_ros"
 
@@ -31,7 +31,7 @@ def config_dir() -> Path:
     """
     prefixes = [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]
     candidates = [os.environ.get("ACTIVECLASS_CONFIG"),
-                  Path(__file__).resolve().parents[1] / "config",
+                  Path(__file__).resolve().parents[2] / "config",
                   *(Path(p) / "share" / PACKAGE / "config" for p in prefixes if p)]
     for candidate in candidates:
         if candidate and (Path(candidate) / "models").is_dir():
@@ -84,7 +84,7 @@ def _intruder(overrides: dict[str, Any]) -> ClassificationProblem:
 
 
 def _wildlife(overrides: dict[str, Any]) -> ClassificationProblem:
-    from .domains.wildlife import build_wildlife  # compiled kernels: import numba only when needed
+    from .wildlife import build_wildlife  # compiled kernels: import numba only when needed
 
     return build_wildlife(config_dir() / "scenarios" / "wildlife.yaml", overrides)
 

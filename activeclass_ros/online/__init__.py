@@ -1,0 +1,7 @@
+"""The online classification loop without ROS: reports, simulated targets, per-target tracking.
+
+* :mod:`.interface` -- the names of the ROS interface (topics, service, message types);
+* :mod:`.reports` -- the report format between simulator and classifier, and its validation;
+* :mod:`.simulation` -- simulated targets and episodes (what the simulator node plays);
+* :mod:`.tracking` -- per-target beliefs and receding-horizon planning (what the classifier runs).
+"""
