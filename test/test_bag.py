@@ -13,7 +13,7 @@ from rosbags.typesys.msg import get_types_from_msg
 from activeclass_ros.bag import BagError, BagWriter, RunMetadata, read_bag
 from activeclass_ros.bag.metadata import BAG_FORMAT, RUN_RECORD
 from activeclass_ros.bag.playback import playback_schedule
-from activeclass_ros.bag.recovery import bag_summary, default_recovery_path, recover_bag
+from activeclass_ros.bag.recovery import RECOVERY_RECORD, bag_summary, default_recovery_path, recover_bag
 from activeclass_ros.bag.scenario import rebuild_problem, run_metadata
 from activeclass_ros.bag.schemas import SEPARATOR, SchemaError, dependencies, message_definition
 from activeclass_ros.online.interface import BELIEF_TYPE, OBSERVATION_TYPE
@@ -97,8 +97,9 @@ def test_round_trip_keeps_metadata_channels_and_messages(tmp_path):
     bag = read_bag(path)
     assert bag.complete and bag.damage == ""
     assert bag.topic_counts() == {OBS_TOPIC: 30, BELIEF_TOPIC: 0}
-    assert [bag.decode(m).step for m in bag.messages] == list(range(30))
-    assert bag.messages[3].log_time - bag.messages[3].publish_time == 1000
+    messages = list(bag.messages())
+    assert [bag.decode(m).step for m in messages] == list(range(30))
+    assert messages[3].log_time - messages[3].publish_time == 1000
     run = bag.run
     assert (run.scenario, run.planner, run.seed, run.overrides, run.bag_format) == (
         "medical", "exact", 3, {"horizon": 5}, BAG_FORMAT)
@@ -116,12 +117,12 @@ def test_flushes_every_interval(tmp_path):
     writer = write_bag(path, 43, close=False)
     partial = read_bag(path)  # the writer is still open: no footer yet
     assert not partial.complete
-    assert 43 - 5 <= len(partial.messages) <= 43
+    assert 43 - 5 <= len(list(partial.messages())) <= 43
     writer.close()
-    assert len(read_bag(path).messages) == 43
+    assert len(list(read_bag(path).messages())) == 43
     never = tmp_path / "never.mcap"
     writer = write_bag(never, 43, flush_interval=float("inf"), close=False)
-    assert read_bag(never).messages == []  # nothing flushed yet: all in the open chunk
+    assert list(read_bag(never).messages()) == []  # nothing flushed yet: all in the open chunk
     writer.close()
 
 
@@ -135,7 +136,7 @@ def test_every_truncation_reads_a_prefix(tmp_path):
     for size in range(200, len(data), 37):  # past the header and metadata
         cut.write_bytes(data[:size])
         bag = read_bag(cut)
-        steps = [bag.decode(m).step for m in bag.messages]
+        steps = [bag.decode(m).step for m in bag.messages()]
         assert steps == list(range(len(steps)))
         assert not bag.complete and bag.damage
         seen.append(len(steps))
@@ -148,16 +149,16 @@ def test_recover_makes_a_truncated_bag_complete(tmp_path):
     with pytest.raises(Exception):
         with AnyReader([path]):
             pass
-    result = recover_bag(path)
-    assert result.output == default_recovery_path(path) == tmp_path / "killed.recovered.mcap"
-    assert result.damage and result.messages >= 30
+    assert default_recovery_path(path) == tmp_path / "killed.recovered.mcap"
+    result = recover_bag(read_bag(path), default_recovery_path(path))
+    assert result.losses and result.messages >= 30
+    assert [loss.kind for loss in result.losses] == ["truncated"] and not result.lost_data
     recovered = read_bag(result.output)
     assert recovered.complete
-    assert recovered.metadata == read_bag(path).metadata
+    assert {k: v for k, v in recovered.metadata.items() if k != RECOVERY_RECORD} == read_bag(path).metadata
+    assert json.loads(recovered.metadata[RECOVERY_RECORD]["lost_data"]) is False
     with AnyReader([result.output]) as reader:
         assert sum(c.msgcount for c in reader.connections) == result.messages
-    with pytest.raises(BagError, match="must not overwrite"):
-        recover_bag(path, path)
 
 
 def test_summary_lists_topics_and_state(tmp_path):
@@ -173,7 +174,7 @@ def test_summary_lists_topics_and_state(tmp_path):
 def test_playback_schedule_scales_gaps(tmp_path):
     path = tmp_path / "run.mcap"
     write_bag(path, 5)
-    offsets = [round(t, 6) for t, _ in playback_schedule(read_bag(path).messages, rate=2.0)]
+    offsets = [round(t, 6) for t, _ in playback_schedule(read_bag(path).messages(), rate=2.0)]
     assert offsets == [0.0, 0.005, 0.01, 0.015, 0.02]
     with pytest.raises(ValueError, match="positive"):
         list(playback_schedule([], rate=0))
@@ -251,7 +252,7 @@ def test_cli_one_line_errors(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "not an MCAP file" in err
     assert main(["bag", "info", str(tmp_path / "missing.mcap")]) == 2
-    assert "No such file" in capsys.readouterr().err
+    assert "no such file" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name", ["intruder", "wildlife", "medical"])

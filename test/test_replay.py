@@ -25,7 +25,7 @@ def copy_bag(source: Path, target: Path, keep=lambda message: True, cut_fraction
     with BagWriter(target, metadata=bag.metadata) as writer:
         ids = {c.id: writer.add_topic(c.topic, c.type_name, definition=c.definition, channel_metadata=c.metadata)
                for c in bag.channels.values()}
-        for m in bag.messages:
+        for m in bag.messages():
             if keep(m):
                 writer.write(ids[m.channel.id], m.data, m.log_time, m.publish_time)
     if cut_fraction is not None:
@@ -106,7 +106,7 @@ def test_bag_from_another_version(tmp_path):
     rewritten = read_bag(old)
     with BagWriter(tmp_path / "old2.mcap", metadata={RUN_RECORD: record}) as writer:
         ids = {c.id: writer.add_topic(c.topic, c.type_name) for c in rewritten.channels.values()}
-        for m in rewritten.messages:
+        for m in rewritten.messages():
             writer.write(ids[m.channel.id], m.data, m.log_time)
     with pytest.raises(BagError, match="bag format 'activeclass-bag/0' by activeclass_ros 0.0.1"):
         replay_bag(read_bag(tmp_path / "old2.mcap"))

@@ -10,6 +10,7 @@ strings; structured values are JSON.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict, dataclass, field, fields
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
@@ -22,7 +23,14 @@ RUN_RECORD = "activeclass_run"
 #: Layout of the run record and topics this package reads and writes; bump on a breaking change.
 BAG_FORMAT = "activeclass-bag/1"
 ROS_DISTRO = "kilted"
+#: The metadata record rosbag2 writes (``ROS_DISTRO``), which ``ros2 bag`` tools look for.
+ROSBAG2_RECORD = "rosbag2"
 _JSON_FIELDS = ("overrides", "parameters")
+
+
+def ros_distro() -> str:
+    """``$ROS_DISTRO`` of a sourced ROS install, else the distribution of the ROS wheels this uses."""
+    return os.environ.get("ROS_DISTRO") or ROS_DISTRO
 
 
 def package_version() -> str:

@@ -1,36 +1,48 @@
-"""Read an MCAP bag record by record, tolerating a truncated tail.
+"""Read a bag -- one MCAP file, or a rosbag2 directory of them -- streaming, whatever its state.
 
-:func:`read_bag` streams the file from the start, so it needs no summary section: a bag
-whose recorder was killed reads up to its last intact chunk, and :attr:`Bag.complete` /
-:attr:`Bag.damage` say what was cut.  Messages are kept serialized; :meth:`Bag.decode`
-deserializes them with types built from the bag's own ``ros2msg`` schemas (rosbags), so a
-bag is read by what it says it contains, not by the definitions installed today.
+:func:`read_bag` opens the file(s) with :func:`~activeclass_ros.bag.mcap_file.open_mcap`: a
+finished file is known from its summary alone (topics, counts, metadata: ``bag info`` reads
+nothing else), a killed recorder's or a damaged one is scanned, skipping what is corrupt.
+:meth:`Bag.messages` then streams the messages in log-time order, merging the chunks of every
+file by their time spans, so memory holds only the chunks that overlap in time (one, for a
+bag this package wrote).  Whatever could not be read is a :class:`Loss` in :attr:`Bag.losses`,
+with the messages per topic and the time span it cost.  Messages are kept serialized;
+:meth:`Bag.decode` deserializes them with types built from the bag's own ``ros2msg`` schemas
+(rosbags), so a bag is read by what it says it contains, not by the definitions installed today.
+
+A rosbag2 directory is read through its ``metadata.yaml`` (``relative_file_paths``, split
+bags included); a directory without one (a rosbag2 recorder that was killed) by its ``.mcap``
+files in name order.
 """
 
 from __future__ import annotations
 
-import struct
+import heapq
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
+from operator import itemgetter
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator, NamedTuple
 
-from mcap.exceptions import InvalidMagic, McapError
-from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+import yaml
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import TypesysError
 from rosbags.typesys.msg import get_types_from_msg
 
 from .errors import BagError
+from .mcap_file import McapFile, McapFormatError, Segment, SegmentError, chunk_message_counts, open_mcap
 from .metadata import RUN_RECORD, RunMetadata
 from .schemas import SchemaError, message_definition
+
+#: The rosbag2 directory's description of its files.
+ROSBAG2_METADATA_FILE = "metadata.yaml"
 
 
 @dataclass(frozen=True)
 class BagChannel:
-    """A topic of the bag with its schema."""
+    """A topic of the bag with its schema (one per topic and definition, across split files)."""
 
     id: int
     topic: str
@@ -41,8 +53,7 @@ class BagChannel:
     metadata: dict[str, str]
 
 
-@dataclass(frozen=True)
-class BagMessage:
+class BagMessage(NamedTuple):
     """One serialized message; times are nanoseconds."""
 
     channel: BagChannel
@@ -55,17 +66,62 @@ class BagMessage:
         return self.channel.topic
 
 
+@dataclass(frozen=True)
+class Loss:
+    """Part of a bag that could not be read, and what it held as far as the file still tells."""
+
+    kind: str                        # "corrupt" (later data kept) or "truncated" (the file ends)
+    file: Path
+    offset: int
+    length: int
+    reason: str
+    messages: dict[str, int] | None  # lost messages per topic; None when the file no longer says
+    start_ns: int | None = None
+    end_ns: int | None = None
+
+    def describe(self) -> str:
+        if self.messages is None:
+            what = "an unknown number of messages"
+        elif not self.messages:
+            what = "no messages"
+        else:
+            what = ", ".join(f"{n} on {topic}" for topic, n in sorted(self.messages.items()))
+        span = "" if self.start_ns is None else f" between log times {self.start_ns} and {self.end_ns} ns"
+        where = f"{self.file.name} bytes {self.offset}-{self.offset + self.length}"
+        return f"{self.kind}: {where} ({self.reason}): lost {what}{span}"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"kind": self.kind, "file": str(self.file), "offset": self.offset, "length": self.length,
+                "reason": self.reason, "messages": self.messages, "start_ns": self.start_ns,
+                "end_ns": self.end_ns}
+
+
 @dataclass
 class Bag:
-    """Everything :func:`read_bag` found in a file, in file order."""
+    """A bag opened by :func:`read_bag`: its topics and metadata; messages on demand."""
 
     path: Path
+    files: list[McapFile] = field(default_factory=list)
     library: str = ""
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     channels: dict[int, BagChannel] = field(default_factory=dict)
-    messages: list[BagMessage] = field(default_factory=list)
-    complete: bool = False          # the footer was read: the writer finished the file
-    damage: str = ""                # why reading stopped early ("" when complete)
+    losses: list[Loss] = field(default_factory=list)   # grows when messages() meets a bad chunk
+    _channel_of: dict[tuple[int, int], BagChannel] = field(default_factory=dict)
+    _reported: set[tuple[int, int]] = field(default_factory=set)
+
+    @property
+    def complete(self) -> bool:
+        """Every file was finished by its writer and nothing found so far is damaged."""
+        return all(f.has_footer for f in self.files) and not self.losses
+
+    @property
+    def damage(self) -> str:
+        """What is wrong with the bag, one line ("" when nothing is)."""
+        return "; ".join(loss.describe() for loss in self.losses)
+
+    @property
+    def truncated(self) -> bool:
+        return any(loss.kind == "truncated" for loss in self.losses)
 
     @property
     def run(self) -> RunMetadata:
@@ -76,23 +132,123 @@ class Bag:
         return RunMetadata.from_record(self.metadata[RUN_RECORD], str(self.path))
 
     def topic_counts(self) -> dict[str, int]:
+        """Messages per topic as the bag records them (its summary, or what the scan found)."""
         counts = {c.topic: 0 for c in self.channels.values()}
-        for message in self.messages:
-            counts[message.topic] += 1
+        for index, file in enumerate(self.files):
+            per_channel = file.statistics if file.statistics is not None else _segment_counts(file.segments)
+            for channel_id, n in per_channel.items():
+                channel = self._channel(index, channel_id)
+                if channel is not None:
+                    counts[channel.topic] += n
         return counts
 
+    def time_span(self) -> tuple[int, int] | None:
+        """``(first, last)`` log time in nanoseconds, None for a bag without messages."""
+        segments = [s for f in self.files for s in f.segments if s.counts or f.from_summary]
+        if not segments:
+            return None
+        return min(s.start_time for s in segments), max(s.end_time for s in segments)
+
+    def messages(self, *type_names: str) -> Iterator[BagMessage]:
+        """The messages (of channels carrying ``type_names``, default all) in log-time order, streamed.
+
+        A chunk that turns out corrupt is skipped and added to :attr:`losses`.
+        """
+        wanted = set(type_names)
+        segments = sorted(((s.start_time, i, s.offset, s) for i, f in enumerate(self.files) for s in f.segments),
+                          key=itemgetter(0, 1, 2))
+        starts = [t for t, *_ in segments] + [float("inf")]
+        heap: list[tuple[int, int, list, list, int]] = []  # (next time, serial, times, rows, position)
+        following = 0
+        while True:
+            while following < len(segments) and (not heap or starts[following] <= heap[0][0]):
+                _, index, _, segment = segments[following]
+                following += 1
+                rows = self._rows(index, segment, wanted)
+                if rows:
+                    rows.sort(key=itemgetter(0))
+                    times = [r[0] for r in rows]
+                    heapq.heappush(heap, (times[0], following, times, rows, 0))
+            if not heap:
+                return
+            _, serial, times, rows, position = heapq.heappop(heap)
+            bound = min(starts[following], heap[0][0] if heap else float("inf"))
+            stop = max(position + 1, bisect_right(times, bound, position))
+            for log_time, channel, publish_time, data in rows[position:stop]:
+                yield BagMessage(channel, log_time, publish_time, data)
+            if stop < len(rows):
+                heapq.heappush(heap, (times[stop], serial, times, rows, stop))
+
     def of_type(self, type_name: str) -> list[BagMessage]:
-        """The messages whose channel carries ``type_name`` (``pkg/msg/Type``), in file order."""
-        return [m for m in self.messages if m.channel.type_name == type_name]
+        """The messages of ``type_name`` (``pkg/msg/Type``) as a list, in log-time order (small bags)."""
+        return list(self.messages(type_name))
+
+    def _rows(self, index: int, segment: Segment, wanted: set[str]) -> list[tuple[int, BagChannel, int, bytes]]:
+        file = self.files[index]
+        try:
+            raw = file.segment_messages(segment)
+        except SegmentError as err:
+            self._lose(index, segment, str(err))
+            return []
+        rows, orphans = [], 0
+        for log_time, channel_id, publish_time, data in raw:
+            channel = self._channel(index, channel_id)
+            if channel is None:
+                orphans += 1
+            elif not wanted or channel.type_name in wanted:
+                rows.append((log_time, channel, publish_time, data))
+        if orphans and (index, segment.offset) not in self._reported:
+            self._reported.add((index, segment.offset))
+            self.losses.append(Loss("corrupt", file.path, segment.offset, segment.length,
+                                    "messages of channels defined only in a lost chunk",
+                                    {"(unknown topic)": orphans}, segment.start_time, segment.end_time))
+        return rows
+
+    def _lose(self, index: int, segment: Segment, reason: str) -> None:
+        if (index, segment.offset) in self._reported:
+            return
+        self._reported.add((index, segment.offset))
+        file = self.files[index]
+        counts = chunk_message_counts(file, segment)
+        self.losses.append(Loss("corrupt", file.path, segment.offset, segment.length, reason,
+                                self._topics(index, counts) if counts else None,
+                                segment.start_time, segment.end_time))
+
+    def _channel(self, index: int, channel_id: int) -> BagChannel | None:
+        channel = self._channel_of.get((index, channel_id))
+        if channel is None and channel_id in self.files[index].channels:  # defined inside a chunk just read
+            self._register(index, self.files[index].channels[channel_id])
+            channel = self._channel_of[(index, channel_id)]
+        return channel
+
+    def _register(self, index: int, record) -> None:
+        schema = self.files[index].schemas.get(record.schema_id)
+        key = (record.topic, schema.name if schema else "", schema.encoding if schema else "",
+               schema.data.decode() if schema else "", record.message_encoding)
+        channel = next((c for c in self.channels.values()
+                        if (c.topic, c.type_name, c.schema_encoding, c.definition, c.message_encoding) == key), None)
+        if channel is None:
+            channel = BagChannel(len(self.channels) + 1, key[0], key[1], key[2], key[3], key[4], dict(record.metadata))
+            self.channels[channel.id] = channel
+        self._channel_of[(index, record.id)] = channel
+
+    def _topics(self, index: int, counts: dict[int, int]) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for channel_id, n in counts.items():
+            channel = self._channel(index, channel_id)
+            topic = channel.topic if channel is not None else f"(channel {channel_id})"
+            out[topic] = out.get(topic, 0) + n
+        return out
 
     def require(self, type_names: Iterable[str], purpose: str) -> None:
         """:class:`BagError` unless every type has messages whose definition this version reads."""
         type_names = list(type_names)
         self.require_definitions(type_names, purpose)
+        counts = self.topic_counts()
         for type_name in type_names:
-            if not self.of_type(type_name):
-                topic = next(c.topic for c in self.channels.values() if c.type_name == type_name)
-                raise BagError(f"{self.path}: topic {topic} has no messages ({purpose} needs them)")
+            topics = [c.topic for c in self.channels.values() if c.type_name == type_name]
+            if not any(counts[t] for t in topics):
+                raise BagError(f"{self.path}: topic {topics[0]} has no messages ({purpose} needs them)")
 
     def require_definitions(self, type_names: Iterable[str], purpose: str) -> None:
         """:class:`BagError` unless every type has a topic recorded with the installed definition."""
@@ -160,45 +316,65 @@ def _typestore_for(definitions: tuple[tuple[str, str], ...]):
     return store
 
 
+def _segment_counts(segments: list[Segment]) -> dict[int, int]:
+    out: dict[int, int] = {}
+    for segment in segments:
+        for channel_id, n in segment.counts.items():
+            out[channel_id] = out.get(channel_id, 0) + n
+    return out
+
+
+def bag_files(path: Path) -> list[Path]:
+    """The MCAP files of a bag: the file itself, or a rosbag2 directory's (split) files in order."""
+    if not path.exists():
+        raise BagError(f"{path}: no such file or directory")
+    if not path.is_dir():
+        return [path]
+    described = path / ROSBAG2_METADATA_FILE
+    if described.is_file():
+        try:
+            info = yaml.safe_load(described.read_text())["rosbag2_bagfile_information"]
+            names = list(info["relative_file_paths"])
+            storage = info.get("storage_identifier", "mcap")
+        except (yaml.YAMLError, KeyError, TypeError) as err:
+            raise BagError(f"{described}: not a rosbag2 metadata file ({type(err).__name__}: {err})") from None
+        if storage != "mcap":
+            raise BagError(f"{path}: a rosbag2 bag in {storage!r} storage; only mcap is read "
+                           "(`ros2 bag convert` it to mcap)")
+        files = [path / name for name in names]
+        missing = [str(f) for f in files if not f.is_file()]
+        if missing:
+            raise BagError(f"{path}: {ROSBAG2_METADATA_FILE} lists files that are not there: {', '.join(missing)}")
+        return files
+    files = sorted(path.glob("*.mcap"))
+    if not files:
+        raise BagError(f"{path}: a directory with neither {ROSBAG2_METADATA_FILE} nor .mcap files, not a bag")
+    return files
+
+
 def read_bag(path: str | Path) -> Bag:
-    """Read a bag; a truncated or damaged tail ends the read (see :attr:`Bag.damage`)."""
+    """Open a bag (an .mcap file or a rosbag2 directory); :class:`BagError` if it is not one.
+
+    Damage does not fail: it is listed in :attr:`Bag.losses` and costs only what is damaged.
+    """
     path = Path(path)
     bag = Bag(path)
-    schemas: dict[int, Schema] = {}
-    with open(path, "rb") as stream:
-        records = StreamReader(stream, validate_crcs=True).records
+    for index, file_path in enumerate(bag_files(path)):
         try:
-            header = next(records)
-        except InvalidMagic:
-            raise BagError(f"{path}: not an MCAP file (bad magic bytes)") from None
-        except (McapError, struct.error):
-            raise BagError(f"{path}: not an MCAP file (it ends before its header does)") from None
-        if not isinstance(header, Header) or header.profile != Profile.ROS2:
-            profile = getattr(header, "profile", "?")
-            raise BagError(f"{path}: MCAP profile {profile!r}, expected 'ros2' (a ROS 2 bag)")
-        bag.library = header.library
-        try:
-            for record in records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    if record.id not in bag.channels:
-                        schema = schemas.get(record.schema_id)
-                        bag.channels[record.id] = BagChannel(
-                            record.id, record.topic, schema.name if schema else "",
-                            schema.encoding if schema else "", schema.data.decode() if schema else "",
-                            record.message_encoding, dict(record.metadata))
-                elif isinstance(record, Message):
-                    bag.messages.append(BagMessage(bag.channels[record.channel_id], record.log_time,
-                                                   record.publish_time, record.data))
-                elif isinstance(record, Metadata):
-                    bag.metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, (DataEnd, Footer)):
-                    bag.complete = isinstance(record, Footer)
-        except Exception as err:  # noqa: BLE001 - any failure past the header is a damaged tail
-            bag.damage = (f"truncated after {stream.tell()} bytes ({type(err).__name__}"
-                          + (f": {err}" if str(err) else "") + ")")
-            bag.complete = False
-    if not bag.complete and not bag.damage:
-        bag.damage = "no footer (the writer did not finish)"
+            file = open_mcap(file_path)
+        except McapFormatError as err:
+            raise BagError(f"{file_path}: {err}") from None
+        if file.profile != Profile.ROS2:
+            file.close()
+            raise BagError(f"{file_path}: MCAP profile {file.profile!r}, expected 'ros2' (a ROS 2 bag)")
+        bag.files.append(file)
+        bag.library = bag.library or file.library
+        for name, values in file.metadata:
+            bag.metadata.setdefault(name, values)
+        for record in file.channels.values():
+            bag._register(index, record)
+        for damage in file.damage:
+            bag.losses.append(Loss(damage.kind, file.path, damage.offset, damage.length, damage.reason,
+                                   None if damage.counts is None else bag._topics(index, damage.counts),
+                                   damage.start_time, damage.end_time))
     return bag

@@ -142,7 +142,7 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
     report = ReplayReport(settings, recorded, dict(overrides or {}))
     replayed_decisions: dict[tuple[str, int], str] = {}
     episode_order: list[tuple[str, int]] = []
-    for message in sorted(bag.of_type(OBSERVATION_TYPE), key=lambda m: m.log_time):
+    for message in bag.messages(OBSERVATION_TYPE):
         observation = report_from_msg(bag.decode(message))
         key = (observation.target_id, observation.episode)
         if key not in episode_order:
@@ -174,14 +174,14 @@ def _recorded_outputs(bag: Bag) -> dict[str, dict]:
     present = {c.type_name for c in bag.channels.values()}
     bag.require_definitions([t for t in (ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE) if t in present], "replay")
     out: dict[str, dict] = {"actions": {}, "beliefs": {}, "decisions": {}}
-    for message in bag.of_type(ACTION_TYPE):
+    for message in bag.messages(ACTION_TYPE):
         m = bag.decode(message)
         out["actions"].setdefault((m.target_id, m.episode, m.step), m.action)
-    for message in bag.of_type(BELIEF_TYPE):
+    for message in bag.messages(BELIEF_TYPE):
         m = bag.decode(message)
         if len(m.probabilities):
             out["beliefs"].setdefault((m.target_id, m.episode, m.step), tuple(map(float, m.probabilities)))
-    for message in bag.of_type(DECISION_TYPE):
+    for message in bag.messages(DECISION_TYPE):
         m = bag.decode(message)
         out["decisions"][(m.target_id, m.episode)] = _decision_text(m.outcome_name, m.value, m.steps)
     if not out["decisions"] and not out["actions"]:

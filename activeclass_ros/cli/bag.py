@@ -1,51 +1,82 @@
-"""Inspect a recorded bag (info) or complete a truncated one (recover).
+"""Inspect a recorded bag (info) or rewrite a damaged or unfinished one as a complete bag (recover).
 
-`activeclass bag info BAG` prints the topics, message counts, duration and run metadata;
-`activeclass bag recover BAG [-o OUT]` rewrites what a killed recorder left as a complete
-MCAP file (default OUT: BAG with suffix .recovered.mcap) that every ROS 2 tool reads.
+`activeclass bag info BAG` prints the topics, message counts, duration, state and run metadata,
+from the bag's summary when it has one (--verify also reads every chunk); `activeclass bag
+recover BAG [-o OUT] [--force]` writes everything readable as a complete bag (default OUT:
+BAG.recovered.mcap; a name without .mcap: a rosbag2 directory).  BAG is an .mcap file or a
+rosbag2 directory.  Exit status of recover: 0 nothing lost, 1 written but data was lost
+(listed, and recorded in OUT's metadata), 2 error (nothing written).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 from .common import print_json
+
+#: ``bag recover`` exit status when the output was written but part of the source was unreadable.
+DATA_LOST = 1
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="bag_command", required=True, metavar="ACTION")
-    info = sub.add_parser("info", help="topics, counts, duration and run metadata of a bag")
-    info.add_argument("bag", help="the .mcap file")
+    info = sub.add_parser("info", help="topics, counts, duration, state and run metadata of a bag")
+    info.add_argument("bag", help="the .mcap file or rosbag2 directory")
+    info.add_argument("--verify", action="store_true",
+                      help="read every chunk (finds corruption a finished file's summary cannot show)")
     info.add_argument("--json", action="store_true", help="print one JSON line")
-    recover = sub.add_parser("recover", help="rewrite a truncated bag as a complete one")
-    recover.add_argument("bag", help="the .mcap file a killed recorder left")
-    recover.add_argument("--output", "-o", help="where to write (default: BAG.recovered.mcap)")
+    recover = sub.add_parser("recover", help="rewrite a damaged or unfinished bag as a complete one")
+    recover.add_argument("bag", help="the .mcap file or rosbag2 directory")
+    recover.add_argument("--output", "-o", help="where to write (default: BAG.recovered.mcap); "
+                                                "a name without .mcap is a rosbag2 directory")
+    recover.add_argument("--force", action="store_true", help="replace OUTPUT if it exists")
+    recover.add_argument("--json", action="store_true", help="print one JSON line")
 
 
 def run(args: argparse.Namespace) -> int:
     from ..bag.metadata import RUN_RECORD  # mcap and rosbags only for this command
     from ..bag.reader import read_bag
-    from ..bag.recovery import bag_summary, recover_bag
+    from ..bag.recovery import bag_summary, default_recovery_path, recover_bag
+    from ..bag.writer import is_directory_form
+    from .outputs import check_output, safe_output
 
     if args.bag_command == "recover":
-        result = recover_bag(args.bag, args.output)
-        state = f"was damaged: {result.damage}" if result.damage else "was already complete"
-        print(f"{result.output}: {result.messages} messages recovered ({result.source} {state})")
-        return 0
-    summary = bag_summary(read_bag(args.bag))
+        output = Path(args.output) if args.output else default_recovery_path(Path(args.bag))
+        check_output(output, inputs=[args.bag], force=args.force)  # before reading anything
+        bag = read_bag(args.bag)
+        with safe_output(output, inputs=[args.bag], force=args.force,
+                         directory=is_directory_form(output)) as temporary:
+            result = recover_bag(bag, temporary, file_stem=output.name)
+        if args.json:
+            print_json({"source": str(result.source), "output": str(output), "messages": result.messages,
+                        "lost_data": result.lost_data, "losses": [loss.to_json() for loss in result.losses]})
+        else:
+            state = "nothing lost" if not result.losses else "; ".join(loss.describe() for loss in result.losses)
+            print(f"{output}: {result.messages} messages recovered from {result.source} ({state})")
+        return DATA_LOST if result.lost_data else 0
+    bag = read_bag(args.bag)
+    summary = bag_summary(bag, verify=args.verify)
     if args.json:
         print_json(summary)
         return 0
-    state = "complete" if summary["complete"] else f"INCOMPLETE: {summary['damage']} (activeclass bag recover)"
+    if summary["complete"]:
+        state = "complete" + (", every chunk verified" if args.verify else " (summary read; --verify reads the chunks)")
+    else:
+        state = "INCOMPLETE (activeclass bag recover)"
     print(f"{summary['path']}: {summary['messages']} messages over {summary['duration_s']:.3f} s, {state}")
+    for loss in bag.losses:
+        print(f"  {loss.describe()}")
     width = max((len(t["topic"]) for t in summary["topics"]), default=0)
     for topic in summary["topics"]:
         print(f"  {topic['topic']:<{width}}  {topic['messages']:>7}  {topic['type']}")
     run_record = summary["metadata"].get(RUN_RECORD)
     if run_record:
         for key in ("scenario", "model", "planner", "seed", "overrides", "parameters", "package_version",
-                    "bag_format", "created"):
+                    "ros_distro", "bag_format", "created"):
             print(f"  {key}: {run_record.get(key, '')}")
     else:
-        print(f"  (no {RUN_RECORD} metadata: not recorded by activeclass)")
+        print(f"  (no {RUN_RECORD} metadata: not recorded by activeclass)", file=sys.stderr)
     return 0
+
