@@ -53,12 +53,14 @@ import pomdp_py
 from tqdm import tqdm
 
 from activeclass_ros.core.ams import ESTIMATORS, CBAMSPlanner
-from activeclass_ros.core.evaluation import Episode, episode_streams, evaluate, summarise
+from activeclass_ros.core.episode import EpisodeResult, ModelWorld, play_episode
+from activeclass_ros.core.evaluation import episode_streams, evaluate
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.mcts import MCTSPlanner
 from activeclass_ros.core.model import THRESHOLD_TOLERANCE
-from activeclass_ros.core.planner import terminal_result
+from activeclass_ros.core.planner import Planner, PlanResult
 from activeclass_ros.core.problem import _cost_slack
+from activeclass_ros.core.summary import summarise
 from activeclass_ros.domains.scenarios import load_problem
 from timing import median_seconds
 
@@ -216,29 +218,48 @@ class POMCPBaseline:
         return pomdp_py.POMCP(max_depth=self.problem.horizon, discount_factor=1.0, num_sims=self.samples,
                               exploration_const=math.sqrt(2), rollout_policy=self.policy, show_progress=False)
 
-    def episode(self, seed: int, index: int) -> tuple[Episode, int]:
-        """One closed-loop episode (same world stream as ``evaluation``); returns it and the deprivations."""
+    def episode(self, seed: int, index: int) -> tuple[EpisodeResult, int]:
+        """One closed-loop episode (the same loop and world stream as ``evaluation``); returns it and
+        the particle deprivations."""
         world_rng, planner_seed = episode_streams(seed, index)
-        random.seed(planner_seed)
-        problem = self.problem
-        model = int(world_rng.choice(problem.n_models, p=problem.priors))
-        node, agent, planner = problem.root(), self.new_agent(problem.root()), self.new_planner()
-        latencies, deprived = [], 0
-        while (end := terminal_result(problem, node)) is None:
-            start = time.perf_counter()
-            action = planner.plan(agent).index
-            latencies.append(time.perf_counter() - start)
-            next_state, observation = problem.sample_world(node.state, model, action, world_rng)
-            belief = problem.update_belief(node.state, node.belief, action, next_state, observation)
-            node = problem.step_node(node, action, next_state, observation, belief)
-            agent.update_history(self.actions[action], StateObservation(next_state))
+        planner = POMCPPlanner(self)
+        result = play_episode(self.problem, planner, ModelWorld(self.problem, world_rng), planner_seed)
+        return result, planner.deprived
+
+
+class POMCPPlanner(Planner):
+    """pomdp-py's POMCP behind the :class:`Planner` interface, so the one episode loop runs it.
+
+    Each decision after the first updates the agent's history and tree with the executed action
+    and the observed state; an observation POMCP never simulated restarts it from the exact
+    posterior (a particle deprivation, counted).
+    """
+
+    name = "pomcp"
+
+    def __init__(self, baseline: POMCPBaseline):
+        super().__init__(baseline.problem)
+        self.baseline = baseline
+        self.deprived = 0
+        self.agent = self.pomcp = None
+        self.last_action: int | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        random.seed(seed)
+        root = self.problem.root()
+        self.agent, self.pomcp, self.last_action = self.baseline.new_agent(root), self.baseline.new_planner(), None
+
+    def _plan(self, node, deadline):
+        if self.last_action is not None:
+            action, observed = self.baseline.actions[self.last_action], StateObservation(node.state)
+            self.agent.update_history(action, observed)
             try:
-                planner.update(agent, self.actions[action], StateObservation(next_state))
+                self.pomcp.update(self.agent, action, observed)
             except ValueError:  # the observation was never simulated: restart from the exact posterior
-                deprived += 1
-                agent, planner = self.new_agent(node), self.new_planner()
-        return Episode(end.stats["terminal"], model, node.cost, node.step, tuple(latencies),
-                       self.samples * len(latencies)), deprived
+                self.deprived += 1
+                self.agent, self.pomcp = self.baseline.new_agent(node), self.baseline.new_planner()
+        self.last_action = self.pomcp.plan(self.agent).index
+        return PlanResult(self.last_action, float("nan"), self.baseline.samples)
 
 
 _baseline: POMCPBaseline | None = None
@@ -249,7 +270,7 @@ def _pomcp_init(problem, samples: int, particles: int) -> None:
     _baseline = POMCPBaseline(problem, samples, particles)
 
 
-def _pomcp_range(seed: int, lo: int, hi: int) -> list[tuple[Episode, int]]:
+def _pomcp_range(seed: int, lo: int, hi: int) -> list[tuple[EpisodeResult, int]]:
     with contextlib.redirect_stdout(io.StringIO()):  # pomdp-py prints every particle reinvigoration
         return [_baseline.episode(seed, k) for k in range(lo, hi)]
 
@@ -265,8 +286,8 @@ def pomcp_closed_loop(problem, samples: int, particles: int, episodes: int, seed
         for future, (lo, hi) in zip([pool.submit(_pomcp_range, seed, lo, hi) for lo, hi in ranges], ranges):
             results += future.result()
             bar.update(hi - lo)
-    report = summarise(problem, [e for e, _ in results], time.perf_counter() - start)
-    return {**report.as_dict(), "particle_deprivations": sum(d for _, d in results)}
+    report = summarise([e for e, _ in results], time.perf_counter() - start)
+    return {**report, "particle_deprivations": sum(d for _, d in results)}
 
 
 # ---------------------------------------------------------------------- measurements
@@ -340,14 +361,14 @@ def main() -> None:
     pomcp = pomcp_closed_loop(problem, args.samples, args.particles, args.episodes, args.seed, args.jobs)
     long = evaluate(problem, "mcts", samples=args.samples, episodes=args.long_episodes, seed=args.seed + 1,
                     jobs=args.jobs)
-    result["closed_loop"] = {"samples": args.samples, "jobs": args.jobs, "mcts": mcts.as_dict(), "pomcp": pomcp,
-                             "mcts_long": long.as_dict()}
+    result["closed_loop"] = {"samples": args.samples, "jobs": args.jobs, "mcts": mcts, "pomcp": pomcp,
+                             "mcts_long": long}
     result["targets"] = {
         "mcts_rate_over_pomcp_steady": min(r["steady_over_pomcp"] for r in result["simulation_rate"]),
         "mcts_rate_met": all(r["steady_over_pomcp"] >= MCTS_RATE_FACTOR for r in result["simulation_rate"]),
-        "mcts_closed_loop_not_below_mu_star": long.ci90[1] >= exact.value,
-        "mcts_closed_loop_seconds": mcts.seconds,
-        "mcts_closed_loop_seconds_met": args.episodes < 2000 or mcts.seconds < CLOSED_LOOP_SECONDS,
+        "mcts_closed_loop_not_below_mu_star": long["classified_ci90"][1] >= exact.value,
+        "mcts_closed_loop_seconds": mcts["seconds"],
+        "mcts_closed_loop_seconds_met": args.episodes < 2000 or mcts["seconds"] < CLOSED_LOOP_SECONDS,
         "cb_ams_error": result["cb_ams"]["max"]["error"],
         "cb_ams_met": abs(result["cb_ams"]["max"]["error"]) <= AMS_TOLERANCE,
         "load_average_after": os.getloadavg(),

@@ -36,7 +36,7 @@ from stormpy.datastructures import BitVector, SparseMatrixBuilder
 from stormpy.models import SparseMdp, SparseModelComponents, StateLabeling
 
 from activeclass_ros.core.model import HMMDP, THRESHOLD_TOLERANCE, Task
-from activeclass_ros.core.problem import Status
+from activeclass_ros.core.outcome import Outcome
 
 OPEN, GOAL, UNSAFE = 0, 1, 2
 
@@ -200,10 +200,10 @@ def export_layers(layers, n_actions: int) -> SparseMdp:
         entry_target.append(offsets[k + 1] + layer.edge_child)
         entry_prob.append(layer.edge_prob)
         n_choices += len(unique_pairs)
-    status = np.concatenate([layer.status for layer in layers])
+    status = np.concatenate([layer.outcome for layer in layers])
     return build_sparse_mdp(int(offsets[-1]), _concatenate(choice_state, np.int64),
                             _concatenate(entry_choice, np.int64), _concatenate(entry_target, np.int64),
-                            _concatenate(entry_prob, float), status == Status.GOAL, status == Status.UNSAFE)
+                            _concatenate(entry_prob, float), status == Outcome.CLASSIFIED, status == Outcome.UNSAFE)
 
 
 def _concatenate(parts: list, dtype) -> np.ndarray:

@@ -28,18 +28,18 @@ def last_json(result: subprocess.CompletedProcess) -> dict:
 def test_intruder_demo_json():
     result = demo("--scenario", "intruder", "--planner", "exact", "--episodes", "4", "--json")
     summary = last_json(result)
-    assert {"episodes", "success_rate", "latency_p50", "latency_p95"} <= set(summary)
-    assert summary["episodes"] == 4 and summary["decisions"] == 4
-    assert 0.0 <= summary["success_rate"] <= 1.0
-    assert 0.0 < summary["latency_p50"] <= summary["latency_p95"]
-    assert "success rate" in result.stdout and "latency" in result.stdout
+    from activeclass_ros.core.summary import summarise
+    assert set(summarise([])) <= set(summary)
+    assert summary["episodes"] == 4 and summary["outcomes"]["TIMEOUT"] == 0
+    assert summary["classified"] == summary["correct"] + summary["wrong"] == summary["outcomes"]["CLASSIFIED"]
+    assert summary["decisions"] >= 4 and 0.0 < summary["latency_p50"] <= summary["latency_p95"]
+    assert "classified" in result.stdout and "correct" in result.stdout and "latency" in result.stdout
 
 
 def test_medical_demo_with_two_targets():
     summary = last_json(demo("--scenario", "medical", "--planner", "exact", "--episodes", "3", "--targets", "2",
                              "--json"))
-    assert summary["target_episodes"] == 6 and summary["decisions"] == 6
-    assert set(summary["outcomes"]) <= {"CLASSIFIED", "UNSAFE", "COST_EXHAUSTED", "HORIZON_REACHED"}
+    assert summary["episodes"] == 6 and summary["outcomes"]["TIMEOUT"] == summary["outcomes"]["ABORTED"] == 0
 
 
 def test_set_and_true_model_reach_the_nodes_and_the_recording(tmp_path):
@@ -83,11 +83,11 @@ def test_main_job_intruder_mcts_20_episodes():
     """What ``make demo`` runs; decision latency and wall time are reported, not asserted."""
     summary = last_json(demo("--scenario", "intruder", "--planner", "mcts", "--samples", "1000", "--episodes", "20",
                              "--json"))
-    assert summary["episodes"] == 20 and summary["decisions"] == 20
-    assert summary["success_rate"] >= 0.5  # P_max ~ 0.81 at H=6, D=8
+    assert summary["episodes"] == 20 and summary["outcomes"]["TIMEOUT"] == 0
+    assert summary["classified_rate"] >= 0.5  # P_max ~ 0.81 at H=6, D=8
 
 
 @pytest.mark.slow
 def test_wildlife_demo():
     summary = last_json(demo("--scenario", "wildlife", "--episodes", "2", "--json"))
-    assert summary["decisions"] == 2 and summary["timed_actions"] > 0
+    assert summary["episodes"] == 2 and summary["outcomes"]["TIMEOUT"] == 0 and summary["decisions"] > 0

@@ -1,4 +1,4 @@
-"""Closed-loop evaluation: the exact policy's success rate is mu*, seeding, jobs, failure causes, CLI."""
+"""Closed-loop evaluation: the exact policy's classified rate is mu*, seeding, jobs, failure causes, CLI."""
 
 from __future__ import annotations
 
@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from activeclass_ros.cli import main
-from activeclass_ros.core.evaluation import FAILURE_CAUSES, evaluate, wilson_interval
+from activeclass_ros.core.evaluation import evaluate
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model_file import load_model_file, model_from_dict
-from activeclass_ros.core.problem import Status
+from activeclass_ros.core.outcome import Outcome
+from activeclass_ros.core.summary import summarise, wilson_interval
 from activeclass_ros.domains.scenarios import config_dir
 from random_models import random_model_data
 
@@ -31,7 +32,7 @@ def per_model_success(solution, model: int) -> float:
     """
     reach, success = np.array([1.0]), 0.0
     for layer, below in zip(solution.layers, solution.layers[1:] + [None]):
-        success += reach[layer.status == Status.GOAL].sum()
+        success += reach[layer.outcome == Outcome.CLASSIFIED].sum()
         if below is None:
             break
         on_policy = layer.edge_action == layer.best_action[layer.edge_parent]
@@ -45,17 +46,18 @@ def per_model_success(solution, model: int) -> float:
 def test_exact_policy_succeeds_with_probability_mu_star(medical):
     exact = solve_exact(medical)
     report = evaluate(medical, "exact", episodes=3000, seed=1)
-    sigma = math.sqrt(exact.value * (1 - exact.value) / report.episodes)
-    assert abs(report.success_rate - exact.value) < 3.5 * sigma
-    assert report.successes + sum(report.failures.values()) == report.episodes
+    sigma = math.sqrt(exact.value * (1 - exact.value) / report["episodes"])
+    assert abs(report["classified_rate"] - exact.value) < 3.5 * sigma
+    assert sum(report["outcomes"].values()) == report["episodes"] == 3000
+    assert report["outcomes"]["CLASSIFIED"] == report["classified"] == report["correct"] + report["wrong"]
 
 
 @pytest.mark.parametrize("model", [0, 1])
 def test_exact_policy_per_true_model_matches_forward_propagation(medical, model):
     expected = per_model_success(solve_exact(medical), model)
     report = evaluate(medical, "exact", episodes=1500, seed=2, true_model=model)
-    assert abs(report.success_rate - expected) < 3.5 * math.sqrt(expected * (1 - expected) / 1500)
-    assert set(report.per_model_success) == {medical.model_names[model]}
+    assert abs(report["classified_rate"] - expected) < 3.5 * math.sqrt(expected * (1 - expected) / 1500)
+    assert set(report["per_model"]) == {medical.model_names[model]}
 
 
 def test_forward_propagation_reference_averages_to_mu_star(medical):
@@ -65,12 +67,12 @@ def test_forward_propagation_reference_averages_to_mu_star(medical):
 
 
 def test_same_seed_same_report_for_any_number_of_jobs(medical):
-    runs = [evaluate(medical, "mcts", samples=200, episodes=24, seed=5, jobs=jobs).as_dict() for jobs in (1, 2)]
-    timing = ("latency_p50", "latency_p95", "latency_max", "seconds")
+    runs = [evaluate(medical, "mcts", samples=200, episodes=24, seed=5, jobs=jobs) for jobs in (1, 2)]
+    timing = ("latency_p50", "latency_p95", "latency_max", "planning_time_p50", "planning_time_p95", "seconds")
     assert [{k: v for k, v in r.items() if k not in timing} for r in runs][0] == \
            [{k: v for k, v in r.items() if k not in timing} for r in runs][1]
-    other = evaluate(medical, "mcts", samples=200, episodes=24, seed=6).as_dict()
-    assert (other["successes"], other["mean_cost"]) != (runs[0]["successes"], runs[0]["mean_cost"])
+    other = evaluate(medical, "mcts", samples=200, episodes=24, seed=6)
+    assert (other["classified"], other["mean_cost"]) != (runs[0]["classified"], runs[0]["mean_cost"])
 
 
 def test_a_tight_cost_bound_fails_by_cost_not_by_horizon():
@@ -80,9 +82,10 @@ def test_a_tight_cost_bound_fails_by_cost_not_by_horizon():
     data["task"].update(horizon=6, cost_bound=2.0, unsafe_states=[])
     problem = ExplicitProblem(*model_from_dict(data))
     report = evaluate(problem, "exact", episodes=300, seed=0)
-    assert report.failures["cost"] > 0 and report.failures["horizon"] == 0 and report.failures["unsafe"] == 0
-    assert report.mean_steps <= 2.0 and report.mean_cost <= 2.0
-    assert report.success_rate == pytest.approx(solve_exact(problem).value, abs=0.1)
+    failures = report["outcomes"]
+    assert failures["COST_EXHAUSTED"] > 0 and failures["HORIZON_REACHED"] == 0 and failures["UNSAFE"] == 0
+    assert report["mean_steps"] <= 2.0 and report["mean_cost"] <= 2.0
+    assert report["classified_rate"] == pytest.approx(solve_exact(problem).value, abs=0.1)
 
 
 def test_wilson_interval_matches_scipy():
@@ -106,12 +109,31 @@ def test_cli_evaluate_prints_one_json_line(capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 1
     record = json.loads(lines[0])
-    for key in ("success_rate", "ci90", "episodes", "mean_cost", "mean_steps", "latency_p50", "latency_p95",
-                "seconds"):
-        assert key in record
+    summary_keys = set(summarise([]))
+    assert summary_keys <= set(record)
     assert record["episodes"] == 30 and record["solver"] == "mcts"
-    assert record["ci90"][0] <= record["success_rate"] <= record["ci90"][1]
-    assert sum(record["failures"][c] for c in FAILURE_CAUSES) + record["successes"] == 30
+    assert sum(record["outcomes"].values()) == 30
+    assert record["classified"] == record["outcomes"]["CLASSIFIED"] == record["correct"] + record["wrong"]
+    assert record["classified_rate"] == record["classified"] / 30
+
+
+def test_one_summary_counts_goal_correct_and_wrong_apart():
+    from activeclass_ros.core.episode import EpisodeResult
+    results = [EpisodeResult(Outcome.CLASSIFIED, "m1", "a", "a", 2.0, 2, (0.1,), (0.1,), 10),
+               EpisodeResult(Outcome.CLASSIFIED, "m2", "b", "a", 4.0, 4, (0.2, 0.3), (0.2, 0.3), 20),
+               EpisodeResult(Outcome.UNSAFE, "m1", "a", "", 1.0, 1, (0.4,), (0.4,), 5),
+               EpisodeResult(Outcome.TIMEOUT)]
+    s = summarise(results, seconds=3.0)
+    assert (s["episodes"], s["classified"], s["correct"], s["wrong"]) == (4, 2, 1, 1)
+    assert (s["classified_rate"], s["correct_rate"], s["wrong_rate"]) == (0.5, 0.25, 0.25)
+    assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "HORIZON_REACHED": 0, "COST_EXHAUSTED": 0,
+                             "TIMEOUT": 1, "ABORTED": 0}
+    assert s["mean_cost"] == pytest.approx(7.0 / 3) and s["mean_steps"] == pytest.approx(7 / 3)  # decided only
+    assert s["decisions"] == 4 and s["mean_simulations"] == pytest.approx(35 / 4)
+    assert s["latency_max"] == 0.4 and s["latency_p50"] == pytest.approx(0.25)
+    assert s["per_model"] == {"m1": {"episodes": 2, "classified_rate": 0.5, "correct_rate": 0.5},
+                              "m2": {"episodes": 1, "classified_rate": 1.0, "correct_rate": 0.0}}
+    assert s["classified_ci90"] == pytest.approx(list(wilson_interval(2, 4)))
 
 
 def test_cli_evaluate_rejects_an_unknown_true_model(capsys):

@@ -24,7 +24,8 @@ from activeclass_ros.core.model import THRESHOLD_TOLERANCE
 from activeclass_ros.core.model_file import parse_model_text
 from activeclass_ros.core.node_merge import MERGE_RESOLUTION, merge_labels
 from activeclass_ros.core.planner import ExactPlanner
-from activeclass_ros.core.problem import Node, Status
+from activeclass_ros.core.outcome import Outcome
+from activeclass_ros.core.problem import Node
 from activeclass_ros.domains.scenarios import load_problem
 
 #: The thresholds (lambda_1, lambda_2) of Fig. 5 of the paper.
@@ -106,7 +107,7 @@ def test_one_step_unfolding_is_fig4():
         assert p == pytest.approx(prob, abs=1e-12)
         np.testing.assert_allclose(first.beliefs[child], belief, atol=1e-12)
         assert first.costs[child] == cost
-        assert first.status[child] == (Status.GOAL if goal else Status.OPEN)
+        assert first.outcome[child] == (Outcome.CLASSIFIED if goal else Outcome.HORIZON_REACHED)  # H = 1
     # Only a2 can classify in one step: P_max = 0.25 (q4, which lands exactly on lambda_1 = 0.8)
     assert solution.value == pytest.approx(0.25, abs=1e-12)
     assert problem.action_names[solution.action] == "a2"
@@ -115,7 +116,7 @@ def test_one_step_unfolding_is_fig4():
 def test_goal_node_q4_is_not_expanded():
     solution = solve_exact(medical(horizon=2))
     first = solution.layers[1]
-    q4 = np.flatnonzero(first.status == Status.GOAL)
+    q4 = np.flatnonzero(first.outcome == Outcome.CLASSIFIED)
     assert len(q4) == 1
     expanded = np.unique(first.edge_parent)
     assert q4[0] not in expanded and len(expanded) == 5
@@ -179,7 +180,7 @@ def test_safety_is_checked_before_the_goal():
     """Model m1 ends in the unsafe state 'trap' with belief (1, 0): unsafe, not a goal."""
     problem = from_yaml(TRAP)
     trap = Node(1, np.array([1.0, 0.0]), 0.0, 1)
-    assert problem.node_status(trap) == Status.UNSAFE
+    assert problem.outcome(trap) == Outcome.UNSAFE
     assert solve_exact(problem).value == pytest.approx(0.5, abs=1e-12)
     assert solve_exact(problem.with_task(unsafe_states=frozenset())).value == pytest.approx(1.0, abs=1e-12)
     assert assert_matches_reference(problem) == pytest.approx(0.5, abs=1e-12)
@@ -189,8 +190,8 @@ def test_belief_bound_violation_is_checked_before_the_goal():
     """B_safe as a belief bound: a belief of class 1 above 0.95 is unsafe, however certain."""
     problem = from_yaml(TRAP.replace("unsafe_states: [trap]",
                                      "belief_bounds: [{attribute: class, value: '1', max: 0.95}]"))
-    assert problem.node_status(Node(1, np.array([1.0, 0.0]), 0.0, 1)) == Status.UNSAFE
-    assert problem.node_status(Node(2, np.array([0.0, 1.0]), 0.0, 1)) == Status.GOAL
+    assert problem.outcome(Node(1, np.array([1.0, 0.0]), 0.0, 1)) == Outcome.UNSAFE
+    assert problem.outcome(Node(2, np.array([0.0, 1.0]), 0.0, 1)) == Outcome.CLASSIFIED
     assert assert_matches_reference(problem) == pytest.approx(0.5, abs=1e-12)
 
 
@@ -252,7 +253,7 @@ def test_open_node_without_affordable_action_has_value_zero():
     solution = solve_exact(problem)
     assert solution.value == 0.0
     stuck = Node(2, np.array([0.5, 0.5]), 0.2, 2)  # at c2, every action would cost 0.3 > 0.25
-    assert problem.node_status(stuck) == Status.OPEN
+    assert problem.outcome(stuck) == Outcome.COST_EXHAUSTED
     assert len(problem.available_actions(stuck)) == 0
     assert solution.policy_action(stuck) == (-1, 0.0)
     result = ExactPlanner(problem).plan(stuck)
@@ -457,7 +458,7 @@ def success_frequency(problem: ExplicitProblem, episodes: int, seed: int) -> flo
             state, observation = problem.sample_world(node.state, int(true_model), found[0], rng)
             belief = problem.update_belief(node.state, node.belief, found[0], state, observation)
             node = problem.step_node(node, found[0], state, observation, belief)
-        successes += problem.node_status(node) == Status.GOAL
+        successes += problem.outcome(node) == Outcome.CLASSIFIED
     return successes / episodes
 
 

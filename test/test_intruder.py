@@ -9,7 +9,7 @@ import pytest
 
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.model import ModelError
-from activeclass_ros.core.problem import Status
+from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import MOVE_DELTAS, line_cells
 from activeclass_ros.domains.scenarios import load_problem
@@ -113,7 +113,7 @@ def test_task_matches_the_paper():
     green = {problem.layout.state_label(c) for c in problem.layout.green}
     assert task.unsafe_states == green
     states = np.arange(problem.model.n_states)
-    unsafe = problem.status(states, np.tile([0.5, 0.5], (len(states), 1))) == Status.UNSAFE
+    unsafe = problem.outcomes(states, np.tile([0.5, 0.5], (len(states), 1))) == Outcome.UNSAFE
     assert {problem.state_name(s) for s in states[unsafe]} == green
 
 
@@ -189,14 +189,14 @@ def test_closed_loop_success_rate_of_mu_star_matches_its_value():
     for episode in range(n):
         obs, _ = env.reset(seed=episode)
         node = problem.root()
-        while problem.node_status(node) == Status.OPEN and node.step < problem.horizon:
+        while problem.outcome(node) == Outcome.OPEN and node.step < problem.horizon:
             action, _ = solution.policy_action(node)
             if action < 0:
                 break
             obs, _ = env.step(action)
             belief = problem.update_belief(node.state, node.belief, action, obs.state, -1)
             node = problem.step_node(node, action, obs.state, -1, belief)
-        wins += problem.node_status(node) == Status.GOAL
+        wins += problem.outcome(node) == Outcome.CLASSIFIED
     assert abs(wins / n - solution.value) <= 4 * math.sqrt(solution.value * (1 - solution.value) / n)
 
 

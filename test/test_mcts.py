@@ -11,7 +11,8 @@ from activeclass_ros.core import mcts
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.belief_graph import NOT_EXPANDED
 from activeclass_ros.core.mcts import MCTSPlanner
-from activeclass_ros.core.problem import Node, Status
+from activeclass_ros.core.outcome import Outcome
+from activeclass_ros.core.problem import Node
 from activeclass_ros.core.solvers import PLANNER_NAMES, make_planner
 from activeclass_ros.domains.scenarios import load_problem
 from random_models import random_problem
@@ -64,10 +65,9 @@ def test_subtree_of_the_reached_node_is_reused(medical):
     planner = MCTSPlanner(medical, samples=2000, seed=5)
     first = planner.plan(medical.root())
     succ = medical.successors(medical.root(), first.action)
-    k = int(np.flatnonzero(medical.status(succ.next_state, succ.next_belief) == Status.OPEN)[0])
+    k = int(np.flatnonzero(medical.outcomes(succ.next_state, succ.next_belief) == Outcome.OPEN)[0])
     child = medical.step_node(medical.root(), first.action, succ.next_state[k], succ.observation[k],
                               succ.next_belief[k])
-    planner.advance(medical.root(), first.action, child)
     visits_before = int(planner.visits[planner.graph.node_id(child)])
     second = planner.plan(child)
     assert visits_before > 0
@@ -107,25 +107,26 @@ def test_bad_arguments_are_rejected(medical):
 
 
 # ---------------------------------------------------------------------- the shared interface
-def terminal_nodes(problem) -> dict[str, Node]:
+def terminal_nodes(problem) -> dict[Outcome, Node]:
     """A node of the medical example for each reason a planner cannot act."""
     s1, s3 = problem.model.state_index["s1"], problem.model.state_index["s3"]
     return {
-        "goal": Node(s1, np.array([0.9, 0.1]), 0.0, 0),  # b(1) >= lambda_1 = 0.8
-        "unsafe": Node(s3, problem.priors.copy(), 0.0, 0),  # s3 is outside B_safe
-        "horizon": Node(s1, problem.priors.copy(), 0.0, problem.horizon),
-        "cost": Node(s1, problem.priors.copy(), problem.cost_bound + 0.5, 0),  # even a3 (cost 0) is over D
+        Outcome.CLASSIFIED: Node(s1, np.array([0.9, 0.1]), 0.0, 0),  # b(1) >= lambda_1 = 0.8
+        Outcome.UNSAFE: Node(s3, problem.priors.copy(), 0.0, 0),  # s3 is outside B_safe
+        Outcome.HORIZON_REACHED: Node(s1, problem.priors.copy(), 0.0, problem.horizon),
+        Outcome.COST_EXHAUSTED: Node(s1, problem.priors.copy(), problem.cost_bound + 0.5, 0),  # even a3 (cost 0)
     }
 
 
 @pytest.mark.parametrize("name", PLANNER_NAMES)
-@pytest.mark.parametrize("reason", ["goal", "unsafe", "horizon", "cost"])
-def test_planner_at_a_terminal_or_action_less_node_answers_clearly(medical, name, reason):
+@pytest.mark.parametrize("outcome", [Outcome.CLASSIFIED, Outcome.UNSAFE, Outcome.HORIZON_REACHED,
+                                     Outcome.COST_EXHAUSTED])
+def test_planner_at_a_terminal_or_action_less_node_answers_clearly(medical, name, outcome):
     planner = make_planner(name, medical, samples=50, seed=0)
-    result = planner.plan(terminal_nodes(medical)[reason])
+    result = planner.plan(terminal_nodes(medical)[outcome])
     assert result.action is None
-    assert result.stats["terminal"] == reason and result.reason.startswith(reason[:4])
-    assert result.value == (1.0 if reason == "goal" else 0.0)
+    assert result.outcome == outcome and result.reason.startswith(outcome.name.split("_")[0].lower())
+    assert result.value == (1.0 if outcome == Outcome.CLASSIFIED else 0.0)
 
 
 @pytest.mark.parametrize("name", PLANNER_NAMES)

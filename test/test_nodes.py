@@ -83,14 +83,13 @@ def test_episodes_complete_and_decisions_match_the_truth(domain, start, planner)
         driver.wait_until_ready(60.0)
         log = driver.run_episodes(12, ("t0", "t1"), timeout=30.0)
     summary = log.summary()
-    assert summary["target_episodes"] == 24 and summary["decisions"] == 24, summary
+    assert summary["episodes"] == 24 and summary["outcomes"]["TIMEOUT"] == 0, summary
     # 24 episodes: the classified share is within ~3 standard deviations of P_max, and a
     # classification at lambda = 0.9 is right about 90% of the time
     assert abs(summary["classified_rate"] - p_max) < 0.3, summary
-    classified = summary["outcomes"].get("CLASSIFIED", 0)
-    assert summary["success_rate"] * 24 >= 0.75 * classified, summary
+    assert summary["correct"] >= 0.75 * summary["classified"], summary
     assert set(log.truths) == set(log.results)
-    assert summary["timed_actions"] > 24 and summary["latency_p50"] > 0
+    assert summary["decisions"] > 24 and summary["latency_p50"] > 0
 
 
 def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
@@ -105,7 +104,7 @@ def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
     with driver_for(domain, *nodes) as driver:
         driver.wait_until_ready(60.0)
         log = driver.run_episodes(2, ("t0",), timeout=20.0)
-    assert log.summary()["decisions"] == 2
+    assert log.summary()["outcomes"]["TIMEOUT"] == 0
     nodes[1].stop()  # SIGINT: the node closes the logger, which writes the rest
     assert nodes[1].process.returncode == 0, nodes[1].tail()
     assert "logging to rerun" in nodes[1].log_path.read_text()

@@ -13,7 +13,8 @@ from activeclass_ros.core.solvers import make_planner
 from activeclass_ros.online.reports import InvalidReport, ReportDecoder, TargetReport
 from activeclass_ros.online.simulation import RejectedAction, Simulation, SimulatedTarget
 from activeclass_ros.domains.scenarios import load_problem
-from activeclass_ros.online.tracking import (BeliefStatus, EpisodeLog, Outcome, Tracker, episode_outcome)
+from activeclass_ros.core.outcome import Outcome
+from activeclass_ros.online.tracking import BeliefStatus, EpisodeLog, Tracker
 
 
 @pytest.fixture(scope="module")
@@ -160,15 +161,15 @@ def test_medical_transition_impossible_under_every_model(medical):
 # ------------------------------------------------------------------------------ outcomes
 def test_episode_outcomes(medical):
     prior = medical.priors
-    assert episode_outcome(medical, Node(0, np.array([0.9, 0.1]))) == Outcome.CLASSIFIED
-    assert episode_outcome(medical, Node(2, prior)) == Outcome.UNSAFE
-    assert episode_outcome(medical, Node(0, prior, 0.0, medical.horizon)) == Outcome.HORIZON_REACHED
-    assert episode_outcome(medical, Node(1, prior, medical.cost_bound, 1)) is None  # a3 costs nothing
+    assert medical.outcome(Node(0, np.array([0.9, 0.1]))) == Outcome.CLASSIFIED
+    assert medical.outcome(Node(2, prior)) == Outcome.UNSAFE
+    assert medical.outcome(Node(0, prior, 0.0, medical.horizon)) == Outcome.HORIZON_REACHED
+    assert medical.outcome(Node(1, prior, medical.cost_bound, 1)) == Outcome.OPEN  # a3 costs nothing
 
 
 def test_cost_exhausted_outcome(intruder):
     start = intruder.initial_state
-    assert episode_outcome(intruder, Node(start, intruder.priors, intruder.cost_bound, 2)) == Outcome.COST_EXHAUSTED
+    assert intruder.outcome(Node(start, intruder.priors, intruder.cost_bound, 2)) == Outcome.COST_EXHAUSTED
 
 
 def test_decision_and_terminal_after_it(medical):
@@ -295,30 +296,36 @@ def test_wildlife_bad_reports(wildlife):
 # ------------------------------------------------------------------------------ evaluation
 def test_episode_log_summary():
     log = EpisodeLog()
-    for k, (value, outcome) in enumerate([("human", "CLASSIFIED"), ("animal", "CLASSIFIED"), ("", "UNSAFE")]):
-        log.truth("t", k, {"class": "human"})
+    for k, (value, outcome) in enumerate([("human", Outcome.CLASSIFIED), ("animal", Outcome.CLASSIFIED),
+                                          ("", Outcome.UNSAFE)]):
+        log.truth("t", k, {"class": "human"}, "human")
         log.decision("t", k, "class", value, outcome, steps=k + 1, cost=2.0 * k)
-    log.truth("t", 3, {"class": "human"})
+    log.truth("t", 3, {"class": "human"}, "human")
     log.expect("t", 3)  # never decided
     for step, (seen, acted) in enumerate([(1.0, 1.01), (2.0, 2.03), (3.0, 3.02)]):
         log.observation("t", 0, step, seen)
-        log.action("t", 0, step, acted, 0.005)
+        log.action("t", 0, step, acted, 0.005, 100)
     log.observation("t", 0, 3, 4.0)  # the decision step has no action
     s = log.summary()
-    assert s["target_episodes"] == 4 and s["decisions"] == 3
-    assert s["success_rate"] == 0.25 and s["classified_rate"] == 0.5
-    assert s["success_ci90"][0] < 0.25 < s["success_ci90"][1]
-    assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "TIMEOUT": 1}
-    assert s["mean_steps"] == 2.0 and s["mean_cost"] == 2.0
-    assert s["timed_actions"] == 3 and s["latency_p50"] == pytest.approx(0.02)
+    assert s["episodes"] == 4 and s["decisions"] == 3 and s["mean_simulations"] == 100
+    assert (s["correct_rate"], s["classified_rate"], s["wrong_rate"]) == (0.25, 0.5, 0.25)
+    assert s["correct_ci90"] == pytest.approx([0.0579, 0.6438], abs=1e-4)  # Wilson, 1 of 4, z = 1.645
+    assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "HORIZON_REACHED": 0, "COST_EXHAUSTED": 0,
+                             "TIMEOUT": 1, "ABORTED": 0}
+    assert s["mean_steps"] == 2.0 and s["mean_cost"] == 2.0  # the three decided episodes
+    assert s["latency_p50"] == pytest.approx(0.02) and s["latency_max"] == pytest.approx(0.03)
     assert s["planning_time_p95"] == pytest.approx(0.005)
+    assert s["per_model"] == {"human": {"episodes": 4, "classified_rate": 0.5, "correct_rate": 0.25}}
 
 
 def test_constants_match_the_messages():
     msg = pytest.importorskip("activeclass_msgs.msg")
-    assert {o.name: o.value for o in Outcome} == {
+    from activeclass_ros.nodes.messages import DECISION_OUTCOMES, decision_outcome
+    assert {o.name: c for o, c in DECISION_OUTCOMES.items()} == {
         "CLASSIFIED": msg.ClassificationDecision.CLASSIFIED, "UNSAFE": msg.ClassificationDecision.UNSAFE,
         "COST_EXHAUSTED": msg.ClassificationDecision.COST_EXHAUSTED,
         "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED}
+    for outcome, constant in DECISION_OUTCOMES.items():
+        assert decision_outcome(msg.ClassificationDecision(outcome=constant)) == outcome
     assert (BeliefStatus.OK, BeliefStatus.REJECTED, BeliefStatus.TERMINAL) == (
         msg.Belief.STATUS_OK, msg.Belief.STATUS_REJECTED, msg.Belief.STATUS_TERMINAL)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from activeclass_ros.core.model import ModelError, Task
-from activeclass_ros.core.problem import Status
+from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import Grid, line_of_sight
 from activeclass_ros.domains.wildlife import DetectionModel, WildlifeLayout, WildlifeProblem
@@ -137,9 +137,9 @@ def test_compiled_rollout_matches_sampling_the_belief_mdp():
     wins = 0
     for _ in range(n):
         node = problem.root()
-        while problem.node_status(node) == Status.OPEN and node.step < problem.horizon:
+        while problem.outcome(node) == Outcome.OPEN and node.step < problem.horizon:
             node = problem.sample_successor(node, int(rng.integers(4)), rng)
-        wins += problem.node_status(node) == Status.GOAL
+        wins += problem.outcome(node) == Outcome.CLASSIFIED
     reference = wins / n
     assert 0.05 < reference < 0.95
     assert abs(compiled - reference) <= 4.5 * math.sqrt(2 * reference * (1 - reference) / n)
@@ -173,7 +173,7 @@ def test_every_belief_is_safe_and_the_goal_is_a_joint_model_at_0_9():
     problem = load_problem("wildlife")
     states = np.full(3, problem.initial_state)
     beliefs = np.array([[0.25] * 4, [0.9, 0.05, 0.03, 0.02], [0.5, 0.4, 0.05, 0.05]])
-    assert problem.status(states, beliefs).tolist() == [Status.OPEN, Status.GOAL, Status.OPEN]
+    assert problem.outcomes(states, beliefs).tolist() == [Outcome.OPEN, Outcome.CLASSIFIED, Outcome.OPEN]
     assert math.isinf(problem.cost_bound)
     np.testing.assert_allclose(problem.priors, 0.25)
 
@@ -181,7 +181,7 @@ def test_every_belief_is_safe_and_the_goal_is_a_joint_model_at_0_9():
 def test_per_animal_attribute():
     problem = load_problem("wildlife", {"attribute": "animal_1"})
     # b(animal_1 = kangaroo) = 0.5 + 0.4 = 0.9
-    assert problem.status(np.array([problem.initial_state]), np.array([[0.5, 0.4, 0.05, 0.05]]))[0] == Status.GOAL
+    assert problem.outcomes(np.array([problem.initial_state]), np.array([[0.5, 0.4, 0.05, 0.05]]))[0] == Outcome.CLASSIFIED
 
 
 def test_layouts_are_seeded_and_large_grids_work():

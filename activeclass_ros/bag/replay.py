@@ -41,8 +41,11 @@ def recorded_settings(bag: Bag) -> PlannerSettings:
     """The planner settings the recorded classifier ran with (from the bag's run metadata)."""
     run = bag.run
     params = run.parameters
+    defaults = PlannerSettings(run.planner)
     return PlannerSettings(run.planner, int(params.get("samples", 1000)), run.seed,
-                           float(params.get("deadline") or 0.0))
+                           float(params.get("deadline") or 0.0),
+                           float(params.get("exploration", defaults.exploration)),
+                           str(params.get("estimator", defaults.estimator)), str(params.get("backup", defaults.backup)))
 
 
 @dataclass(frozen=True)

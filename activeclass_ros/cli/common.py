@@ -7,7 +7,7 @@ import json
 import math
 
 from ..core.problem import ClassificationProblem
-from ..core.solvers import PLANNER_NAMES
+from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES, PLANNER_OPTIONS
 from ..domains.scenarios import SCENARIOS, load_problem, parse_overrides
 
 
@@ -24,6 +24,32 @@ def add_planner_arguments(p: argparse.ArgumentParser, flag: str = "--solver") ->
     p.add_argument("--samples", "-N", type=int, default=1000, help="samples N (CB-AMS N_i, MCTS simulations)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--time-limit", type=float, default=None, help="wall-clock limit per decision, seconds")
+    add_planner_option_arguments(p)
+
+
+def add_planner_option_arguments(p: argparse.ArgumentParser) -> None:
+    """``--exploration``, ``--estimator`` and ``--backup``: the options of ``make_planner``."""
+    p.add_argument("--exploration", type=float, default=None,
+                   help="UCB1 exploration constant of ams/mcts (default 1: the paper's sqrt(2 ln n / N))")
+    p.add_argument("--estimator", choices=ESTIMATORS, default=None,
+                   help="CB-AMS: value a finished node stores (default max; paper: as printed)")
+    p.add_argument("--backup", choices=BACKUPS, default=None,
+                   help="MCTS: Q backup (default bellman, the partial Bellman backup; mean: Algorithm 3)")
+
+
+def planner_options(args: argparse.Namespace, planner: str | None = None) -> dict:
+    """The planner options (``make_planner``'s ``**options``) given on the command line for
+    ``planner`` (default ``args.solver``).
+
+    An option the chosen planner does not take is an error, not silently ignored.
+    """
+    planner = args.solver if planner is None else planner
+    given = {k: getattr(args, k) for k in ("exploration", "estimator", "backup") if getattr(args, k) is not None}
+    unknown = sorted(set(given) - set(PLANNER_OPTIONS[planner]))
+    if unknown:
+        raise ValueError(f"--{unknown[0]}: planner {planner!r} has no such option "
+                         f"(its options: {', '.join('--' + o for o in PLANNER_OPTIONS[planner]) or 'none'})")
+    return given
 
 
 def problem_from_args(args: argparse.Namespace) -> ClassificationProblem:

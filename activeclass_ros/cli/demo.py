@@ -23,11 +23,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..core.outcome import Outcome
 from ..core.solvers import PLANNER_NAMES
+from ..core.summary import summary_text
 from ..domains.scenarios import SCENARIOS, config_dir, parse_overrides
-from ..online.tracking import TIMEOUT
 from . import CommandError
-from .common import print_json
+from .common import add_planner_option_arguments, planner_options, print_json
 
 #: Seconds to wait for both nodes to come up (imports, model, planner warm-up, discovery).
 STARTUP_TIMEOUT = 60.0
@@ -46,6 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", "-N", type=int, default=1000, help="planner samples per decision")
     p.add_argument("--deadline", type=float, default=0.1, help="classifier deadline per step, seconds (0: none)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulator and the planners")
+    add_planner_option_arguments(p)
     p.add_argument("--episode-timeout", type=float, default=60.0, help="seconds to wait for an episode's decisions")
     p.add_argument("--domain-id", type=int, default=None, help="ROS domain id (default: random in 1..101)")
     p.add_argument("--json", action="store_true", help="end with one JSON line of the summary")
@@ -130,12 +132,14 @@ def run(args: argparse.Namespace) -> int:
     true_model = {"true_model": args.true_model} if args.true_model else {}
     # the first reports go out once the classifier, this driver and the recorder (if any) are matched
     simulator = {**common, "n_targets": args.targets, "min_subscribers": 3 if args.record else 2, **true_model}
-    classifier = {**common, "planner": args.planner, "samples": args.samples, "deadline": float(args.deadline)}
+    options = planner_options(args, args.planner)
+    classifier = {**common, "planner": args.planner, "samples": args.samples, "deadline": float(args.deadline),
+                  **options}
     if args.record:  # the recorded metadata describes the classifier's actual settings
         from ..nodes.classifier_node import launch_overrides
         from ..nodes.recorder_node import recorder_parameters
         run_parameters = {"samples": args.samples, "deadline": float(args.deadline), "episodes": args.episodes,
-                          "targets": args.targets, **true_model}
+                          "targets": args.targets, **options, **true_model}
         recorder = recorder_parameters(str(Path(args.record).resolve()), scenario=args.scenario,
                                        overrides=launch_overrides(params / "classifier.yaml", classifier),
                                        planner=args.planner, seed=args.seed, run_parameters=run_parameters)
@@ -167,30 +171,18 @@ def run(args: argparse.Namespace) -> int:
         finally:
             for node in nodes:
                 node.stop()
-    summary = {"scenario": args.scenario, "planner": args.planner, "samples": args.samples,
-               "episodes": args.episodes, "targets": args.targets, "domain_id": domain_id, **log.summary(),
-               "latency_unit": "s", "startup_seconds": startup, "wall_seconds": time.perf_counter() - started}
+    wall = time.perf_counter() - started
+    summary = {"scenario": args.scenario, "planner": args.planner, "samples": args.samples, "options": options,
+               "episodes_per_target": args.episodes, "targets": args.targets, "domain_id": domain_id,
+               **log.summary(wall), "latency_unit": "s", "startup_seconds": startup, "wall_seconds": wall}
     print_summary(summary)
     if args.json:
         print_json(summary)
-    return 0 if summary["outcomes"].get(TIMEOUT, 0) == 0 else 1
+    return 0 if summary["outcomes"][Outcome.TIMEOUT.name] == 0 else 1
 
 
 def print_summary(s: dict) -> None:
-    def ms(x: float | None) -> str:
-        return "n/a" if x is None else f"{x * 1000:.1f} ms"
-
-    n = s["target_episodes"]
-    print(f"{s['scenario']}: {s['episodes']} episodes x {s['targets']} target(s), planner {s['planner']} "
+    print(f"{s['scenario']}: {s['episodes_per_target']} episodes x {s['targets']} target(s), planner {s['planner']} "
           f"({s['samples']} samples), ROS domain {s['domain_id']}")
-    low, high = s["success_ci90"]
-    print(f"  success rate    {s['success_rate']:.3f}  ({round(s['success_rate'] * n)}/{n} correct, "
-          f"90% CI {low:.2f}-{high:.2f}; classified {s['classified_rate']:.3f})")
-    print("  outcomes        " + ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items())))
-    if s["mean_cost"] is not None:
-        print(f"  mean cost       {s['mean_cost']:.2f}   mean steps {s['mean_steps']:.2f}")
-    print(f"  latency         p50 {ms(s['latency_p50'])}, p95 {ms(s['latency_p95'])} "
-          f"(observation stamp -> action stamp, {s['timed_actions']} actions)")
-    print(f"  planning time   p50 {ms(s['planning_time_p50'])}, p95 {ms(s['planning_time_p95'])}")
+    print("\n".join(summary_text(s)) + " (observation stamp -> action stamp)")
     print(f"  wall time       {s['wall_seconds']:.1f} s (start-up {s['startup_seconds']:.1f} s)", flush=True)
-

@@ -21,7 +21,7 @@ from activeclass_msgs.srv import ResetEpisode
 
 from ..nodes import ros_interface as ri
 from ..online.tracking import EpisodeLog
-from ..nodes.messages import seconds
+from ..nodes.messages import decision_outcome, seconds
 
 #: Seconds per executor wait while waiting for something.
 SPIN_STEP = 0.02
@@ -66,13 +66,15 @@ class EpisodeDriver:
         self.log.observation(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp))
 
     def _on_action(self, msg: PlannedAction) -> None:
-        self.log.action(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp), msg.planning_time)
+        self.log.action(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp), msg.planning_time,
+                        msg.simulations)
 
     def _on_decision(self, msg: ClassificationDecision) -> None:
-        self.log.decision(msg.target_id, msg.episode, msg.attribute, msg.value, msg.outcome_name, msg.steps, msg.cost)
+        self.log.decision(msg.target_id, msg.episode, msg.attribute, msg.value, decision_outcome(msg), msg.steps,
+                          msg.cost)
 
     def _on_truth(self, msg: GroundTruth) -> None:
-        self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)))
+        self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)), msg.model_name)
 
     # ------------------------------------------------------------------ waiting
     def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:

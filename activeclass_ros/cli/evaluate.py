@@ -1,4 +1,4 @@
-"""Closed-loop evaluation: success rate (90% CI), costs, steps, failure causes, planning latency.
+"""Closed-loop evaluation: classified and correct rates (90% CI), outcomes, costs, steps, latency.
 
 Runs --episodes independent episodes with the true model drawn from the prior (or fixed with
 --true-model), replanning at every step; the same --seed gives the same result for any --jobs.
@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import argparse
 
-from ..core.evaluation import FAILURE_CAUSES, evaluate
-from .common import add_planner_arguments, add_problem_arguments, print_json, problem_from_args
+from ..core.evaluation import evaluate
+from ..core.summary import summary_text
+from .common import add_planner_arguments, add_problem_arguments, planner_options, print_json, problem_from_args
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,20 +30,19 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--true-model {args.true_model!r}: unknown model "
                              f"(models: {', '.join(problem.model_names)})")
         true_model = problem.model_names.index(args.true_model)
-    report = evaluate(problem, args.solver, episodes=args.episodes, samples=args.samples, seed=args.seed,
-                      jobs=args.jobs, true_model=true_model, time_limit=args.time_limit)
+    options = planner_options(args)
+    summary = evaluate(problem, args.solver, episodes=args.episodes, samples=args.samples, seed=args.seed,
+                       jobs=args.jobs, true_model=true_model, time_limit=args.time_limit, **options)
     record = {"model": problem.name, "solver": args.solver,
-              "samples": None if args.solver == "exact" else args.samples, "seed": args.seed, "jobs": args.jobs,
-              "true_model": args.true_model, "horizon": problem.horizon, "cost_bound": problem.cost_bound,
-              **report.as_dict()}
+              "samples": None if args.solver == "exact" else args.samples, "options": options, "seed": args.seed,
+              "jobs": args.jobs, "true_model": args.true_model, "horizon": problem.horizon,
+              "cost_bound": problem.cost_bound, **summary}
     if args.json:
         print_json(record)
     else:
-        low, high = report.ci90
-        failures = ", ".join(f"{cause} {report.failures[cause]}" for cause in FAILURE_CAUSES)
-        print(f"{problem.name}: success {report.success_rate:.4f} (90% CI {low:.4f}-{high:.4f}) over "
-              f"{report.episodes} episodes ({args.solver}); failures: {failures}; mean cost {report.mean_cost:.3f}, "
-              f"mean steps {report.mean_steps:.3f}; latency p50 {report.latency_p50 * 1e3:.2f} ms, "
-              f"p95 {report.latency_p95 * 1e3:.2f} ms, max {report.latency_max * 1e3:.2f} ms; "
-              f"{report.seconds:.1f} s")
+        print(f"{problem.name}: {summary['episodes']} episodes, planner {args.solver}"
+              + ("" if args.solver == "exact" else f" ({args.samples} samples)")
+              + f", H={problem.horizon}, D={problem.cost_bound:g}, seed {args.seed}")
+        print("\n".join(summary_text(summary)))
+        print(f"  wall time       {summary['seconds']:.1f} s", flush=True)
     return 0

@@ -10,19 +10,23 @@ see what another setting would have done with the same data.
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 
-from ..core.solvers import PLANNER_NAMES
+from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES, PLANNER_OPTIONS
 from ..domains.scenarios import parse_overrides
 from .common import print_json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("bag", help="the .mcap file")
+    p.add_argument("bag", help="the .mcap file or rosbag2 directory")
     p.add_argument("--planner", choices=PLANNER_NAMES, help="planner (default: the recorded one)")
     p.add_argument("--samples", "-N", type=int, help="planner samples per decision (default: recorded)")
     p.add_argument("--seed", type=int, help="planner seed (default: recorded)")
     p.add_argument("--deadline", type=float, help="seconds per step, 0: none (default: recorded)")
+    p.add_argument("--exploration", type=float, help="UCB1 exploration constant of ams/mcts (default: recorded)")
+    p.add_argument("--estimator", choices=ESTIMATORS, help="CB-AMS estimator (default: recorded)")
+    p.add_argument("--backup", choices=BACKUPS, help="MCTS backup (default: recorded)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a scenario or task setting (repeatable), e.g. --set thresholds.human=0.8")
     p.add_argument("--json", action="store_true", help="print one JSON line")
@@ -35,9 +39,13 @@ def run(args: argparse.Namespace) -> int:
 
     bag = read_bag(args.bag)
     recorded = recorded_settings(bag)
-    changes = {k: v for k, v in (("planner", args.planner), ("samples", args.samples), ("seed", args.seed),
-                                 ("deadline", args.deadline)) if v is not None}
-    report = replay_bag(bag, replace(recorded, **changes), parse_overrides(args.set))
+    changes = {k: getattr(args, k) for k in ("planner", "samples", "seed", "deadline", "exploration", "estimator",
+                                             "backup") if getattr(args, k) is not None}
+    settings = replace(recorded, **changes)
+    unknown = sorted({"exploration", "estimator", "backup"} & set(changes) - set(PLANNER_OPTIONS[settings.planner]))
+    if unknown:
+        raise ValueError(f"--{unknown[0]}: planner {settings.planner!r} has no such option")
+    report = replay_bag(bag, settings, parse_overrides(args.set))
     if args.json:
         print_json({"bag": str(bag.path), "complete": bag.complete, **report.to_json()})
     else:
@@ -49,12 +57,13 @@ def print_report(path: str, scenario: str, damage: str, report) -> None:
     s, r, c = report.settings, report.recorded_settings, report.counts()
 
     def describe(x) -> str:
-        return f"{x.planner} (seed {x.seed}, {x.samples} samples, deadline {x.deadline:g} s)"
+        options = "".join(f", {k} {v}" for k, v in x.options.items())
+        return f"{x.planner} (seed {x.seed}, {x.samples} samples, deadline {x.deadline:g} s{options})"
 
     print(f"{path}: {scenario}, recorded with {describe(r)}")
     print(f"  replayed with {describe(s)}" + (f", --set {report.overrides}" if report.overrides else ""))
     if damage:
-        print(f"  note: {damage}; replaying the messages before it")
+        print(f"note: {path}: {damage}; replaying what is readable", file=sys.stderr)
     print(f"  decisions  {c['decisions_agree']}/{c['decisions']} agree")
     print(f"  actions    {c['actions_agree']}/{c['actions']} agree")
     print(f"  beliefs    {c['beliefs_agree']}/{c['beliefs']} agree (max |difference| {c['max_belief_difference']:.3g})")

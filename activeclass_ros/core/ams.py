@@ -51,9 +51,7 @@ from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED
                            UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
 from .planner import Planner, PlanResult
 from .problem import ClassificationProblem, Node
-
-#: What a finished node returns: the largest per-action mean, or the paper's average (line 21).
-ESTIMATORS = ("max", "paper")
+from .solvers import ESTIMATORS
 
 _DEPTH, _DRAWS = 0, 1  # indices into the kernel's resumable state
 

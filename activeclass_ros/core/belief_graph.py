@@ -5,8 +5,8 @@ Sampling planners enumerate the successors of each node under each action once, 
 graph is a belief node ``(s, b, e, k)`` and the pair ``(g, a)`` owns the edge block
 ``first_edge[g, a] : first_edge[g, a] + edge_count[g, a]`` of children with their
 cumulative probabilities.  Equal nodes reached
-along different paths are merged (state and step exactly, cost and belief on a
-:data:`~activeclass_ros.core.node_merge.MERGE_RESOLUTION` grid), so the graph of the
+along different paths are merged by the exact solver's rule (state and step exactly, cost and
+belief on the offset grids of :mod:`~activeclass_ros.core.node_merge`), so the graph of the
 medical example never exceeds the 1,280 nodes of its unfolding however many simulations
 run.  The compiled kernels of :mod:`~activeclass_ros.core.ams` and
 :mod:`~activeclass_ros.core.mcts` walk these arrays; they never call the problem.
@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .node_merge import MERGE_RESOLUTION
-from .problem import ClassificationProblem, Node, Status, _cost_slack
+from .node_merge import MergeIndex, grid_cells
+from .outcome import COST_CODE, GOAL_CODE, HORIZON_CODE, OPEN_CODE, UNSAFE_CODE
+from .problem import ClassificationProblem, Node, _cost_slack
 
 try:
     from numba import njit
@@ -46,8 +47,8 @@ NOT_EXPANDED = -1
 #: ``first_edge`` value of an action that is not available (cost bound, terminal node).
 UNAVAILABLE = -2
 
-#: Node outcomes: open, or terminal for one of the reasons of ``planner.terminal_result``.
-OPEN, GOAL, UNSAFE, HORIZON, COST = 0, 1, 2, 3, 4
+#: Node outcomes as the kernels read them: the codes of :class:`~activeclass_ros.core.outcome.Outcome`.
+OPEN, GOAL, UNSAFE, HORIZON, COST = OPEN_CODE, GOAL_CODE, UNSAFE_CODE, HORIZON_CODE, COST_CODE
 
 #: A graph larger than this is cleared between episodes (:meth:`BeliefGraph.trim`).
 MAX_GRAPH_NODES = 1_000_000
@@ -103,7 +104,7 @@ class BeliefGraph:
         self.cumprob = np.zeros(4 * capacity)
         self.n_nodes = 0
         self.n_edges = 0
-        self._index: dict[bytes, int] = {}
+        self._index = MergeIndex()
 
     def trim(self, max_nodes: int = MAX_GRAPH_NODES) -> None:
         """Clear the graph if it holds more than ``max_nodes`` nodes (bounds memory on huge domains)."""
@@ -121,29 +122,20 @@ class BeliefGraph:
                                   np.array([node.step]))[0])
 
     def add_nodes(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, steps: np.ndarray) -> np.ndarray:
-        """Ids of the given nodes, adding those not in the graph (vectorised outcome tests)."""
-        grid = np.rint(np.column_stack([costs, beliefs[:, :-1]]) / MERGE_RESOLUTION)
-        keys = np.ascontiguousarray(np.column_stack([states, steps, grid]).astype(np.int64))
-        index, ids, new = self._index, np.empty(len(keys), dtype=np.int64), []
-        for k, key in enumerate(keys.view(np.dtype((np.void, keys.shape[1] * 8))).ravel().tolist()):
-            found = index.get(key)
-            if found is None:
-                found = index[key] = self.n_nodes + len(new)
-                new.append(k)
-            ids[k] = found
+        """Ids of the given nodes, adding those not in the graph (the merge rule of
+        :class:`~activeclass_ros.core.node_merge.MergeIndex`; vectorised outcome tests)."""
+        ids, new = self._index.ids(grid_cells(np.column_stack([states, steps]), costs, beliefs), self.n_nodes)
         if new:
             self._register(states[new], beliefs[new], costs[new], steps[new])
         return ids
 
     def _register(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, steps: np.ndarray) -> None:
-        """Append new nodes with their outcome, tested in the order of ``terminal_result``."""
+        """Append new nodes with their outcome (:meth:`ClassificationProblem.outcomes`)."""
         problem = self.problem
         n = len(states)
         self._grow_nodes(self.n_nodes + n)
-        status = problem.status(states, beliefs)
+        outcome = problem.outcomes(states, beliefs, costs, steps)
         affordable = costs[:, None] + problem.action_costs(states) <= self._cost_limit
-        outcome = np.where(status == Status.GOAL, GOAL, np.where(status == Status.UNSAFE, UNSAFE, np.where(
-            steps >= problem.horizon, HORIZON, np.where(affordable.any(axis=1), OPEN, COST))))
         rows = slice(self.n_nodes, self.n_nodes + n)
         self.state[rows], self.belief[rows], self.cost[rows], self.step[rows] = states, beliefs, costs, steps
         self.outcome[rows] = outcome

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .node_merge import MERGE_RESOLUTION, merge_labels
-from .problem import ClassificationProblem, Node, Status, _cost_slack
+from .outcome import Outcome
+from .problem import ClassificationProblem, Node, _cost_slack
 
 
 @dataclass
@@ -33,7 +34,7 @@ class Layer:
     states: np.ndarray  # (n,)
     beliefs: np.ndarray  # (n, M)
     costs: np.ndarray  # (n,)
-    status: np.ndarray  # (n,) Status
+    outcome: np.ndarray  # (n,) Outcome codes of the nodes
     # Edges to layer k+1 (one per successor): parent index, action, probability, child index
     edge_parent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     edge_action: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -108,15 +109,6 @@ class ExactSolution:
         layer = self.layers[where[0]]
         return int(layer.best_action[where[1]]), float(layer.value[where[1]])
 
-    def statistics(self) -> dict:
-        return {
-            "nodes": self.n_nodes,
-            "transitions": self.n_transitions,
-            "nodes_per_layer": self.nodes_per_layer,
-            "seconds_unfold": self.seconds_unfold,
-            "seconds_dp": self.seconds_dp,
-        }
-
 
 def unfold(problem: ClassificationProblem, root: Node | None = None) -> list[Layer]:
     """Algorithm 1, layered: the reachable nodes within ``H - root.step`` actions and cost ``D``."""
@@ -124,11 +116,11 @@ def unfold(problem: ClassificationProblem, root: Node | None = None) -> list[Lay
     states = np.array([root.state], dtype=np.int64)
     beliefs = root.belief[None, :].astype(float)
     costs = np.array([root.cost], dtype=float)
-    layers = [Layer(states, beliefs, costs, problem.status(states, beliefs))]
+    layers = [Layer(states, beliefs, costs, problem.outcomes(states, beliefs, costs, root.step))]
     limit = problem.cost_bound + _cost_slack(problem.cost_bound)
-    for _ in range(problem.horizon - root.step):
+    for step in range(root.step + 1, problem.horizon + 1):
         layer = layers[-1]
-        open_nodes = np.flatnonzero(layer.status == Status.OPEN)
+        open_nodes = np.flatnonzero(layer.outcome == Outcome.OPEN)
         if len(open_nodes) == 0:
             break
         step_costs = problem.action_costs(layer.states[open_nodes])  # (n_open, A)
@@ -148,7 +140,7 @@ def unfold(problem: ClassificationProblem, root: Node | None = None) -> list[Lay
         inverse, first = merge_labels(child_state, child_cost, child_belief)
         layer.edge_parent, layer.edge_action, layer.edge_prob, layer.edge_child = parent, action, prob, inverse
         states, beliefs, costs = child_state[first], child_belief[first], child_cost[first]
-        layers.append(Layer(states, beliefs, costs, problem.status(states, beliefs)))
+        layers.append(Layer(states, beliefs, costs, problem.outcomes(states, beliefs, costs, step)))
     return layers
 
 
@@ -165,10 +157,10 @@ def backward_induction(problem: ClassificationProblem, layers: list[Layer]) -> N
             present = np.zeros(n * n_actions, dtype=bool)
             present[flat] = True
             q.reshape(-1)[present] = sums[present]
-        is_open = layer.status == Status.OPEN
+        is_open = layer.outcome == Outcome.OPEN
         has_action = np.isfinite(q).any(axis=1) & is_open
         best = np.where(has_action, np.argmax(q, axis=1), -1)
-        value = np.where(layer.status == Status.GOAL, 1.0, 0.0)
+        value = np.where(layer.outcome == Outcome.CLASSIFIED, 1.0, 0.0)
         value[has_action] = q[has_action, best[has_action]]
         layer.value, layer.q_values, layer.best_action = value, q, best
         next_value = value

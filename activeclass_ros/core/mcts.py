@@ -65,6 +65,7 @@ from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED
                            BeliefGraph, UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
 from .planner import Planner, PlanResult
 from .problem import ClassificationProblem, Node
+from .solvers import BACKUPS
 
 #: Indices into the kernel's resumable simulation state (integers, and the rollout's floats).
 _PHASE, _DEPTH, _ROLLOUT_NODE, _ROLLOUT_ACTION, _FINISHED = range(5)
@@ -74,9 +75,6 @@ _SELECT, _ROLLOUT, _HOOKED = 0, 1, 2
 #: ``request[0]`` needs the problem's ``rollout`` hook; its return goes into ``rollout[_RETURN]``.
 NEED_ROLLOUT = 3
 _RETURN, _WEIGHT = 0, 1
-
-#: Backups: the partial Bellman backup (default) or the running mean of Algorithm 3.
-BACKUPS = ("bellman", "mean")
 
 #: Longest stretch of simulations between two looks at the clock, in seconds.
 _CLOCK_INTERVAL = 0.002

@@ -130,10 +130,6 @@ class HMMDP:
         return {s: i for i, s in enumerate(self.states)}
 
     @cached_property
-    def action_index(self) -> dict[str, int]:
-        return {a: i for i, a in enumerate(self.actions)}
-
-    @cached_property
     def observation_index(self) -> dict[str, int]:
         return {z: i for i, z in enumerate(self.observations)}
 

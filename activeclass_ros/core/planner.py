@@ -1,29 +1,32 @@
 """The planner interface shared by the exact solver, CB-AMS and MCTS (receding horizon).
 
 Each step, the online classifier hands the current node ``(s, b, e, k)`` to
-:meth:`Planner.plan`, executes the returned action, observes, updates the belief (eq. (2))
-and calls :meth:`Planner.advance` so planners can keep what they learnt (a subtree, a
-policy).  ``solve(planner, problem)`` is the one-shot form used by ``activeclass solve``.
+:meth:`Planner.plan`, executes the returned action, observes and updates the belief
+(eq. (2)); the next call plans from the reached node (planners keep what they learnt, a
+subtree or a policy, keyed by node).  :meth:`Planner.reset` starts a new episode.  The
+registry :func:`~activeclass_ros.core.solvers.make_planner` builds a planner by name, and
+:func:`~activeclass_ros.core.episode.play_episode` runs one closed loop.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 from .exact import ExactSolution, solve_exact
-from .problem import ClassificationProblem, Node, Status
+from .outcome import REASONS, Outcome
+from .problem import ClassificationProblem, Node
 
 
 @dataclass(frozen=True)
 class PlanResult:
     """A planner's answer at one node.
 
-    ``action`` is ``None`` when the node is terminal (goal or unsafe), has no step left or no
-    affordable action; ``reason`` then says which, ``stats["terminal"]`` names it (``goal``,
-    ``unsafe``, ``horizon`` or ``cost``), and ``value`` is the node's exact value (1 at a goal,
-    else 0).
+    ``action`` is ``None`` exactly when the node is terminal: ``outcome`` then says why (see
+    :mod:`~activeclass_ros.core.outcome`), ``reason`` says it in words and ``value`` is the
+    node's exact value (1 when classified, else 0).
     """
 
     action: int | None
@@ -32,20 +35,15 @@ class PlanResult:
     seconds: float = 0.0
     reason: str = ""
     stats: dict = field(default_factory=dict)
+    outcome: Outcome = Outcome.OPEN
 
 
 def terminal_result(problem: ClassificationProblem, node: Node) -> PlanResult | None:
-    """The answer at a node where no planning is possible, else ``None``."""
-    status = problem.node_status(node)
-    if status == Status.GOAL:
-        return PlanResult(None, 1.0, reason="goal: the belief is already classified", stats={"terminal": "goal"})
-    if status == Status.UNSAFE:
-        return PlanResult(None, 0.0, reason="unsafe: the node is outside B_safe", stats={"terminal": "unsafe"})
-    if node.step >= problem.horizon:
-        return PlanResult(None, 0.0, reason="horizon reached: no step left", stats={"terminal": "horizon"})
-    if len(problem.available_actions(node)) == 0:
-        return PlanResult(None, 0.0, reason="cost exhausted: no action fits the cost bound", stats={"terminal": "cost"})
-    return None
+    """The answer at a terminal node (no planning possible), else ``None``."""
+    outcome = problem.outcome(node)
+    if outcome == Outcome.OPEN:
+        return None
+    return PlanResult(None, outcome.value_of_node, reason=REASONS[outcome], outcome=outcome)
 
 
 class Planner(ABC):
@@ -60,15 +58,11 @@ class Planner(ABC):
         """Best action at ``node``; ``deadline`` is a ``time.perf_counter()`` instant (or None)."""
         start = time.perf_counter()
         result = terminal_result(self.problem, node) or self._plan(node, deadline)
-        return PlanResult(result.action, result.value, result.simulations,
-                          time.perf_counter() - start, result.reason, result.stats)
+        return dataclasses.replace(result, seconds=time.perf_counter() - start)
 
     @abstractmethod
     def _plan(self, node: Node, deadline: float | None) -> PlanResult:
         """Plan at a non-terminal node that has at least one available action."""
-
-    def advance(self, node: Node, action: int, next_node: Node) -> None:
-        """The executed ``action`` led from ``node`` to ``next_node`` (default: forget nothing)."""
 
     def reset(self, seed: int | None = None) -> None:
         """A new episode starts: drop per-episode state (and restart the random stream at ``seed``)."""
@@ -89,9 +83,8 @@ class ExactPlanner(Planner):
         if resolved:
             self.solution = solve_exact(self.problem, node)
             found = (self.solution.action, self.solution.value)
-        action, value = found
-        stats = {"resolved": resolved, "nodes": self.solution.n_nodes}
-        return PlanResult(action if action >= 0 else None, value, 0, reason="" if action >= 0 else "no action", stats=stats)
+        action, value = found  # an open node with an available action: mu* has an action there
+        return PlanResult(action, value, 0, stats={"resolved": resolved, "nodes": self.solution.n_nodes})
 
     def reset(self, seed: int | None = None) -> None:
         """Keep the unfolding: it is valid for every episode that starts at the same root."""

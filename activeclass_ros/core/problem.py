@@ -13,13 +13,10 @@ a subclass supplies the dynamics (an explicit HMMDP, or a generative grid world)
 * :meth:`sample_world` moves the *true* model (simulators), and :meth:`update_belief`
   applies eq. (2) to an observation received online (the classifier node).
 
-Semantics (documented in ``docs/semantics.md`` and pinned by tests):
-
-* safety is checked before the goal, since ``G`` is a subset of ``B_safe``;
-* the goal test ``sum_{C_j(i)=v} b(i) >= lambda_v`` is non-strict (tolerance
-  :data:`~activeclass_ros.core.model.THRESHOLD_TOLERANCE`);
-* an action is available at ``(s, b, e)`` only if ``e + C(s, a) <= D``;
-* an open node with no available action, or with no step left, has value 0.
+Semantics (documented in ``docs/semantics.md`` and pinned by tests): an action is available
+at ``(s, b, e)`` only if ``e + C(s, a) <= D``, and :meth:`ClassificationProblem.outcomes`
+applies the one outcome rule of :mod:`~activeclass_ros.core.outcome` (unsafe, then goal,
+then horizon, then cost).
 """
 
 from __future__ import annotations
@@ -27,19 +24,11 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
 from .model import THRESHOLD_TOLERANCE, Task
-
-
-class Status(IntEnum):
-    """Classification of a belief node: ``Q^?``, ``Q^yes`` (``G``) or ``Q^no`` (not ``B_safe``)."""
-
-    OPEN = 0
-    GOAL = 1
-    UNSAFE = 2
+from .outcome import Outcome
 
 
 class ImpossibleObservation(ValueError):
@@ -172,10 +161,19 @@ class ClassificationProblem(ABC):
         """``sum_{C_j(i)=v} b(i)`` for each goal value ``v``: shape ``(n, |values|)``."""
         return np.atleast_2d(beliefs) @ self.goal_matrix.T
 
-    def status(self, states: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
-        """:class:`Status` of each node (vectorised). Safety is tested before the goal."""
+    def outcomes(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray | float = 0.0,
+                 steps: np.ndarray | int = 0) -> np.ndarray:
+        """The :class:`~activeclass_ros.core.outcome.Outcome` code (int8) of each node ``(s, b, e, k)``.
+
+        The one outcome rule, vectorised: unsafe (``B_safe``: unsafe state or a violated belief
+        bound), then the goal ``G`` (non-strict, within
+        :data:`~activeclass_ros.core.model.THRESHOLD_TOLERANCE`), then no step left, then no
+        affordable action; else open.  ``costs`` and ``steps`` default to those of the root.
+        """
         states = np.atleast_1d(states)
         beliefs = np.atleast_2d(beliefs)
+        costs = np.broadcast_to(np.asarray(costs, dtype=float), states.shape)
+        steps = np.broadcast_to(np.asarray(steps), states.shape)
         unsafe = self.unsafe_states(states)
         if len(self.bound_lower):
             mass = beliefs @ self.bound_matrix.T
@@ -184,10 +182,15 @@ class ClassificationProblem(ABC):
                 axis=1,
             )
         goal = np.any(self.goal_mass(beliefs) >= self.goal_thresholds - THRESHOLD_TOLERANCE, axis=1)
-        return np.where(unsafe, Status.UNSAFE, np.where(goal, Status.GOAL, Status.OPEN)).astype(np.int8)
+        limit = self.cost_bound + _cost_slack(self.cost_bound)
+        affordable = np.any(costs[:, None] + self.action_costs(states) <= limit, axis=1)
+        return np.select([unsafe, goal, steps >= self.horizon, ~affordable],
+                         [Outcome.UNSAFE, Outcome.CLASSIFIED, Outcome.HORIZON_REACHED, Outcome.COST_EXHAUSTED],
+                         Outcome.OPEN).astype(np.int8)
 
-    def node_status(self, node: Node) -> Status:
-        return Status(int(self.status(np.array([node.state]), node.belief[None, :])[0]))
+    def outcome(self, node: Node) -> Outcome:
+        """The :class:`~activeclass_ros.core.outcome.Outcome` of one node (see :meth:`outcomes`)."""
+        return Outcome(int(self.outcomes(np.array([node.state]), node.belief[None, :], node.cost, node.step)[0]))
 
     def decision(self, belief: np.ndarray) -> tuple[str, float]:
         """The value with the largest margin over its threshold, and its belief mass."""

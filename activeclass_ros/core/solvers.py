@@ -14,20 +14,37 @@ PLANNER_NAMES = ("exact", "ams", "mcts")
 #: imported on first use, so that the exact solver's users never import numba.
 _SAMPLING = {"ams": ("ams", "CBAMSPlanner", 300), "mcts": ("mcts", "MCTSPlanner", 1000)}
 
+#: The options each sampling planner takes beside ``samples``, ``seed`` and ``time_limit``:
+#: UCB1's ``exploration`` constant (both), CB-AMS's ``estimator`` (``max`` or ``paper``) and
+#: MCTS's ``backup`` (``bellman`` or ``mean``); see ``docs/planners.md``.
+PLANNER_OPTIONS = {"exact": (), "ams": ("exploration", "estimator"), "mcts": ("exploration", "backup")}
+
+#: CB-AMS estimators: the largest per-action mean at a finished node (default), or as printed.
+ESTIMATORS = ("max", "paper")
+#: MCTS backups: the partial Bellman backup (default), or the running mean of Algorithm 3.
+BACKUPS = ("bellman", "mean")
+
 
 def make_planner(name: str, problem: ClassificationProblem, *, samples: int | None = None,
-                 seed: int | None = None, time_limit: float | None = None) -> Planner:
+                 seed: int | None = None, time_limit: float | None = None, **options) -> Planner:
     """Build the named planner for ``problem``.
 
     ``samples`` is CB-AMS's ``N_i`` (default 300) or MCTS's simulations per decision (default
     1000); ``time_limit`` is the per-decision wall-clock limit used when ``plan`` gets no
-    deadline.  ``exact`` ignores all three.
+    deadline.  ``exact`` ignores all three.  ``options`` are those of
+    :data:`PLANNER_OPTIONS` (``None`` values mean the planner's default); another option is a
+    ``ValueError``.
     """
+    if name not in PLANNER_OPTIONS:
+        raise ValueError(f"unknown planner {name!r} (choose from {', '.join(PLANNER_NAMES)})")
+    options = {k: v for k, v in options.items() if v is not None}
+    unknown = sorted(set(options) - set(PLANNER_OPTIONS[name]))
+    if unknown:
+        allowed = ", ".join(PLANNER_OPTIONS[name]) or "none"
+        raise ValueError(f"planner {name!r} has no option {unknown[0]!r} (options: {allowed})")
     if name == "exact":
         return ExactPlanner(problem)
-    if name in _SAMPLING:
-        module, cls, default_samples = _SAMPLING[name]
-        planner = getattr(importlib.import_module(f"{__package__}.{module}"), cls)
-        return planner(problem, samples=default_samples if samples is None else samples, seed=seed,
-                       time_limit=time_limit)
-    raise ValueError(f"unknown planner {name!r} (choose from {', '.join(PLANNER_NAMES)})")
+    module, cls, default_samples = _SAMPLING[name]
+    planner = getattr(importlib.import_module(f"{__package__}.{module}"), cls)
+    return planner(problem, samples=default_samples if samples is None else samples, seed=seed,
+                   time_limit=time_limit, **options)

@@ -11,7 +11,7 @@ records that map one-to-one onto ``activeclass_msgs/TargetObservation`` and
     obs, info = env.step("observe")
 
 There is no reward: the environment is the world, not the belief MDP.  Classification,
-safety and the budget are judged by the classifier (``problem.status``) from the
+safety and the budget are judged by the classifier (``problem.outcome``) from the
 observations, exactly as a deployed classifier would.
 """
 
@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.episode import ModelWorld
 from ..core.problem import ClassificationProblem
 from .grid import Cell, centre
 
@@ -84,7 +85,7 @@ class ClassificationEnv:
         self.problem = problem
         self._fixed_model = None if true_model is None else self._model_index(true_model)
         self._rng = np.random.default_rng()
-        self.true_model = -1
+        self._world: ModelWorld | None = None
         self.state = problem.initial_state
         self.steps = 0
         self.cost = 0.0
@@ -102,36 +103,27 @@ class ClassificationEnv:
         unknown = sorted(set(options) - {"true_model"})
         if unknown:
             raise ValueError(f"reset: unknown option {unknown[0]!r} (allowed: true_model)")
-        if options.get("true_model") is not None:
-            self.true_model = self._model_index(options["true_model"])
-        elif self._fixed_model is not None:
-            self.true_model = self._fixed_model
-        else:
-            priors = self.problem.priors
-            self.true_model = int(self._rng.choice(len(priors), p=priors / priors.sum()))
+        fixed = self._fixed_model if options.get("true_model") is None else self._model_index(options["true_model"])
+        self._world = ModelWorld(self.problem, self._rng, fixed)
         self.state, self.steps, self.cost = self.problem.initial_state, 0, 0.0
-        return self._observe("", -1), self._info()
+        return grid_observation(self.problem, self.state, -1, 0, ""), self._info()
+
+    @property
+    def true_model(self) -> int:
+        """The index of this episode's true model (-1 before the first reset)."""
+        return -1 if self._world is None else self._world.true_model
 
     def step(self, action: int | str) -> tuple[GridObservation, dict]:
         """Apply ``action`` (index or name) in the true model; returns the new observation."""
-        if self.true_model < 0:
+        if self._world is None:
             raise RuntimeError("step: call reset() first")
         a = self._action_index(action)
         self.cost += float(self.problem.action_costs(np.array([self.state]))[0, a])
-        self.state, z = self.problem.sample_world(self.state, self.true_model, a, self._rng)
+        self.state, z = self._world.step(self.state, a)
         self.steps += 1
-        return self._observe(self.problem.action_names[a], z), self._info()
+        return grid_observation(self.problem, self.state, z, self.steps, self.problem.action_names[a]), self._info()
 
     # ------------------------------------------------------------------------ helpers
-    def _observe(self, action: str, z: int) -> GridObservation:
-        problem, s = self.problem, self.state
-        return GridObservation(
-            step=self.steps, last_action=action, state=s, state_name=problem.state_name(s),
-            target_cells=problem.target_cells(s), sensor_cell=problem.sensor_cell(s),
-            observation=z, observation_name=problem.observation_name(z),
-            detections=problem.detections(s, z) if z >= 0 else (),
-            terminal=bool(problem.unsafe_states(np.array([s]))[0]),
-        )
 
     def _info(self) -> dict:
         m = self.true_model
@@ -143,6 +135,18 @@ class ClassificationEnv:
 
     def _action_index(self, action: int | str) -> int:
         return _index(action, self.problem.action_names, "action")
+
+
+def grid_observation(problem: ClassificationProblem, state: int, observation: int, step: int,
+                     last_action: str) -> GridObservation:
+    """What the sensors of grid domain ``problem`` report in ``state`` with observation ``z``."""
+    return GridObservation(
+        step=step, last_action=last_action, state=state, state_name=problem.state_name(state),
+        target_cells=problem.target_cells(state), sensor_cell=problem.sensor_cell(state),
+        observation=observation, observation_name=problem.observation_name(observation),
+        detections=problem.detections(state, observation) if observation >= 0 else (),
+        terminal=bool(problem.unsafe_states(np.array([state]))[0]),
+    )
 
 
 def _index(key: str | int, names: tuple[str, ...], what: str) -> int:

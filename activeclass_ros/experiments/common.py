@@ -14,7 +14,7 @@ from typing import Any, Callable, Iterable, TypeVar
 
 import numpy as np
 
-from ..core.evaluation import Z90, wilson_interval
+from ..core.summary import Z90, wilson_interval
 
 T = TypeVar("T")
 

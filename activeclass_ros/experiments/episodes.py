@@ -1,8 +1,8 @@
 """Example episodes drawn step by step (grid, target, belief), like the paper's Fig. 7.
 
-The classifier loop runs against the simulator (:class:`~activeclass_ros.domains.env.ClassificationEnv`)
-exactly as the ROS nodes do: plan at the current node, step the environment, update the
-belief with eq. (2) from the returned observation.  Shown episodes:
+The classifier loop is the one episode loop (:func:`~activeclass_ros.core.episode.play_episode`):
+plan at the current node, move the true model, update the belief with eq. (2); each step
+becomes a frame.  Shown episodes:
 
 * intruder, exact policy ``mu*``, one episode per true class: the first seed whose episode
   ends in a classification *and* uses the alarm (the situation Fig. 7 illustrates);
@@ -19,10 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.planner import Planner, terminal_result
+from ..core.episode import ModelWorld, Step, play_episode
+from ..core.planner import Planner
+from ..core.outcome import Outcome
 from ..core.problem import ClassificationProblem
 from ..core.solvers import make_planner
-from ..domains.env import ClassificationEnv, GridObservation
+from ..domains.env import GridObservation, grid_observation
 from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, machine, write_json
 from .plots import GREEN, HIDING, START, draw_belief, draw_cells, draw_trail, plt, save
@@ -43,21 +45,22 @@ class Frame:
 
 
 def record_episode(problem: ClassificationProblem, planner: Planner, seed: int, true_model: int | str) -> list[Frame]:
-    """One closed-loop episode against the simulator, frame by frame."""
-    env = ClassificationEnv(problem)
-    obs, _ = env.reset(seed=seed, options={"true_model": true_model})
-    planner.reset(seed)
-    node = problem.root()
-    frames = []
-    while (end := terminal_result(problem, node)) is None:
-        action = planner.plan(node).action
-        frames.append(Frame(obs, node.belief, node.cost, problem.action_names[action], ""))
-        obs, _ = env.step(action)
-        belief = problem.update_belief(node.state, node.belief, action, obs.state, obs.observation)
-        next_node = problem.step_node(node, action, obs.state, obs.observation, belief)
-        planner.advance(node, action, next_node)
-        node = next_node
-    frames.append(Frame(obs, node.belief, node.cost, "", end.stats["terminal"]))
+    """One closed-loop episode (:func:`~activeclass_ros.core.episode.play_episode`), frame by frame."""
+    model = true_model if isinstance(true_model, int) else problem.model_names.index(true_model)
+    frames: list[Frame] = []
+    shown = [problem.root(), grid_observation(problem, problem.initial_state, -1, 0, "")]  # the next frame's
+
+    def add_frame(step: Step) -> None:
+        node, view = shown
+        action = problem.action_names[step.result.action]
+        frames.append(Frame(view, node.belief, node.cost, action, ""))
+        shown[:] = [step.next_node, grid_observation(problem, step.next_node.state, step.observation,
+                                                     step.next_node.step, action)]
+
+    end = play_episode(problem, planner, ModelWorld(problem, np.random.default_rng(seed), model), seed,
+                       on_step=add_frame)
+    node, view = shown
+    frames.append(Frame(view, node.belief, node.cost, "", end.outcome.name))
     return frames
 
 
@@ -75,7 +78,7 @@ def run(options: ExperimentOptions) -> dict:
     exact = make_planner("exact", intruder)
     shown = {}
     for cls in intruder.model_names:
-        seed, frames = first_episode(intruder, exact, cls, lambda f: f[-1].outcome == "goal" and any(
+        seed, frames = first_episode(intruder, exact, cls, lambda f: f[-1].outcome == Outcome.CLASSIFIED.name and any(
             x.next_action == "alarm" for x in f), options.seed)
         shown[cls] = (seed, frames)
 
@@ -84,7 +87,7 @@ def run(options: ExperimentOptions) -> dict:
         wild = load_problem("wildlife", {"grid_size": 10, "horizon": horizon, "seed": layout_seed})
         truth = wild.model_names[int(np.random.default_rng(layout_seed).integers(wild.n_models))]
         wild_frames = record_episode(wild, make_planner("mcts", wild, samples=samples), layout_seed, truth)
-        if (wild_frames[-1].outcome == "goal" and len(wild_frames) > MIN_WILDLIFE_STEPS) or options.quick:
+        if (wild_frames[-1].outcome == Outcome.CLASSIFIED.name and len(wild_frames) > MIN_WILDLIFE_STEPS) or options.quick:
             break
     out = options.out_dir
     record = {"experiment": "episodes", "machine": machine(), "quick": options.quick,

@@ -68,13 +68,13 @@ def compare_algorithms(problem, options: ExperimentOptions) -> dict:
 
 
 def closed_loop(problem, options: ExperimentOptions) -> dict:
-    """Success rate of online classification against the simulator (true class from the prior)."""
+    """Classified and correct rates of online classification against the simulator (true class from the prior)."""
     episodes = {"exact": 20 if options.quick else 5000, "ams": 3 if options.quick else 500,
                 "mcts": 5 if options.quick else 2000}
     samples = {"exact": None, "ams": 300, "mcts": 100}
     return {name: {"samples": samples[name],
                    **evaluate(problem, name, episodes=n, samples=samples[name], seed=options.seed,
-                              progress=options.show_progress()).as_dict()}
+                              progress=options.show_progress())}
             for name, n in episodes.items()}
 
 

@@ -5,15 +5,15 @@ and the true types come from the seed; one closed-loop episode runs MCTS at ever
 (receding horizon) until a joint model reaches 0.9 or the horizon ends.  A decision runs
 ``SAMPLES`` simulations or stops at ``TIME_LIMIT`` seconds, whichever comes first (the
 online budget; the simulations actually run are reported).  Reported per (N, H): the mean
-wall-clock time and simulations per decision, and the success rate (90% Wilson interval)
-over the seeds.  Writes ``wildlife.json``, ``wildlife_time.png`` and ``wildlife_success.png``.
+wall-clock time and simulations per decision, and the classified rate (90% Wilson interval)
+over the seeds.  Writes ``wildlife.json``, ``wildlife_time.png`` and ``wildlife_classified.png``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.evaluation import episode_streams, run_episode
+from ..core.evaluation import seeded_episode
 from ..core.solvers import make_planner
 from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, binomial90, machine, progress, write_json
@@ -31,16 +31,15 @@ def run(options: ExperimentOptions) -> dict:
     cases = [(n, h) for n in sizes for h in horizons]
     rows = []
     for size, horizon in progress(cases, options, "wildlife (N, H)"):
-        successes, latencies, simulations = 0, [], 0
+        classified, latencies, simulations = 0, [], 0
         for seed in range(options.seed, options.seed + seeds):
             problem = load_problem("wildlife", {"grid_size": size, "horizon": horizon, "seed": seed})
-            world_rng, planner_seed = episode_streams(seed, 0)
             planner = make_planner("mcts", problem, samples=samples, time_limit=TIME_LIMIT)
-            episode = run_episode(problem, planner, world_rng, planner_seed)
-            successes += episode.success
+            episode = seeded_episode(problem, planner, seed, 0)
+            classified += episode.classified
             latencies += episode.latencies
             simulations += episode.simulations
-        rows.append({"grid_size": size, "horizon": horizon, "seeds": seeds, "success": binomial90(successes, seeds),
+        rows.append({"grid_size": size, "horizon": horizon, "seeds": seeds, "classified": binomial90(classified, seeds),
                      "decisions": len(latencies), "seconds_per_decision_mean": float(np.mean(latencies)),
                      "seconds_per_decision_p95": float(np.percentile(latencies, 95)),
                      "simulations_per_decision": simulations / max(len(latencies), 1)})
@@ -48,23 +47,24 @@ def run(options: ExperimentOptions) -> dict:
               "time_limit": TIME_LIMIT, "rows": rows}
     out = options.out_dir
     record["files"] = [p.name for p in (plot(rows, "seconds_per_decision_mean", out / "wildlife_time.png"),
-                                        plot(rows, "success", out / "wildlife_success.png"),
+                                        plot(rows, "classified", out / "wildlife_classified.png"),
                                         write_json(out / "wildlife.json", record))]
     return record
 
 
 def plot(rows, key, path):
-    keys = ("seconds_per_decision_mean", "simulations_per_decision") if key != "success" else ("success",)
+    keys = ("seconds_per_decision_mean", "simulations_per_decision") if key != "classified" else ("classified",)
     fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 3.4), squeeze=False)
-    labels = {"success": "success rate (90% interval)", "seconds_per_decision_mean": "mean time per decision (ms)",
+    labels = {"classified": "classified rate (90% interval)", "seconds_per_decision_mean": "mean time per decision (ms)",
               "simulations_per_decision": "simulations per decision"}
     for ax, k in zip(axes[0], keys):
         for size in sorted({r["grid_size"] for r in rows}):
             sel = sorted((r for r in rows if r["grid_size"] == size), key=lambda r: r["horizon"])
             h = [r["horizon"] for r in sel]
-            if k == "success":
-                rate = np.array([r["success"]["rate"] for r in sel])
-                err = [rate - [r["success"]["low"] for r in sel], np.array([r["success"]["high"] for r in sel]) - rate]
+            if k == "classified":
+                rate = np.array([r["classified"]["rate"] for r in sel])
+                err = [rate - [r["classified"]["low"] for r in sel],
+                       np.array([r["classified"]["high"] for r in sel]) - rate]
                 ax.errorbar(h, rate, yerr=err, fmt="o-", capsize=3, label=f"N = {size}")
                 ax.set_ylim(-0.02, 1.02)
             else:

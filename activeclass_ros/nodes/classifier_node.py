@@ -26,7 +26,7 @@ from activeclass_msgs.msg import Belief, ClassificationDecision, PlannedAction, 
 
 from . import ros_interface as ri
 from ..core.problem import ClassificationProblem
-from ..core.solvers import PLANNER_NAMES
+from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..online.reports import report_from_msg
 from ..domains.scenarios import parse_overrides
 from ..online.tracking import BeliefStatus, PlannerSettings, Tracker, Update
@@ -50,6 +50,11 @@ CLASSIFIER_SPECS = PROBLEM_SPECS + (
     Spec("horizon", -1, "step bound H; -1: the scenario's", low=-1, high=10**6),
     Spec("cost_bound", -1.0, "cost bound D (.inf: none); -1: the scenario's", low=-1.0, high=math.inf),
     Spec("seed", 0, "random seed of the planners (each target's planner derives its own)", low=0, high=2**31 - 1),
+    Spec("exploration", 1.0, "UCB1 exploration constant of ams/mcts (1: the paper's sqrt(2 ln n / N))",
+         low=0.0, high=1e6),
+    Spec("estimator", "max", "CB-AMS: value a finished node stores (max, or paper: as printed)", choices=ESTIMATORS),
+    Spec("backup", "bellman", "MCTS: Q backup (bellman: partial Bellman backup, mean: Algorithm 3)",
+         choices=BACKUPS),
     Spec("target_ids", Parameter.Type.STRING_ARRAY, "accepted target ids; empty: any target announced at step 0"),
     Spec("rerun", "", "live rerun logging: empty = off; 'spawn' (a new viewer), a rerun+http:// URL or a .rrd path"),
 )
@@ -111,7 +116,8 @@ class ClassifierNode(Node):
         values = declare(self, CLASSIFIER_SPECS)
         self.problem = load_selected_problem(values, effective_overrides(values))
         self.planner_settings = PlannerSettings(values["planner"], values["samples"], values["seed"],
-                                                values["deadline"])
+                                                values["deadline"], values["exploration"], values["estimator"],
+                                                values["backup"])
         self.deadline = self.planner_settings.time_limit
         self.tracker = Tracker(self.problem, lambda target_id: self.planner_settings.make(self.problem, target_id),
                                values["target_ids"])

@@ -12,11 +12,27 @@ from geometry_msgs.msg import Point
 from activeclass_msgs.msg import (Belief, ClassificationDecision, GroundTruth, PlannedAction,
                                   TargetObservation, TypeDetection)
 
+from ..core.outcome import Outcome
 from ..core.planner import PlanResult
 from ..online.reports import TargetReport
 from ..online.tracking import BeliefSnapshot, Decision
 
 FRAME_ID = "map"
+
+#: :class:`~activeclass_ros.core.outcome.Outcome` <-> the ``outcome`` constants of
+#: ``ClassificationDecision``: the one place the two encodings meet.
+DECISION_OUTCOMES = {
+    Outcome.CLASSIFIED: ClassificationDecision.CLASSIFIED,
+    Outcome.UNSAFE: ClassificationDecision.UNSAFE,
+    Outcome.COST_EXHAUSTED: ClassificationDecision.COST_EXHAUSTED,
+    Outcome.HORIZON_REACHED: ClassificationDecision.HORIZON_REACHED,
+}
+_OUTCOMES_BY_CONSTANT = {constant: outcome for outcome, constant in DECISION_OUTCOMES.items()}
+
+
+def decision_outcome(msg: ClassificationDecision) -> Outcome:
+    """The :class:`Outcome` a decision message carries."""
+    return _OUTCOMES_BY_CONSTANT[msg.outcome]
 
 
 def seconds(stamp: Time) -> float:
@@ -74,7 +90,7 @@ def decision_msg(decision: Decision, stamp: Time) -> ClassificationDecision:
     msg = ClassificationDecision(
         target_id=decision.target_id, episode=decision.episode, attribute=decision.attribute,
         value=decision.value, confidence=float(decision.confidence), steps=decision.steps,
-        cost=float(decision.cost), outcome=int(decision.outcome), outcome_name=decision.outcome.name)
+        cost=float(decision.cost), outcome=DECISION_OUTCOMES[decision.outcome], outcome_name=decision.outcome.name)
     msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
     return msg
 

@@ -15,36 +15,28 @@ repeats a step, belongs to another episode, or is impossible under every model w
 positive belief (eq. (2)).  A report after the episode's decision changes nothing either;
 it gets the status ``terminal``.
 
-The episode ends, in the order of :func:`~activeclass_ros.core.planner.terminal_result`,
-when the belief reaches the goal (``CLASSIFIED``), leaves ``B_safe`` (``UNSAFE``), no step is
-left (``HORIZON_REACHED``) or no action fits the cost bound (``COST_EXHAUSTED``); a report
-the simulator marks ``terminal`` (the world stopped) also ends it, as ``HORIZON_REACHED``.
+The episode ends when its node is terminal by the one outcome rule
+(:mod:`~activeclass_ros.core.outcome`: ``UNSAFE``, ``CLASSIFIED``, ``HORIZON_REACHED``,
+``COST_EXHAUSTED``); a report the simulator marks ``terminal`` (the world stopped) also ends
+it, as ``HORIZON_REACHED``.
 """
 
 from __future__ import annotations
 
 import zlib
-from collections import Counter
 from dataclasses import dataclass
-from enum import Enum, IntEnum
+from enum import Enum
 from typing import Callable
 
 import numpy as np
 
-from ..core.evaluation import wilson_interval
+from ..core.episode import EpisodeResult
 from ..core.planner import Planner, PlanResult
-from ..core.problem import ClassificationProblem, ImpossibleObservation, Node, Status
-from ..core.solvers import make_planner
+from ..core.outcome import Outcome
+from ..core.problem import ClassificationProblem, ImpossibleObservation, Node
+from ..core.summary import summarise
+from ..core.solvers import PLANNER_OPTIONS, make_planner
 from .reports import InvalidReport, ReportDecoder, TargetReport
-
-
-class Outcome(IntEnum):
-    """How an episode ended (the constants of ``activeclass_msgs/ClassificationDecision``)."""
-
-    CLASSIFIED = 0
-    UNSAFE = 1
-    COST_EXHAUSTED = 2
-    HORIZON_REACHED = 3
 
 
 class BeliefStatus(str, Enum):
@@ -53,20 +45,6 @@ class BeliefStatus(str, Enum):
     OK = "ok"
     REJECTED = "rejected"
     TERMINAL = "terminal"
-
-
-def episode_outcome(problem: ClassificationProblem, node: Node) -> Outcome | None:
-    """The outcome if ``node`` ends the episode, else ``None`` (the node is open: plan)."""
-    status = problem.node_status(node)
-    if status == Status.GOAL:
-        return Outcome.CLASSIFIED
-    if status == Status.UNSAFE:
-        return Outcome.UNSAFE
-    if node.step >= problem.horizon:
-        return Outcome.HORIZON_REACHED
-    if len(problem.available_actions(node)) == 0:
-        return Outcome.COST_EXHAUSTED
-    return None
 
 
 @dataclass(frozen=True)
@@ -163,9 +141,7 @@ class TargetSession:
             belief = self.problem.update_belief(self.node.state, self.node.belief, action, state, observation)
         except ImpossibleObservation as err:
             raise Rejected(f"target {self.target_id!r}: impossible observation: {err}") from None
-        previous = self.node
-        self.node = self.problem.step_node(previous, action, state, observation, belief)
-        self.planner.advance(previous, action, self.node)
+        self.node = self.problem.step_node(self.node, action, state, observation, belief)
 
     def finish(self, outcome: Outcome) -> Decision:
         """Record the end of the episode."""
@@ -229,10 +205,10 @@ class Tracker:
         except (InvalidReport, Rejected) as err:
             belief = None if session is None or session.node is None else session.snapshot(BeliefStatus.REJECTED, str(err))
             return Update(report.target_id, BeliefStatus.REJECTED, str(err), belief)
-        outcome = episode_outcome(self.problem, session.node)
-        if outcome is None and report.terminal:
+        outcome = self.problem.outcome(session.node)
+        if outcome == Outcome.OPEN and report.terminal:
             outcome = Outcome.HORIZON_REACHED
-        if outcome is None:
+        if outcome == Outcome.OPEN:
             return Update(report.target_id, BeliefStatus.OK, "", session.snapshot(BeliefStatus.OK), plan_next=True)
         decision = session.finish(outcome)
         return Update(report.target_id, BeliefStatus.TERMINAL, outcome.name,
@@ -260,36 +236,42 @@ def planner_seed(seed: int, target_id: str) -> int:
 @dataclass(frozen=True)
 class PlannerSettings:
     """How each target's planner is built and run (the classifier's ``planner``, ``samples``,
-    ``seed`` and ``deadline`` parameters); :meth:`make` is the per-target planner factory."""
+    ``seed``, ``deadline`` and planner-option parameters); :meth:`make` is the per-target
+    planner factory.  The options (``exploration``, ``estimator``, ``backup``) apply to the
+    planners that take them (:data:`~activeclass_ros.core.solvers.PLANNER_OPTIONS`)."""
 
     planner: str
     samples: int = 1000
     seed: int = 0
     deadline: float = 0.0  # seconds per step; 0: none
+    exploration: float = 1.0
+    estimator: str = "max"
+    backup: str = "bellman"
 
     @property
     def time_limit(self) -> float | None:
         """The deadline in seconds, ``None`` for none."""
         return self.deadline or None
 
+    @property
+    def options(self) -> dict:
+        """The options the chosen planner takes, with their values."""
+        return {name: getattr(self, name) for name in PLANNER_OPTIONS[self.planner]}
+
     def make(self, problem: ClassificationProblem, target_id: str) -> Planner:
         """The planner of ``target_id``, seeded with :func:`planner_seed`."""
         return make_planner(self.planner, problem, samples=self.samples, seed=planner_seed(self.seed, target_id),
-                            time_limit=self.time_limit)
+                            time_limit=self.time_limit, **self.options)
 
 
 # ---------------------------------------------------------------------------- evaluation
-#: The outcome of a target episode whose decision never arrived.
-TIMEOUT = "TIMEOUT"
-
-
 @dataclass
 class TargetEpisode:
     """One target in one episode as an evaluator sees it: the decision, once it arrives."""
 
     attribute: str = ""
     value: str = ""
-    outcome: str = TIMEOUT  # an Outcome name
+    outcome: Outcome = Outcome.TIMEOUT  # until a decision arrives
     steps: int = 0
     cost: float = 0.0
 
@@ -298,73 +280,55 @@ class EpisodeLog:
     """Ground truths, decisions and stamps of a run (the demo, a replayed recording).
 
     Target episodes are keyed ``(target_id, episode)``; stamps are seconds, keyed
-    ``(target_id, episode, step)``.  A decision is *correct* when it classified the target
-    with the value its ground truth has for the decision's attribute.
+    ``(target_id, episode, step)``.  :meth:`summary` is the one summary of
+    :mod:`~activeclass_ros.core.summary`, with observation -> action latencies.
     """
 
     def __init__(self):
         self.truths: dict[tuple[str, int], dict[str, str]] = {}
+        self.true_models: dict[tuple[str, int], str] = {}
         self.results: dict[tuple[str, int], TargetEpisode] = {}
         self.observed_at: dict[tuple[str, int, int], float] = {}
-        self.acted_at: dict[tuple[str, int, int], tuple[float, float]] = {}  # stamp, planning time
+        self.acted_at: dict[tuple[str, int, int], tuple[float, float, int]] = {}  # stamp, planning s, simulations
 
     def expect(self, target_id: str, episode: int) -> None:
         """A target episode that counts (as a TIMEOUT) even if its decision never arrives."""
         self.results.setdefault((target_id, episode), TargetEpisode())
 
-    def truth(self, target_id: str, episode: int, attributes: dict[str, str]) -> None:
+    def truth(self, target_id: str, episode: int, attributes: dict[str, str], model_name: str = "") -> None:
         self.truths[(target_id, episode)] = dict(attributes)
+        self.true_models[(target_id, episode)] = model_name
 
-    def decision(self, target_id: str, episode: int, attribute: str, value: str, outcome: str,
+    def decision(self, target_id: str, episode: int, attribute: str, value: str, outcome: Outcome,
                  steps: int, cost: float) -> None:
         self.results[(target_id, episode)] = TargetEpisode(attribute, value, outcome, steps, cost)
 
     def decided(self, target_id: str, episode: int) -> bool:
         result = self.results.get((target_id, episode))
-        return result is not None and result.outcome != TIMEOUT
-
-    def correct(self, target_id: str, episode: int) -> bool:
-        result = self.results[(target_id, episode)]
-        truth = self.truths.get((target_id, episode), {})
-        return result.outcome == Outcome.CLASSIFIED.name and truth.get(result.attribute) == result.value
+        return result is not None and result.outcome != Outcome.TIMEOUT
 
     def observation(self, target_id: str, episode: int, step: int, stamp: float) -> None:
         self.observed_at[(target_id, episode, step)] = stamp
 
-    def action(self, target_id: str, episode: int, step: int, stamp: float, planning_time: float) -> None:
-        self.acted_at[(target_id, episode, step)] = (stamp, planning_time)
+    def action(self, target_id: str, episode: int, step: int, stamp: float, planning_time: float,
+               simulations: int = 0) -> None:
+        self.acted_at[(target_id, episode, step)] = (stamp, planning_time, simulations)
 
-    def latencies(self) -> tuple[list[float], list[float]]:
-        """Observation stamp -> action stamp, and the planner's own time, of every action."""
-        keys = [k for k in self.acted_at if k in self.observed_at]
-        return [self.acted_at[k][0] - self.observed_at[k] for k in keys], [self.acted_at[k][1] for k in keys]
+    def episode_results(self) -> list[EpisodeResult]:
+        """Every target episode as the summary counts it, with its timed actions."""
+        timed: dict[tuple[str, int], list[tuple[float, float, int]]] = {}
+        for (target_id, episode, step), (stamp, planning, simulations) in self.acted_at.items():
+            seen = self.observed_at.get((target_id, episode, step))
+            if seen is not None:
+                timed.setdefault((target_id, episode), []).append((stamp - seen, planning, simulations))
+        out = []
+        for key, r in self.results.items():
+            truth = self.truths.get(key, {})
+            latency, planning, simulations = zip(*timed[key]) if key in timed else ((), (), ())
+            out.append(EpisodeResult(r.outcome, self.true_models.get(key, ""), truth.get(r.attribute, ""), r.value,
+                                     r.cost, r.steps, latency, planning, sum(simulations)))
+        return out
 
-    def summary(self) -> dict:
-        """Success rate (with its 90% Wilson interval), outcomes, mean cost and steps, latency
-        percentiles (seconds)."""
-        keys = list(self.results)
-        decided = [self.results[k] for k in keys if self.results[k].outcome != TIMEOUT]
-        correct = sum(self.correct(*k) for k in keys)
-        latency, planning = self.latencies()
-
-        def share(count: int) -> float:
-            return count / len(keys) if keys else 0.0
-
-        def pct(values: list[float], q: float) -> float | None:
-            return float(np.percentile(values, q)) if values else None
-
-        return {
-            "target_episodes": len(keys),
-            "decisions": len(decided),
-            "success_rate": share(correct),
-            "success_ci90": list(wilson_interval(correct, len(keys))),
-            "classified_rate": share(sum(r.outcome == Outcome.CLASSIFIED.name for r in decided)),
-            "outcomes": dict(Counter(self.results[k].outcome for k in keys)),
-            "mean_cost": float(np.mean([r.cost for r in decided])) if decided else None,
-            "mean_steps": float(np.mean([r.steps for r in decided])) if decided else None,
-            "latency_p50": pct(latency, 50),
-            "latency_p95": pct(latency, 95),
-            "planning_time_p50": pct(planning, 50),
-            "planning_time_p95": pct(planning, 95),
-            "timed_actions": len(latency),
-        }
+    def summary(self, seconds: float = 0.0) -> dict:
+        """:func:`~activeclass_ros.core.summary.summarise` of :meth:`episode_results`."""
+        return summarise(self.episode_results(), seconds)

@@ -12,5 +12,8 @@ classifier:
     horizon: -1             # H; -1: the scenario's
     cost_bound: -1.0        # D (.inf: none); -1: the scenario's
     seed: 0                 # planner seed (each target's planner derives its own)
+    exploration: 1.0        # UCB1 exploration constant of ams/mcts (1: the paper's)
+    estimator: max          # CB-AMS: max | paper (docs/planners.md)
+    backup: bellman         # MCTS: bellman | mean (docs/planners.md)
     # target_ids: ["t0", "t1"]     # accepted targets; unset: any target announced at step 0
     rerun: ""               # live rerun logging: "" off | spawn | rerun+http://127.0.0.1:9876/proxy | run.rrd

@@ -1,0 +1,127 @@
+"""One closed-loop episode of online (receding-horizon) classification: the one episode loop.
+
+From the initial node the planner picks an action, the true system moves, the belief is
+updated with eq. (2) and the cost with eq. (3), until the node is terminal for the reason
+:mod:`~activeclass_ros.core.outcome` gives.  :func:`play_episode` is the loop that
+evaluation, the experiments, the Gymnasium-style environment's users and the tests run; a
+per-step callback sees every step (the experiments draw frames with it).
+
+The true system is a :class:`ModelWorld`: the hidden model ``i`` is drawn from the prior
+``b_hat`` (or fixed) and moves with ``T_i`` and ``O_i``
+(:meth:`~activeclass_ros.core.problem.ClassificationProblem.sample_world`).  With the model
+drawn from the prior, the probability that an episode is classified is exactly the policy's
+value ``P_mu(B_safe U^{<=H} G)`` (eq. (7)), so the classified rate of ``mu*`` estimates it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .outcome import Outcome
+from .planner import Planner, PlanResult, terminal_result
+from .problem import ClassificationProblem, Node
+
+
+class ModelWorld:
+    """The true system of one episode: one hidden model of ``problem``, moved with ``rng``.
+
+    ``true_model`` fixes the model (an index); otherwise it is drawn from the prior with
+    ``rng``, which then draws every transition and observation.
+    """
+
+    def __init__(self, problem: ClassificationProblem, rng: np.random.Generator, true_model: int | None = None):
+        self.problem = problem
+        self.rng = rng
+        if true_model is None:
+            priors = problem.priors
+            true_model = int(rng.choice(len(priors), p=priors / priors.sum()))
+        elif not 0 <= true_model < problem.n_models:
+            raise ValueError(f"true model index {true_model} is outside 0..{problem.n_models - 1}")
+        self.true_model = int(true_model)
+
+    def step(self, state: int, action: int) -> tuple[int, int]:
+        """Draw ``(s', z)`` after ``action`` in ``state`` from the true model."""
+        return self.problem.sample_world(state, self.true_model, action, self.rng)
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of an episode: the node planned at, the planner's answer and the node reached."""
+
+    node: Node
+    result: PlanResult
+    next_node: Node
+    observation: int  # the extra observation z received (-1: none)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """How one target episode ended, as every summary counts it (:mod:`~activeclass_ros.core.summary`).
+
+    ``value`` is the classified value (empty unless ``outcome`` is ``CLASSIFIED``);
+    ``true_value`` is the true model's value of the attribute (empty when unknown).
+    ``latencies`` are seconds per decision: the planner's time offline, observation stamp ->
+    action stamp online; ``planning_times`` are the planner's own seconds.
+    """
+
+    outcome: Outcome
+    true_model: str = ""
+    true_value: str = ""
+    value: str = ""
+    cost: float = 0.0
+    steps: int = 0
+    latencies: tuple[float, ...] = ()
+    planning_times: tuple[float, ...] = ()
+    simulations: int = 0
+
+    @property
+    def classified(self) -> bool:
+        """The belief reached the goal ``G`` (the paper's success)."""
+        return self.outcome == Outcome.CLASSIFIED
+
+    @property
+    def correct(self) -> bool:
+        """Classified, with the value the true model has."""
+        return self.classified and bool(self.true_value) and self.value == self.true_value
+
+    @property
+    def wrong(self) -> bool:
+        """Classified, with a value the true model does not have."""
+        return self.classified and bool(self.true_value) and self.value != self.true_value
+
+    @property
+    def decided(self) -> bool:
+        """The episode ended with a decision (not timed out or aborted)."""
+        return self.outcome not in (Outcome.TIMEOUT, Outcome.ABORTED, Outcome.OPEN)
+
+
+def play_episode(problem: ClassificationProblem, planner: Planner, world: ModelWorld,
+                 planner_seed: int | None = None, on_step: Callable[[Step], None] | None = None) -> EpisodeResult:
+    """One closed-loop episode from the initial node; the planner is reset (with ``planner_seed``) first.
+
+    ``on_step(step)`` is called after each step, once the reached node is known.
+    """
+    planner.reset(planner_seed)
+    node = problem.root()
+    latencies: list[float] = []
+    simulations = 0
+    while (end := terminal_result(problem, node)) is None:
+        result = planner.plan(node)
+        if result.action is None:
+            raise RuntimeError(f"planner {planner.name} returned no action at an open node ({result.reason})")
+        latencies.append(result.seconds)
+        simulations += result.simulations
+        next_state, observation = world.step(node.state, result.action)
+        belief = problem.update_belief(node.state, node.belief, result.action, next_state, observation)
+        next_node = problem.step_node(node, result.action, next_state, observation, belief)
+        if on_step is not None:
+            on_step(Step(node, result, next_node, observation))
+        node = next_node
+    attribute = problem.task.attribute
+    value = problem.decision(node.belief)[0] if end.outcome == Outcome.CLASSIFIED else ""
+    return EpisodeResult(end.outcome, problem.model_names[world.true_model],
+                         problem.model_values[world.true_model][attribute], value, node.cost, node.step,
+                         tuple(latencies), tuple(latencies), simulations)

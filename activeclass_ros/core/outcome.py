@@ -1,0 +1,65 @@
+"""How a belief node ends an episode: the one outcome rule and its one encoding.
+
+A node ``(s, b, e, k)`` of the belief MDP (paper Section 2.2) is *terminal* for the first
+reason that holds, in this order:
+
+1. ``UNSAFE`` -- the node is outside ``B_safe`` (the state is unsafe or a belief bound is
+   violated).  Safety is tested before the goal since ``G`` is a subset of ``B_safe``;
+2. ``CLASSIFIED`` -- the node is in the goal ``G``: ``sum_{C_j(i)=v} b(i) >= lambda_v`` for
+   some value ``v`` (non-strict, with :data:`~activeclass_ros.core.model.THRESHOLD_TOLERANCE`);
+3. ``HORIZON_REACHED`` -- no step is left (``k >= H``);
+4. ``COST_EXHAUSTED`` -- no action fits the cost bound (``e + C(s, a) > D`` for every ``a``).
+
+Otherwise it is ``OPEN``: plan.  The value of a terminal node is 1 if ``CLASSIFIED`` else 0
+(Algorithm 1).  :meth:`ClassificationProblem.outcomes
+<activeclass_ros.core.problem.ClassificationProblem.outcomes>` applies the rule to many
+nodes at once; every planner, the belief graph, the exact solver, the online tracker and the
+evaluation call it.  The compiled kernels store and compare the integer values of
+:class:`Outcome` (the ``*_CODE`` constants below: numba folds them as compile-time ints).
+
+Two more members describe a *target episode* online, never a node: ``TIMEOUT`` (no decision
+arrived in time) and ``ABORTED`` (the episode was cut short, for example because the
+simulator restarted).  The ``outcome`` constants of ``activeclass_msgs/ClassificationDecision``
+map to this enum in one place, :mod:`activeclass_ros.nodes.messages`.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class Outcome(IntEnum):
+    """How a node (or a target episode) ended; ``OPEN`` while it goes on."""
+
+    OPEN = 0
+    CLASSIFIED = 1  # reached the goal G
+    UNSAFE = 2  # left B_safe
+    HORIZON_REACHED = 3  # k >= H
+    COST_EXHAUSTED = 4  # no affordable action
+    TIMEOUT = 5  # online only: no decision arrived
+    ABORTED = 6  # online only: the episode was cut short
+
+    @property
+    def value_of_node(self) -> float:
+        """The value of a terminal node with this outcome: 1 at the goal, else 0 (Algorithm 1)."""
+        return 1.0 if self == Outcome.CLASSIFIED else 0.0
+
+
+#: The ways an episode fails, in the order the rule tests them (then the online-only ones).
+FAILURES: tuple[Outcome, ...] = (Outcome.UNSAFE, Outcome.HORIZON_REACHED, Outcome.COST_EXHAUSTED,
+                                 Outcome.TIMEOUT, Outcome.ABORTED)
+
+#: One line per terminal outcome: why no planning happens at such a node.
+REASONS = {
+    Outcome.CLASSIFIED: "classified: the belief is already in the goal",
+    Outcome.UNSAFE: "unsafe: the node is outside B_safe",
+    Outcome.HORIZON_REACHED: "horizon reached: no step left",
+    Outcome.COST_EXHAUSTED: "cost exhausted: no action fits the cost bound",
+}
+
+# Integer codes for the compiled kernels (numba treats module-level ints as constants).
+OPEN_CODE = int(Outcome.OPEN)
+GOAL_CODE = int(Outcome.CLASSIFIED)
+UNSAFE_CODE = int(Outcome.UNSAFE)
+HORIZON_CODE = int(Outcome.HORIZON_REACHED)
+COST_CODE = int(Outcome.COST_EXHAUSTED)
