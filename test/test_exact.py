@@ -18,6 +18,7 @@ import pytest
 from random_models import random_problem
 from reference_stormpy import OPEN, dense_transitions, export_layers, reference_values, stormpy_pmax
 
+from activeclass_ros.core.episode import ModelWorld, Step, play_episode
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model import THRESHOLD_TOLERANCE
@@ -442,24 +443,19 @@ def test_stormpy_on_our_unfolding_agrees_with_our_dp(lam):
 def success_frequency(problem: ExplicitProblem, episodes: int, seed: int) -> float:
     """Run ``mu*`` against true models drawn from the prior; the fraction of classified episodes.
 
-    Each step takes the action of :meth:`ExactSolution.policy_action` at the reached node, draws
-    ``(s', z)`` from the true model (``sample_world``) and applies eq. (2) (``update_belief``).
+    The one episode loop (:func:`play_episode`): each step takes the exact planner's action at
+    the reached node, draws ``(s', z)`` from the true model (``sample_world``) and applies
+    eq. (2) (``update_belief``).
     """
     rng = np.random.default_rng(seed)
-    solution = solve_exact(problem)
-    successes = 0
-    for true_model in rng.choice(problem.n_models, size=episodes, p=problem.priors):
-        node = problem.root()
-        while True:
-            found = solution.policy_action(node)
-            assert found is not None, "a node reached online is missing from the unfolding"
-            if found[0] < 0:
-                break
-            state, observation = problem.sample_world(node.state, int(true_model), found[0], rng)
-            belief = problem.update_belief(node.state, node.belief, found[0], state, observation)
-            node = problem.step_node(node, found[0], state, observation, belief)
-        successes += problem.outcome(node) == Outcome.CLASSIFIED
-    return successes / episodes
+    planner = ExactPlanner(problem)
+
+    def in_the_unfolding(step: Step) -> None:
+        assert step.node.step == 0 or not step.result.stats["resolved"], "a node reached online is not unfolded"
+
+    episodes_run = (play_episode(problem, planner, ModelWorld(problem, rng), on_step=in_the_unfolding)
+                    for _ in range(episodes))
+    return sum(e.classified for e in episodes_run) / episodes
 
 
 @pytest.mark.slow  # 20000 simulated episodes each: ~10 s on a quiet core

@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from activeclass_ros.core.episode import ModelWorld, play_episode
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.model import ModelError
 from activeclass_ros.core.outcome import Outcome
+from activeclass_ros.core.solvers import make_planner
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import MOVE_DELTAS, line_cells
 from activeclass_ros.domains.scenarios import load_problem
@@ -180,24 +182,15 @@ def test_env_rejects_unknown_options_and_actions():
         env.reset(options={"true_model": "alien"})
 
 
-def test_closed_loop_success_rate_of_mu_star_matches_its_value():
-    """Simulator + belief update (eq. (2)) + the exact policy: success frequency ~ P_max."""
+def test_closed_loop_classified_rate_of_mu_star_matches_its_value():
+    """The one episode loop (simulated true class + eq. (2) + the exact policy): classified ~ P_max."""
     problem = intruder()
-    solution = solve_exact(problem)
-    env = ClassificationEnv(problem)
-    n, wins = 1500, 0
-    for episode in range(n):
-        obs, _ = env.reset(seed=episode)
-        node = problem.root()
-        while problem.outcome(node) == Outcome.OPEN and node.step < problem.horizon:
-            action, _ = solution.policy_action(node)
-            if action < 0:
-                break
-            obs, _ = env.step(action)
-            belief = problem.update_belief(node.state, node.belief, action, obs.state, -1)
-            node = problem.step_node(node, action, obs.state, -1, belief)
-        wins += problem.outcome(node) == Outcome.CLASSIFIED
-    assert abs(wins / n - solution.value) <= 4 * math.sqrt(solution.value * (1 - solution.value) / n)
+    planner = make_planner("exact", problem)
+    n = 1500
+    wins = sum(play_episode(problem, planner, ModelWorld(problem, np.random.default_rng(k))).classified
+               for k in range(n))
+    value = planner.solution.value
+    assert abs(wins / n - value) <= 4 * math.sqrt(value * (1 - value) / n)
 
 
 @pytest.mark.parametrize("overrides, message", [

@@ -90,8 +90,8 @@ def summarise(results: Iterable[EpisodeResult], seconds: float = 0.0) -> dict:
     }
 
 
-def summary_text(s: dict) -> list[str]:
-    """The summary as the lines every command prints."""
+def summary_text(s: dict, latency: str = "planner time per decision") -> list[str]:
+    """The summary as the lines every command prints; ``latency`` says what the latency measures."""
     def ms(x: float | None) -> str:
         return "n/a" if x is None else f"{x * 1000:.1f} ms"
 
@@ -106,6 +106,6 @@ def summary_text(s: dict) -> list[str]:
     if s["mean_cost"] is not None:
         lines.append(f"  mean cost       {s['mean_cost']:.3f}   mean steps {s['mean_steps']:.3f}")
     lines.append(f"  latency         p50 {ms(s['latency_p50'])}, p95 {ms(s['latency_p95'])}, "
-                 f"max {ms(s['latency_max'])} ({s['decisions']} decisions, "
-                 f"{s['mean_simulations']:.0f} simulations each)")
+                 f"max {ms(s['latency_max'])} ({latency})")
+    lines.append(f"  decisions       {s['decisions']}, {s['mean_simulations']:.0f} simulations each")
     return lines

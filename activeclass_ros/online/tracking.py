@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Callable
 
-import numpy as np
 
 from ..core.episode import EpisodeResult
 from ..core.planner import Planner, PlanResult
