@@ -285,12 +285,7 @@ def _transitions(raw: Any, s_index: dict, a_index: dict, where: str) -> dict[int
     """One model's transitions as ``{(a * |S| + s) * |S| + s': p}`` (validated)."""
     if not isinstance(raw, dict):
         raise ModelError(f"{where}: must map each action to a transition table")
-    for a in raw:
-        if a not in a_index:
-            raise ModelError(f"{where}.{a}: unknown action")
-    missing = [a for a in a_index if a not in raw]
-    if missing:
-        raise ModelError(f"{where}.{missing[0]}: missing action")
+    _exactly_keys(raw, tuple(a_index), where, "action")
     n = len(s_index)
     keys, values = [], []
     for a, k in a_index.items():
@@ -313,13 +308,18 @@ def _successor_table(models: list[dict[int, float]], n_states: int, n_actions: i
 def _model_attributes(raw: Any, attributes: tuple[str, ...], where: str) -> dict[str, str]:
     if not isinstance(raw, dict):
         raise ModelError(f"{where}.attributes: must map each attribute to a value")
-    for key in raw:
-        if key not in attributes:
-            raise ModelError(f"{where}.attributes.{key}: unknown attribute")
-    missing = [a for a in attributes if a not in raw]
-    if missing:
-        raise ModelError(f"{where}.attributes.{missing[0]}: missing value")
+    _exactly_keys(raw, attributes, f"{where}.attributes", "attribute", missing_word="value")
     return {a: str(raw[a]) for a in attributes}
+
+
+def _exactly_keys(raw: dict, keys: tuple[str, ...], where: str, what: str, missing_word: str = "") -> None:
+    """``raw`` has every one of ``keys`` and no other: else a :class:`ModelError` naming the first culprit."""
+    for key in raw:
+        if key not in keys:
+            raise ModelError(f"{where}.{key}: unknown {what}")
+    missing = [k for k in keys if k not in raw]
+    if missing:
+        raise ModelError(f"{where}.{missing[0]}: missing {missing_word or what}")
 
 
 def _task(raw: Any, model: HMMDP) -> Task:
