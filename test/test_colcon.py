@@ -33,8 +33,7 @@ def _copy_sources(src: Path) -> None:
 
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory) -> Path:
-    if shutil.which("colcon", path=str(VENV / "bin")) is None:
-        pytest.skip("colcon is not installed in the venv (see requirements.txt)")
+    assert shutil.which("colcon", path=str(VENV / "bin")), "colcon is not installed in the venv (requirements.txt)"
     ws = tmp_path_factory.mktemp("ws")
     _copy_sources(ws / "src")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT_", "COLCON_", "ROS_"))}

@@ -9,8 +9,7 @@ import sys
 import pytest
 import yaml
 
-pytest.importorskip("rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
-pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; run scripts/build_msgs.sh")
+import activeclass_msgs.msg  # noqa: F401,E402 - built by `make` (scripts/build_msgs.sh): fail, never skip
 
 pytestmark = pytest.mark.ros
 

@@ -89,7 +89,7 @@ def test_a_tight_cost_bound_fails_by_cost_not_by_horizon():
 
 
 def test_wilson_interval_matches_scipy():
-    stats = pytest.importorskip("scipy.stats")
+    from scipy import stats  # pinned in requirements.txt
     for successes, trials in [(0, 10), (7, 10), (1517, 2000), (10, 10)]:
         reference = stats.binomtest(successes, trials).proportion_ci(0.90, method="wilson")
         assert wilson_interval(successes, trials) == pytest.approx((reference.low, reference.high), abs=1e-12)

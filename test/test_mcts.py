@@ -91,8 +91,7 @@ def test_same_seed_same_answer_whatever_the_cache_holds(medical):
 
 def test_compiled_and_plain_python_kernels_agree(medical, monkeypatch):
     compiled = MCTSPlanner(medical, samples=150, seed=8).plan(medical.root())
-    if not hasattr(mcts._search, "py_func"):
-        pytest.skip("numba is not installed: the kernel already runs as plain Python")
+    assert hasattr(mcts._search, "py_func"), "the kernel is not compiled: numba (requirements.txt) is missing"
     monkeypatch.setattr(mcts, "_search", mcts._search.py_func)
     plain = MCTSPlanner(medical, samples=150, seed=8).plan(medical.root())
     assert plain.stats["action_values"] == compiled.stats["action_values"]

@@ -15,12 +15,8 @@ import textwrap
 
 import pytest
 
-rclpy = pytest.importorskip(
-    "rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
-msg = pytest.importorskip(
-    "activeclass_msgs.msg",
-    reason="activeclass_msgs not built; run scripts/build_msgs.sh")
-srv = pytest.importorskip("activeclass_msgs.srv")
+import rclpy  # noqa: E402 - pinned ROS 2 wheels and the package `make` builds: fail, never skip
+from activeclass_msgs import msg, srv  # noqa: E402
 
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 

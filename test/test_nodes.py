@@ -16,8 +16,8 @@ import time
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip("rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
-pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; run scripts/build_msgs.sh")
+import rclpy  # noqa: E402 - pinned ROS 2 wheels and the package `make` builds: fail, never skip
+import activeclass_msgs.msg  # noqa: F401,E402
 
 from geometry_msgs.msg import Point  # noqa: E402
 from rclpy.context import Context  # noqa: E402
@@ -94,7 +94,6 @@ def test_episodes_complete_and_decisions_match_the_truth(domain, start, planner)
 
 def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
     """``rerun:=<file>.rrd``: the belief of every step is in the recording, each episode from the prior."""
-    pytest.importorskip("rerun", reason="rerun-sdk not installed")
     from test_view import read_rrd
 
     problem = load_problem("medical")

@@ -19,8 +19,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("rclpy", reason="ROS 2 wheels not installed; run scripts/build_msgs.sh")
-pytest.importorskip("activeclass_msgs.msg", reason="activeclass_msgs not built; run scripts/build_msgs.sh")
+import activeclass_msgs.msg  # noqa: F401,E402 - built by `make` (scripts/build_msgs.sh): fail, never skip
 
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402

@@ -319,7 +319,7 @@ def test_episode_log_summary():
 
 
 def test_constants_match_the_messages():
-    msg = pytest.importorskip("activeclass_msgs.msg")
+    from activeclass_msgs import msg
     from activeclass_ros.nodes.messages import DECISION_OUTCOMES, decision_outcome
     assert {o.name: c for o, c in DECISION_OUTCOMES.items()} == {
         "CLASSIFIED": msg.ClassificationDecision.CLASSIFIED, "UNSAFE": msg.ClassificationDecision.UNSAFE,
