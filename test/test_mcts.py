@@ -20,12 +20,17 @@ from test_ams import RANDOM_CASES
 
 
 def test_bellman_backup_converges_to_mu_star(medical, medical_exact):
-    errors = []
-    for samples in (300, 3000, 20000):
-        result = MCTSPlanner(medical, samples=samples, seed=2).plan(medical.root())
-        errors.append(abs(result.value - medical_exact.value))
-    assert errors[-1] < 0.002 < errors[0]
-    assert result.action == medical_exact.action
+    """20,000 simulations visit the whole unfolding (1,280 nodes), where the partial Bellman
+    backup is the DP of Section 4.1: the root value is ``mu*`` and the action ``mu*``'s, for every
+    seed.  300 simulations cover part of it: their error, averaged over 10 seeds, stays small
+    (0.014 measured; the bound leaves room for noise and never punishes a smaller error)."""
+    def errors(samples):
+        results = [MCTSPlanner(medical, samples=samples, seed=seed).plan(medical.root()) for seed in range(10)]
+        return [abs(r.value - medical_exact.value) for r in results], {r.action for r in results}
+
+    converged, actions = errors(20000)
+    assert max(converged) < 1e-9 and actions == {medical_exact.action}
+    assert np.mean(errors(300)[0]) < 0.03
 
 
 def test_running_mean_backup_converges_from_below(medical, medical_exact):
