@@ -8,6 +8,7 @@ recorded message can be checked field by field; ``test_demo_record`` records the
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import signal
@@ -21,16 +22,21 @@ import pytest
 
 import activeclass_msgs.msg  # noqa: F401,E402 - built by `make` (scripts/build_msgs.sh): fail, never skip
 
+from mcap.reader import make_reader  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
 from activeclass_ros.bag import read_bag  # noqa: E402
+from activeclass_ros.bag.metadata import ROSBAG2_RECORD  # noqa: E402
 from activeclass_ros.bag.recovery import recover_bag  # noqa: E402
+from activeclass_ros.cli.outputs import partial_path  # noqa: E402
 from activeclass_ros.bag.replay import replay_bag  # noqa: E402
 from activeclass_ros.nodes.recorder_node import message_class, recorder_arguments  # noqa: E402
 
 pytestmark = pytest.mark.ros
+OBSERVATION_TYPE = "activeclass_msgs/msg/TargetObservation"
+SHARE = Path(sys.prefix) / "share"
 
 #: Publishes every interface topic with step-numbered messages; prints "SENT <step> <time_ns>".
 PUBLISHER = textwrap.dedent("""
@@ -79,17 +85,19 @@ def ros_env() -> dict[str, str]:
     return env
 
 
-def start_recorder(output: Path, env: dict[str, str], flush_interval: float = 0.5) -> subprocess.Popen:
+def start_recorder(output: Path, env: dict[str, str], flush_interval: float = 0.5, *extra: str) -> subprocess.Popen:
     args = recorder_arguments(str(output), scenario="intruder", overrides={"gamma": 0.2}, planner="exact", seed=7,
                               run_parameters={"episodes": 1})
     return subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.recorder_node", *args,
-                             "-p", f"flush_interval:={flush_interval}"],
+                             "-p", f"flush_interval:={flush_interval}", *extra],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def wait_for_file(path: Path, process: subprocess.Popen, timeout: float = 30.0) -> None:
+def wait_for_file(output: Path, process: subprocess.Popen, timeout: float = 30.0) -> None:
+    """Until the recorder has started writing ``output`` (as ``output.partial`` until it finishes)."""
+    path = partial_path(output)
     deadline = time.monotonic() + timeout
-    while not path.exists() or path.stat().st_size == 0:
+    while not path.exists() or (path.is_file() and path.stat().st_size == 0):
         if process.poll() is not None:
             pytest.fail(f"recorder exited early:\n{process.stdout.read()}")
         assert time.monotonic() < deadline, "the recorder never created its bag"
@@ -146,15 +154,23 @@ def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
         assert steps == list(range(count))
 
     types = {t.name: message_class(t.type_name) for t in ri.TOPICS}
-    decoded = [deserialize_message(m.data, types[m.topic]) for m in bag.messages]  # rclpy
-    observations = [m for m, raw in zip(decoded, bag.messages) if raw.topic == ri.OBSERVATION_TOPIC]
+    messages = list(bag.messages())
+    decoded = [deserialize_message(m.data, types[m.topic]) for m in messages]  # rclpy
+    observations = [m for m, raw in zip(decoded, messages) if raw.topic == ri.OBSERVATION_TOPIC]
     assert [(o.step, o.row, o.position.y, o.detections[0].distance) for o in observations] == [
         (i, i, i + 0.5, float(i)) for i in range(count)]
-    beliefs = [m for m, raw in zip(decoded, bag.messages) if raw.topic == ri.BELIEF_TOPIC]
+    beliefs = [m for m, raw in zip(decoded, messages) if raw.topic == ri.BELIEF_TOPIC]
     assert [b.probabilities[0] for b in beliefs] == pytest.approx([0.5 + i / (2 * count) for i in range(count)])
-    decision = next(m for m, raw in zip(decoded, bag.messages) if raw.topic == ri.DECISION_TOPIC)
+    decision = next(m for m, raw in zip(decoded, messages) if raw.topic == ri.DECISION_TOPIC)
     assert (decision.value, decision.outcome_name) == ("human", "CLASSIFIED")
-    assert all(m.publish_time <= m.log_time + 10**9 for m in bag.messages)
+    assert all(m.publish_time <= m.log_time + 10**9 for m in messages)
+    assert not partial_path(bag_path).exists()  # renamed into place when the recorder finished
+
+    # what rosbag2 writes: the rosbag2 record, type hashes as rosidl generates them, log-time order
+    assert bag.metadata[ROSBAG2_RECORD]["ROS_DISTRO"] == "kilted"
+    assert {c.topic: c.metadata["topic_type_hash"] for c in bag.channels.values()} == {
+        t.name: rosidl_type_hash(t.type_name) for t in ri.TOPICS}
+    assert file_order_log_times(bag_path) == sorted(file_order_log_times(bag_path))
 
 
 @pytest.mark.slow
@@ -178,7 +194,7 @@ def test_demo_record_reads_back_with_rosbags_and_rclpy_and_replays(tmp_path):
     with AnyReader([bag_path]) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == counts
         by_rosbags = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
-    by_rclpy = [(m.topic, deserialize_message(m.data, types[m.topic])) for m in bag.messages]
+    by_rclpy = [(m.topic, deserialize_message(m.data, types[m.topic])) for m in bag.messages()]
     assert len(by_rosbags) == len(by_rclpy) == sum(counts.values())
     key = {ri.OBSERVATION_TOPIC: lambda m: (m.target_id, m.episode, m.step, m.state, m.last_action),
            ri.ACTION_TOPIC: lambda m: (m.target_id, m.episode, m.step, m.action),
@@ -217,7 +233,8 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path):
             recorder.kill()
             recorder.wait()
 
-    bag = read_bag(bag_path)  # readable as it is
+    assert not bag_path.exists()  # never renamed into place: the recording did not finish
+    bag = read_bag(partial_path(bag_path))  # readable as it is
     assert not bag.complete
     steps = sorted(_observation_steps(bag))
     assert steps, bag.damage
@@ -225,13 +242,67 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path):
     lost = [step for step, stamp in sent.items() if step not in set(steps) and stamp < killed_at - 1.2e9]
     assert lost == [], f"messages older than ~1 s before the kill were lost: {lost[:5]}..."
 
-    recovery = recover_bag(bag_path)
+    recovery = recover_bag(bag, tmp_path / "recovered.mcap")
     with AnyReader([recovery.output]) as reader:  # complete again for every other tool
-        assert sum(c.msgcount for c in reader.connections) == len(bag.messages)
+        assert sum(c.msgcount for c in reader.connections) == recovery.messages == sum(1 for _ in bag.messages())
 
 
 def _observation_steps(bag):
-    return [bag.decode(m).step for m in bag.of_type("activeclass_msgs/msg/TargetObservation")]
+    return [bag.decode(m).step for m in bag.messages(OBSERVATION_TYPE)]
+
+
+def rosidl_type_hash(type_name: str) -> str:
+    """The RIHS01 hash in the type description rosidl generated for the installed package."""
+    package, _, name = type_name.split("/")
+    description = json.loads((SHARE / package / "msg" / f"{name}.json").read_text())
+    return next(h["hash_string"] for h in description["type_hashes"] if h["type_name"] == type_name)
+
+
+def file_order_log_times(path: Path) -> list[int]:
+    """The log times of a finished MCAP file's messages in the order they lie in the file (mcap)."""
+    with open(path, "rb") as stream:
+        return [m.log_time for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
+
+
+@pytest.mark.slow
+def test_rosbag2_directory_split_reads_with_rosbags_and_matching_hashes(tmp_path):
+    env, bag_dir, count = ros_env(), tmp_path / "run", 120
+    recorder = start_recorder(bag_dir, env, 0.5, "-p", "max_file_size:=8000")
+    try:
+        wait_for_file(bag_dir, recorder)
+        publisher = run_publisher(env, count, 0.005)
+        publisher.communicate(timeout=60)
+    finally:
+        log = stop(recorder)
+    assert recorder.returncode == 0, log
+    files = sorted(p.name for p in bag_dir.iterdir())
+    assert "metadata.yaml" in files and len([f for f in files if f.endswith(".mcap")]) >= 2, files  # split
+    expected = {ri.OBSERVATION_TOPIC: count, ri.ACTION_TOPIC: count, ri.BELIEF_TOPIC: count,
+                ri.DECISION_TOPIC: 1, ri.GROUND_TRUTH_TOPIC: 1}
+    with AnyReader([bag_dir]) as reader:  # rosbags reads the directory through metadata.yaml
+        assert {c.topic: c.msgcount for c in reader.connections} == expected
+        assert {c.topic: c.digest for c in reader.connections} == {
+            t.name: rosidl_type_hash(t.type_name) for t in ri.TOPICS}
+        steps = [reader.deserialize(raw, c.msgtype).step for c, _, raw in reader.messages()
+                 if c.topic == ri.OBSERVATION_TOPIC]
+    assert steps == list(range(count))
+    bag = read_bag(bag_dir)  # and every command here takes it
+    assert bag.complete and len(bag.files) >= 2 and bag.topic_counts() == expected
+    assert [bag.decode(m).step for m in bag.messages(OBSERVATION_TYPE)] == list(range(count))
+    for file in bag.files:
+        assert file_order_log_times(file.path) == sorted(file_order_log_times(file.path))
+
+
+def test_recorder_refuses_an_existing_output(tmp_path):
+    existing = tmp_path / "old.mcap"
+    existing.write_bytes(b"yesterday's recording")
+    result = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.recorder_node",
+                             *recorder_arguments(str(existing), scenario="intruder")],
+                            env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "exists; give --force" in result.stderr + result.stdout
+    assert existing.read_bytes() == b"yesterday's recording"
+    assert not partial_path(existing).exists()
 
 
 @pytest.mark.slow
@@ -261,11 +332,51 @@ def test_bag_player_republishes_at_rate(tmp_path):
     copy = read_bag(copy_path)
     assert copy.complete, copy.damage
     assert copy.topic_counts() == source.topic_counts()
-    assert [m.data for m in copy.messages if m.topic == ri.OBSERVATION_TOPIC] == [
-        m.data for m in source.messages if m.topic == ri.OBSERVATION_TOPIC]
+    assert [m.data for m in copy.messages(OBSERVATION_TYPE)] == [m.data for m in source.messages(OBSERVATION_TYPE)]
     span = lambda bag: (lambda t: (max(t) - min(t)) / 1e9)(  # noqa: E731
-        [m.log_time for m in bag.messages if m.topic == ri.OBSERVATION_TOPIC])
+        [m.log_time for m in bag.messages(OBSERVATION_TYPE)])
     assert span(copy) == pytest.approx(span(source) / 2, abs=0.25)
+
+
+@pytest.mark.slow
+def test_bag_player_delivers_every_message_as_fast_as_possible(tmp_path):
+    """--rate inf: every message reaches a reliable subscriber (it used to get about a third)."""
+    env, bag_path, count = ros_env(), tmp_path / "source.mcap", 400
+    recorder = start_recorder(bag_path, env)
+    try:
+        wait_for_file(bag_path, recorder)
+        run_publisher(env, count, 0.001).communicate(timeout=60)
+    finally:
+        stop(recorder)
+    source = read_bag(bag_path)
+    assert sum(source.topic_counts().values()) == 3 * count + 2
+
+    env = ros_env()
+    copy_path = tmp_path / "copy.mcap"
+    recorder = start_recorder(copy_path, env)
+    try:
+        wait_for_file(copy_path, recorder)
+        player = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
+                                 "--rate", "inf", "--wait-for-subscribers", "30", "--delay", "1.0"], env=env,
+                                capture_output=True, text=True, timeout=120)
+        assert player.returncode == 0, player.stderr
+        assert f"republished {3 * count + 2} messages" in player.stderr and "all acknowledged" in player.stderr
+    finally:
+        stop(recorder, signal.SIGTERM)
+    copy = read_bag(copy_path)
+    assert copy.topic_counts() == source.topic_counts()
+    assert [m.data for m in copy.messages(OBSERVATION_TYPE)] == [m.data for m in source.messages(OBSERVATION_TYPE)]
+
+
+def test_bag_player_refuses_a_bag_without_activeclass_topics(tmp_path):
+    from activeclass_ros.bag import BagWriter
+    path = tmp_path / "other.mcap"
+    with BagWriter(path) as writer:
+        writer.add_topic("/chatter", "activeclass_msgs/msg/TypeDetection")
+    result = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(path)],
+                            env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "no activeclass topic to play (it has /chatter)" in result.stderr + result.stdout
 
 
 def test_bag_player_refuses_missing_topic(tmp_path):

@@ -25,8 +25,6 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
-
 import lz4.frame
 import zstandard
 
@@ -466,10 +464,3 @@ def _next_valid_record(data, pos: int, size: int) -> int:
 def _has_footer(data, size: int) -> bool:
     return size >= 2 * len(MAGIC) + 9 + FOOTER_LENGTH and data[size - len(MAGIC):] == MAGIC
 
-
-def iter_segment_order(files: list[McapFile]) -> Iterator[tuple[McapFile, Segment]]:
-    """Every segment of ``files`` by start time (then file, then offset): the merge order of the reader."""
-    ordered = sorted(((s.start_time, i, s.offset, f, s) for i, f in enumerate(files) for s in f.segments),
-                     key=lambda t: t[:3])
-    for *_, file, segment in ordered:
-        yield file, segment

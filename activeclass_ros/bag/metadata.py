@@ -52,7 +52,7 @@ class RunMetadata:
     seed: int = 0
     parameters: dict[str, Any] = field(default_factory=dict)  # samples, time_limit, episodes, ...
     package_version: str = field(default_factory=package_version)
-    ros_distro: str = ROS_DISTRO
+    ros_distro: str = field(default_factory=ros_distro)
     created: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
     bag_format: str = BAG_FORMAT
 

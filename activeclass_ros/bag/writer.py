@@ -266,11 +266,12 @@ def is_directory_form(path: str | Path) -> bool:
     return Path(path).suffix != ".mcap"
 
 
-def open_writer(path: str | Path, *, max_file_size: int = 0, file_stem: str | None = None,
-                **options) -> BagWriter | Rosbag2Writer:
-    """A :class:`BagWriter` for ``*.mcap``, else a :class:`Rosbag2Writer` directory."""
+def open_writer(path: str | Path, *, directory: bool | None = None, max_file_size: int = 0,
+                file_stem: str | None = None, **options) -> BagWriter | Rosbag2Writer:
+    """A :class:`BagWriter`, or with ``directory`` a :class:`Rosbag2Writer` (default: by the name,
+    :func:`is_directory_form`)."""
     path = Path(path)
-    if not is_directory_form(path):
+    if not (is_directory_form(path) if directory is None else directory):
         if max_file_size:
             raise ValueError(f"{path}: splitting (max_file_size) needs the rosbag2 directory form (no .mcap suffix)")
         return BagWriter(path, **options)

@@ -51,7 +51,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episode-timeout", type=float, default=60.0, help="seconds to wait for an episode's decisions")
     p.add_argument("--domain-id", type=int, default=None, help="ROS domain id (default: random in 1..101)")
     p.add_argument("--json", action="store_true", help="end with one JSON line of the summary")
-    p.add_argument("--record", metavar="BAG.mcap", help="record every topic to this MCAP bag (recorder node)")
+    p.add_argument("--record", metavar="BAG.mcap", help="record every topic to this MCAP bag (recorder node); "
+                                                         "a name without .mcap records a rosbag2 directory")
+    p.add_argument("--rerun", metavar="SINK", default="",
+                   help="the classifier logs live to rerun: a .rrd path, 'spawn' (a viewer) or a rerun+http:// URL; "
+                        "it draws what `activeclass view` draws from the bag")
+    p.add_argument("--force", action="store_true", help="replace the --record bag (or --rerun .rrd) if it exists")
 
 
 # ------------------------------------------------------------------------------ processes
@@ -135,14 +140,23 @@ def run(args: argparse.Namespace) -> int:
     options = planner_options(args, args.planner)
     classifier = {**common, "planner": args.planner, "samples": args.samples, "deadline": float(args.deadline),
                   **options}
+    if args.rerun:
+        if args.rerun.endswith(".rrd"):
+            from .outputs import check_output
+            check_output(args.rerun, force=args.force)
+            args.rerun = str(Path(args.rerun).resolve())  # the node runs in another directory
+        classifier["rerun"] = args.rerun
     if args.record:  # the recorded metadata describes the classifier's actual settings
         from ..nodes.classifier_node import launch_overrides
         from ..nodes.recorder_node import recorder_parameters
+        from .outputs import check_output
+        check_output(args.record, force=args.force)  # before any node starts
         run_parameters = {"samples": args.samples, "deadline": float(args.deadline), "episodes": args.episodes,
                           "targets": args.targets, **options, **true_model}
         recorder = recorder_parameters(str(Path(args.record).resolve()), scenario=args.scenario,
                                        overrides=launch_overrides(params / "classifier.yaml", classifier),
-                                       planner=args.planner, seed=args.seed, run_parameters=run_parameters)
+                                       planner=args.planner, seed=args.seed, run_parameters=run_parameters,
+                                       force=args.force)
     with tempfile.TemporaryDirectory(prefix="activeclass-demo-") as log_dir:
         nodes = [
             NodeProcess("simulator_node", params / "simulator.yaml", simulator, {**os.environ, **ros_env},
@@ -184,5 +198,5 @@ def run(args: argparse.Namespace) -> int:
 def print_summary(s: dict) -> None:
     print(f"{s['scenario']}: {s['episodes_per_target']} episodes x {s['targets']} target(s), planner {s['planner']} "
           f"({s['samples']} samples), ROS domain {s['domain_id']}")
-    print("\n".join(summary_text(s)) + " (observation stamp -> action stamp)")
+    print("\n".join(summary_text(s, "observation stamp -> action stamp")))
     print(f"  wall time       {s['wall_seconds']:.1f} s (start-up {s['startup_seconds']:.1f} s)", flush=True)

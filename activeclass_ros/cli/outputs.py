@@ -75,10 +75,17 @@ def safe_output(output: str | Path, *, inputs: Iterable[str | Path] = (), force:
         temporary.chmod(0o666 & ~_umask())  # the mode a plain open() would have given
     try:
         yield temporary
-        _replace(temporary, output)
+        replace_output(temporary, output)
     except BaseException:
         _remove(temporary)
         raise
+
+
+def partial_path(output: str | Path) -> Path:
+    """Where a long-running writer (the recorder) writes until it finishes: ``NAME.partial`` beside
+    ``NAME``; after a crash that is the file to recover."""
+    output = Path(output)
+    return output.with_name(f"{output.name}.partial")
 
 
 def _umask() -> int:
@@ -87,7 +94,8 @@ def _umask() -> int:
     return umask
 
 
-def _replace(temporary: Path, output: Path) -> None:
+def replace_output(temporary: Path, output: Path) -> None:
+    """Move a finished ``temporary`` (file or directory) onto ``output`` (replacing it)."""
     if temporary.is_dir() and output.is_dir() and not output.is_symlink():
         old = output.with_name(f".{output.name}.old")
         os.replace(output, old)

@@ -1,10 +1,19 @@
 """Bag player node: republishes a bag's topics onto the live graph at the recorded timing.
 
-``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S] [--delay S] [--ros-args ...]``.  Messages go out
+``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S] [--delay S] [--ack-timeout S]
+[--ros-args ...]``.  BAG is an .mcap file or a rosbag2 directory, streamed.  Messages go out
 as recorded (serialized CDR, no decode), in log-time order, spaced by their recorded gaps
-divided by ``--rate``, with the QoS of :mod:`activeclass_ros.nodes.ros_interface` (latched topics
-stay transient local).  A topic whose recorded definition differs from the installed one is
-refused with one line, since subscribers would misread its bytes.
+divided by ``--rate`` (``inf``: as fast as they are delivered), with the QoS of
+:mod:`activeclass_ros.nodes.ros_interface` (latched topics stay transient local).  A topic whose
+recorded definition differs from the installed one is refused with one line, since
+subscribers would misread its bytes; a bag with no activeclass topic is an error.
+
+Delivery: every topic is reliable and keeps the last ``depth`` messages for retransmission,
+so a publisher never has more than half its depth unacknowledged -- after that many it waits
+(``Publisher.wait_for_all_acked``) until every matched reliable subscriber has them.  A
+subscriber that keeps up therefore gets every message at any rate.  A window not acknowledged
+within ``--ack-timeout`` seconds is counted as not delivered, and the player ends with
+exit status 1 naming how many messages were.
 """
 
 from __future__ import annotations
@@ -14,6 +23,7 @@ import sys
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
@@ -29,12 +39,14 @@ NODE_NAME = "bag_player"
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="bag_player", description=__doc__.splitlines()[0])
-    p.add_argument("bag", help="the .mcap file")
+    p.add_argument("bag", help="the .mcap file or rosbag2 directory")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (2: twice as fast; inf: no waiting)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: every activeclass topic)")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
                    help="first wait (at most this long) until every republished topic has a subscriber")
     p.add_argument("--delay", type=float, default=0.5, help="then wait this long before the first message")
+    p.add_argument("--ack-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long to wait for subscribers to acknowledge a window of messages")
     return p.parse_args(argv)
 
 
@@ -48,19 +60,45 @@ def playable_topics(bag: Bag, wanted: list[str] | None) -> list[ri.Topic]:
             raise BagError(f"--topics {name}: not an activeclass topic ({', '.join(known)})")
         if name not in recorded:
             raise BagError(f"{bag.path}: has no topic {name} (it has {', '.join(sorted(recorded)) or 'none'})")
+    if not names:
+        raise BagError(f"{bag.path}: no activeclass topic to play (it has {', '.join(sorted(recorded)) or 'no topics'})")
     topics = [known[n] for n in names]
     bag.require_definitions((t.type_name for t in topics), "republishing")
     return topics
 
 
+class Delivery:
+    """Paces one publisher on acknowledgements: at most ``window`` messages unacknowledged."""
+
+    def __init__(self, publisher, window: int, timeout: float):
+        self.publisher, self.window, self.timeout = publisher, window, Duration(seconds=timeout)
+        self.unacknowledged = 0   # published since the last acknowledged window
+        self.undelivered = 0      # in windows not acknowledged within the timeout
+
+    def publish(self, data: bytes) -> None:
+        if self.unacknowledged >= self.window:
+            self.settle()
+        self.publisher.publish(data)
+        self.unacknowledged += 1
+
+    def settle(self) -> None:
+        """Wait until everything published is acknowledged (or count it as undelivered)."""
+        if self.unacknowledged and not self.publisher.wait_for_all_acked(self.timeout):
+            self.undelivered += self.unacknowledged
+        self.unacknowledged = 0
+
+
 class BagPlayerNode(Node):
     """One raw publisher per topic; :meth:`play` sends the schedule."""
 
-    def __init__(self, bag: Bag, topics: list[ri.Topic], **node_options):
+    def __init__(self, bag: Bag, topics: list[ri.Topic], ack_timeout: float = 10.0, **node_options):
         super().__init__(NODE_NAME, **node_options)
         self.bag = bag
+        self.topics = topics
         self.publishers_by_topic = {t.name: self.create_publisher(message_class(t.type_name), t.name, t.qos)
                                     for t in topics}
+        self.deliveries = {t.name: Delivery(self.publishers_by_topic[t.name], max(1, t.qos.depth // 2), ack_timeout)
+                           for t in topics}
 
     def wait_for_subscribers(self, timeout: float) -> bool:
         """Until every publisher has a subscriber, at most ``timeout`` seconds; whether they all do."""
@@ -71,8 +109,10 @@ class BagPlayerNode(Node):
             time.sleep(0.05)
         return True
 
-    def play(self, rate: float, delay: float) -> int:
-        messages = [m for m in self.bag.messages if m.topic in self.publishers_by_topic]
+    def play(self, rate: float, delay: float) -> tuple[int, int]:
+        """Publish the schedule; ``(messages published, messages not acknowledged)``."""
+        messages = (m for m in self.bag.messages(*{t.type_name for t in self.topics})
+                    if m.topic in self.publishers_by_topic)
         time.sleep(delay)
         start = time.monotonic()
         sent = 0
@@ -82,10 +122,20 @@ class BagPlayerNode(Node):
                 time.sleep(wait)
             if not rclpy.ok():
                 break
-            self.publishers_by_topic[message.topic].publish(message.data)
+            self.deliveries[message.topic].publish(message.data)
             sent += 1
-        self.get_logger().info(f"republished {sent} messages from {self.bag.path} at rate {rate:g}")
-        return sent
+        for delivery in self.deliveries.values():
+            delivery.settle()
+        undelivered = sum(d.undelivered for d in self.deliveries.values())
+        log = self.get_logger()
+        if undelivered:
+            log.error(f"republished {sent} messages from {self.bag.path} at rate {rate:g}; {undelivered} of them "
+                      "were not acknowledged by every subscriber (not delivered)")
+        else:
+            log.info(f"republished {sent} messages from {self.bag.path} at rate {rate:g}, all acknowledged")
+        if self.bag.losses:
+            log.warning(f"{self.bag.path}: {self.bag.damage}")
+        return sent, undelivered
 
 
 def main(args: list[str] | None = None) -> int:
@@ -96,25 +146,25 @@ def main(args: list[str] | None = None) -> int:
         bag = read_bag(options.bag)
         topics = playable_topics(bag, options.topics)
         if not bag.complete:
-            logger.warning(f"{options.bag}: {bag.damage}; playing the {len(bag.messages)} messages before it")
+            logger.warning(f"{options.bag}: {bag.damage or 'unfinished'}; playing what is readable")
         if not options.rate > 0:
             raise BagError(f"--rate {options.rate:g}: must be positive")
     except (BagError, OSError) as err:
         logger.fatal(str(err))
         return 2
     rclpy.init(args=argv)
-    node = BagPlayerNode(bag, topics)
+    node = BagPlayerNode(bag, topics, options.ack_timeout)
+    undelivered = 0
     try:
         if options.wait_for_subscribers > 0 and not node.wait_for_subscribers(options.wait_for_subscribers):
             logger.warning(f"not every topic has a subscriber after {options.wait_for_subscribers:g} s; playing anyway")
-        node.play(options.rate, options.delay)
-        time.sleep(0.2)  # let the last (reliable) messages leave before the node goes
+        _, undelivered = node.play(options.rate, options.delay)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if undelivered else 0
 
 
 if __name__ == "__main__":

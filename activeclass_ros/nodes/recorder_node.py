@@ -1,15 +1,22 @@
 """Recorder node: writes every activeclass topic to an MCAP bag (ROS 2 profile) as it arrives.
 
 Subscriptions are raw (``raw=True``): the serialized CDR bytes go into the bag untouched,
-with the receive time as log time and the source time as publish time.  The bag starts
+with the time the recorder takes the message as log time (never earlier than the previous
+one, so the file is in log-time order, as rosbag2 writes it) and the source time as publish time.
+``output`` ending in ``.mcap`` is one MCAP file; any other name is a rosbag2 directory
+(``metadata.yaml`` written at the end, split every ``max_file_size`` bytes when that is set).
+The bag is written as ``<output>.partial`` and renamed to ``output`` when the recorder
+finishes, so an existing output (refused unless ``force`` is true) is replaced only by a
+finished recording; after a SIGKILL the ``.partial`` is what ``activeclass bag recover`` takes.  The bag starts
 with the run metadata (:mod:`activeclass_ros.bag.metadata`) built from the same scenario
 parameters as the simulator and the classifier, and is flushed every ``flush_interval``
 seconds, so a recorder killed with SIGKILL loses at most that much
 (``activeclass bag recover`` completes the file).  SIGINT/SIGTERM finish it cleanly.
 
 Parameters: the problem selection of the other nodes (``scenario``, ``model_path``,
-``overrides``), ``output`` (the .mcap path), ``planner``, ``seed``, ``run_parameters``
-(``key=value`` strings stored in the metadata) and ``flush_interval``.
+``overrides``), ``output`` (the .mcap file or rosbag2 directory), ``force``, ``max_file_size``,
+``planner``, ``seed``, ``run_parameters`` (``key=value`` strings stored in the metadata) and
+``flush_interval``.
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ import json
 import os
 import signal
 import sys
+import time
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -31,7 +40,8 @@ from . import ros_interface as ri
 from ..bag.errors import BagError
 from ..bag.metadata import RUN_RECORD
 from ..bag.scenario import run_metadata
-from ..bag.writer import DEFAULT_FLUSH_INTERVAL, BagWriter, offered_qos_profiles
+from ..bag.writer import DEFAULT_FLUSH_INTERVAL, is_directory_form, offered_qos_profiles, open_writer
+from ..cli.outputs import check_output, partial_path, replace_output
 from ..core.model import ModelError
 from ..domains.scenarios import parse_overrides
 from .entry import parse_node_arguments
@@ -43,7 +53,10 @@ NODE_NAME = "recorder"
 NICENESS = 5
 
 RECORDER_SPECS = PROBLEM_SPECS + (
-    Spec("output", "activeclass.mcap", "the MCAP file to write (overwritten)"),
+    Spec("output", "activeclass.mcap", "the bag to write: NAME.mcap, or a rosbag2 directory NAME"),
+    Spec("force", False, "replace an existing output"),
+    Spec("max_file_size", 0, "rosbag2 directory: start a new .mcap file after this many bytes (0: never)",
+         low=0, high=2**62),
     Spec("planner", "", "planner of the recorded run (metadata only)"),
     Spec("seed", 0, "seed of the recorded run (metadata only)", low=0, high=2**31 - 1),
     Spec("run_parameters", Parameter.Type.STRING_ARRAY, "further key=value settings of the run (metadata only)"),
@@ -61,7 +74,7 @@ def channel_metadata(qos: QoSProfile) -> dict[str, str]:
 
 def recorder_parameters(output: str, *, scenario: str = "", model_path: str = "",
                         overrides: dict[str, Any] | None = None, planner: str = "", seed: int = 0,
-                        run_parameters: dict[str, Any] | None = None) -> dict[str, str]:
+                        run_parameters: dict[str, Any] | None = None, force: bool = False) -> dict[str, str]:
     """``name -> value`` of ``-p name:=value`` for a recorder of a run (``activeclass demo --record``).
 
     ``overrides`` must be the classifier's effective scenario overrides (its ``horizon``,
@@ -71,7 +84,8 @@ def recorder_parameters(output: str, *, scenario: str = "", model_path: str = ""
     def array(items: dict[str, Any]) -> str:  # YAML flow sequence of quoted key=value strings
         return "[" + ", ".join(json.dumps(f"{k}={json.dumps(v)}") for k, v in items.items()) + "]"
 
-    params = {"output": json.dumps(output), "planner": json.dumps(planner), "seed": str(int(seed))}
+    params = {"output": json.dumps(output), "planner": json.dumps(planner), "seed": str(int(seed)),
+              "force": "true" if force else "false"}
     if overrides:  # an empty array has no type on the command line: leave the default
         params["overrides"] = array(overrides)
     if run_parameters:
@@ -109,8 +123,16 @@ class RecorderNode(Node):
                                parameters=parse_overrides(list(values["run_parameters"])))
         except (ModelError, BagError) as err:
             raise ParameterError(f"parameters scenario/model_path/overrides: {err}") from None
-        self.writer = BagWriter(values["output"], metadata={RUN_RECORD: run.to_record()},
-                                flush_interval=values["flush_interval"])
+        self.output = Path(values["output"])
+        try:
+            check_output(self.output, force=values["force"])
+            check_output(partial_path(self.output), force=values["force"])  # a crashed recording's data
+            self.writer = open_writer(partial_path(self.output), metadata={RUN_RECORD: run.to_record()},
+                                      flush_interval=values["flush_interval"], max_file_size=values["max_file_size"],
+                                      directory=is_directory_form(self.output), file_stem=self.output.name)
+        except ValueError as err:
+            raise ParameterError(f"parameter output: {err} (for this node: -p force:=true)") from None
+        self._last_log_time = 0
         for topic in ri.TOPICS:
             channel = self.writer.add_topic(topic.name, topic.type_name, channel_metadata=channel_metadata(topic.qos))
             msg_type = message_class(topic.type_name)
@@ -120,12 +142,14 @@ class RecorderNode(Node):
 
     def _writer_for(self, channel: int):
         def write(data: bytes, info) -> None:
-            self.writer.write(channel, data, info["received_timestamp"], info["source_timestamp"])
+            self._last_log_time = max(time.time_ns(), self._last_log_time)
+            self.writer.write(channel, data, self._last_log_time, info["source_timestamp"])
         return write
 
     def close(self) -> None:
         self.writer.close()
-        self.get_logger().info(f"wrote {self.writer.message_count} messages to {self.writer.path}")
+        replace_output(self.writer.path, self.output)
+        self.get_logger().info(f"wrote {self.writer.message_count} messages to {self.output}")
 
 
 def message_class(type_name: str):
