@@ -87,7 +87,7 @@ def test_compiled_and_plain_python_kernels_agree(medical, monkeypatch):
 def test_deadline_returns_a_partial_estimate(medical):
     result = CBAMSPlanner(medical, samples=3000, seed=0, time_limit=0.01).plan(medical.root())
     assert result.action is not None and not result.stats["complete"]
-    assert 0.0 <= result.value <= 1.0
+    assert result.value == result.stats["action_values"][result.action]  # the "max" estimator so far
 
 
 def test_bad_arguments_are_rejected(medical):

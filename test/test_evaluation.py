@@ -142,8 +142,9 @@ def test_cli_evaluate_rejects_an_unknown_true_model(capsys):
 
 
 @pytest.mark.parametrize("solver", ["ams", "mcts"])
-def test_cli_solve_reports_simulations(capsys, solver):
+def test_cli_solve_reports_simulations(capsys, medical_exact, solver):
     assert main(["solve", "medical", "--solver", solver, "--samples", "200", "--seed", "1", "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert record["solver"] == solver and record["simulations"] >= 200
-    assert record["action"] in ("a1", "a2", "a3") and 0.0 <= record["value"] <= 1.0
+    # root estimates at 200 samples: sd ~0.015, bias up to +0.03 (docs/planners.md): 0.1 is > 4 sd
+    assert record["action"] in ("a1", "a2", "a3") and abs(record["value"] - medical_exact.value) < 0.1

@@ -33,9 +33,13 @@ def test_intruder_quick_record_is_consistent(quick):
     record = quick[1]["intruder"]
     exact = record["algorithms"]["exact"]["value"]
     assert 0 < exact < 1
-    for name in ("ams", "mcts"):  # estimates are probabilities, their interval brackets the runs
-        estimate = record["algorithms"][name]["value"]
-        assert 0 <= estimate["low"] <= estimate["high"] <= 1
+    ams, mcts = (record["algorithms"][name]["value"] for name in ("ams", "mcts"))
+    # CB-AMS, N_i = 300: one root estimate has sd ~0.010 (5%-95% of 20 seeds: 0.795-0.828,
+    # docs/REPRODUCTION.md), so the mean of the 2 quick runs is within 5 sd = 0.035 of mu*
+    assert ams["runs"] == 2 and abs(ams["mean"] - exact) < 0.035
+    # MCTS, N = 100: sd ~0.029 (0.823-0.918 over 100 seeds) and biased upwards by ~0.07; 5 sd of
+    # the mean of 2 runs is 0.1
+    assert mcts["runs"] == 2 and exact - 0.1 < mcts["mean"] < exact + 0.07 + 0.1
     # relaxing a constraint never lowers mu*
     assert all(r["value"] <= min(r["value_without_safety"], r["value_without_cost_bound"]) + 1e-12
                for r in record["gamma_sweep"])

@@ -115,12 +115,14 @@ def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
     observations = len(rrd["/timeline/t0/stage"]["Scalars:scalars"])
     assert observations == actions + decisions  # every observation but the last of an episode is acted on
     prior = problem.goal_mass(problem.priors)[0]
+    masses = []
     for j, value in enumerate(problem.goal_values):
         logged = np.array([v[0] for v in rrd[f"/belief/t0/{value}"]["Scalars:scalars"]])
         starts = np.flatnonzero(np.isnan(logged)) + 1  # a gap before each episode's step-0 belief
         assert len(starts) == 2 and logged[starts] == pytest.approx([prior[j]] * 2)
-        beliefs = logged[~np.isnan(logged)]
-        assert len(beliefs) == observations and np.all((0 <= beliefs) & (beliefs <= 1))
+        masses.append(logged[~np.isnan(logged)])
+        assert len(masses[-1]) == observations
+    assert np.sum(masses, axis=0) == pytest.approx(np.ones(observations))  # every model has a value
 
 
 def test_reset_service(domain, start):
