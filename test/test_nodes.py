@@ -108,16 +108,16 @@ def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
     assert nodes[1].process.returncode == 0, nodes[1].tail()
     assert "logging to rerun" in nodes[1].log_path.read_text()
     rrd = read_rrd(path)
-    texts = [t[0] for t in rrd["/log"]["TextLog:text"]]
+    texts = [t[0] for t in rrd["/targets/t0/log"]["TextLog:text"]]
     decisions = sum("steps, cost" in t for t in texts)
     actions = sum("(exact, value" in t for t in texts)
     assert decisions == 2 and actions > 0
-    observations = len(rrd["/timeline/t0/stage"]["Scalars:scalars"])
+    observations = len(rrd["/targets/t0/stage"]["StateChange:state"])
     assert observations == actions + decisions  # every observation but the last of an episode is acted on
     prior = problem.goal_mass(problem.priors)[0]
     masses = []
     for j, value in enumerate(problem.goal_values):
-        logged = np.array([v[0] for v in rrd[f"/belief/t0/{value}"]["Scalars:scalars"]])
+        logged = np.array([v[0] for v in rrd[f"/targets/t0/belief/{value}"]["Scalars:scalars"]])
         starts = np.flatnonzero(np.isnan(logged)) + 1  # a gap before each episode's step-0 belief
         assert len(starts) == 2 and logged[starts] == pytest.approx([prior[j]] * 2)
         masses.append(logged[~np.isnan(logged)])

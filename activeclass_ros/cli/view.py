@@ -12,17 +12,22 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from . import CommandError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("bag", help="the .mcap file")
+    p.add_argument("bag", help="the .mcap file or rosbag2 directory")
     p.add_argument("--rrd", metavar="OUT.rrd", help="write the recording here instead of opening the viewer")
     p.add_argument("--screenshot", metavar="OUT.png", help="also render the recording headless to a PNG")
+    p.add_argument("--force", action="store_true", help="replace OUT.rrd / OUT.png if they exist")
+    p.add_argument("--episode", type=int, metavar="K",
+                   help="episode the belief plots open on, zoomed (default: the last; the whole run is one tab away)")
     p.add_argument("--at", type=float, metavar="SECONDS",
-                   help="time cursor of the screenshot: seconds after the first message (default: the end)")
+                   help="time cursor of the screenshot: seconds after the first message "
+                        "(default: the end of the episode shown)")
 
 
 def has_display() -> bool:
@@ -33,29 +38,39 @@ def run(args: argparse.Namespace) -> int:
     from ..bag.reader import read_bag  # rerun only for this command
     from ..viz.convert import bag_to_rrd, log_bag, new_recording, viewable_problem
     from ..viz.screenshot import ScreenshotUnavailable, screenshot_rrd, viewer_executable
+    from .outputs import check_output, safe_output
 
-    bag = read_bag(args.bag)
-    if bag.damage and not bag.complete:
-        print(f"note: {bag.path}: {bag.damage}; showing the {len(bag.messages)} messages before it")
     rrd = args.rrd or (None if has_display() and not args.screenshot else str(Path(args.bag).with_suffix(".rrd")))
+    for output in (rrd, args.screenshot):  # refused before anything is read or written
+        if output is not None:
+            check_output(output, inputs=[args.bag], force=args.force)
+    bag = read_bag(args.bag)
+    if not bag.complete:
+        print(f"note: {bag.path}: {bag.damage or 'unfinished'}; showing what is readable", file=sys.stderr)
     if rrd is None:
         problem = viewable_problem(bag)  # a bad bag fails before a viewer opens
         recording = new_recording(bag)
         viewer_dir = str(Path(viewer_executable()).parent)  # spawn() looks for `rerun` on PATH
         os.environ["PATH"] = viewer_dir + os.pathsep + os.environ.get("PATH", "")
         recording.spawn()
-        result = log_bag(bag, recording, problem)
+        result = log_bag(bag, recording, problem, args.episode)
         recording.flush()
         print(f"{bag.path}: {result.messages} messages of {result.targets} target(s) sent to the viewer")
         return 0
-    result = bag_to_rrd(bag, rrd)
+    with safe_output(rrd, inputs=[args.bag], force=args.force) as temporary:
+        result = bag_to_rrd(bag, temporary, args.episode)
     print(f"{rrd}: {result.messages} messages of {result.targets} target(s)"
           + ("" if args.rrd or args.screenshot else " (no display: open it with `rerun " + rrd + "`)"))
     if args.screenshot:
         try:
-            at_ns = None if args.at is None or not bag.messages else (
-                min(m.log_time for m in bag.messages) + int(args.at * 1e9))
-            print(f"{screenshot_rrd(rrd, args.screenshot, at_ns=at_ns)}: screenshot")
+            span = bag.time_span()
+            if args.at is not None and span is not None:
+                at_ns = span[0] + int(args.at * 1e9)
+            else:  # the end of the episode the blueprint opens on
+                at_ns = None if result.shown_episode is None else result.layout.episodes[result.shown_episode].end
+            with safe_output(args.screenshot, inputs=[args.bag, rrd], force=args.force) as temporary:
+                screenshot_rrd(rrd, temporary, at_ns=at_ns)
+            print(f"{args.screenshot}: screenshot")
         except ScreenshotUnavailable as err:
             raise CommandError(f"--screenshot: {err}") from None
     return 0

@@ -1,7 +1,9 @@
 """Convert a bag to a rerun recording: ``activeclass view``.
 
-The problem (and so the map) is rebuilt from the bag's run metadata; every activeclass
-message is logged at its recorded log time through :class:`~.rerun_log.RerunLog`.
+The bag is streamed (:meth:`~activeclass_ros.bag.reader.Bag.messages`, log-time order): each
+activeclass message is decoded, logged at its recorded log time through :class:`~.rerun_log.RerunLog`
+and dropped, and the rows are sent every :data:`SEND_ROWS` rows, so memory does not grow with
+the bag.  The problem (and so the map) is rebuilt from the bag's run metadata.
 """
 
 from __future__ import annotations
@@ -11,14 +13,17 @@ from pathlib import Path
 
 import rerun as rr
 
+from ..bag.errors import BagError
 from ..bag.reader import Bag
 from ..bag.scenario import rebuild_problem
 from ..online.interface import OBSERVATION_TYPE
 from ..core.problem import ClassificationProblem
-from .blueprint import activeclass_blueprint
-from .rerun_log import RerunLog
+from .blueprint import activeclass_blueprint, shown_episode
+from .rerun_log import RerunLog, RunLayout
 
 APPLICATION_ID = "activeclass"
+#: Buffered rows that trigger a send while converting (bounds the memory of a conversion).
+SEND_ROWS = 50_000
 
 
 @dataclass(frozen=True)
@@ -28,6 +33,8 @@ class Conversion:
     messages: int
     targets: int
     has_map: bool
+    layout: RunLayout
+    shown_episode: int | None
 
 
 def new_recording(bag: Bag) -> rr.RecordingStream:
@@ -41,27 +48,35 @@ def viewable_problem(bag: Bag) -> ClassificationProblem:
     return rebuild_problem(bag.run)
 
 
-def log_bag(bag: Bag, recording: rr.RecordingStream, problem: ClassificationProblem | None = None) -> Conversion:
-    """Log the blueprint and every message of ``bag`` to ``recording``."""
+def log_bag(bag: Bag, recording: rr.RecordingStream, problem: ClassificationProblem | None = None,
+            episode: int | None = None) -> Conversion:
+    """Log every activeclass message of ``bag`` (streamed) to ``recording``, then the blueprint,
+    which opens on ``episode`` (default: the last)."""
     problem = problem or viewable_problem(bag)
     log = RerunLog(problem, recording)
     logged = 0
-    for message in sorted(bag.messages, key=lambda m: m.log_time):
-        if message.channel.type_name in log.handlers:
-            log.add(message.channel.type_name, bag.decode(message), message.log_time)
-            logged += 1
-    recording.send_blueprint(activeclass_blueprint(log.scene, problem.task.attribute, len(problem.goal_values),
-                                                   len(log.target_ids)))
+    for message in bag.messages(*log.handlers):
+        log.add(message.channel.type_name, bag.decode(message), message.log_time)
+        logged += 1
+        if log.buffered >= SEND_ROWS:
+            log.send()
     log.send()
-    return Conversion(logged, len(log.target_ids), log.scene is not None)
+    try:
+        blueprint = activeclass_blueprint(problem, log.layout, episode)
+    except ValueError as err:
+        raise BagError(f"{bag.path}: --episode: {err}") from None
+    recording.send_blueprint(blueprint)
+    return Conversion(logged, len(log.target_ids), log.scene is not None, log.layout,
+                      shown_episode(log.layout, episode))
 
 
-def bag_to_rrd(bag: Bag, rrd_path: str | Path) -> Conversion:
+def bag_to_rrd(bag: Bag, rrd_path: str | Path, episode: int | None = None) -> Conversion:
     """Write the recording of ``bag`` to an ``.rrd`` file."""
+    problem = viewable_problem(bag)
     recording = new_recording(bag)
     recording.save(str(rrd_path))
     try:
-        return log_bag(bag, recording)
+        return log_bag(bag, recording, problem, episode)
     finally:
         recording.flush()
         recording.disconnect()

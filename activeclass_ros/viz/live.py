@@ -5,7 +5,9 @@ connects to a running one and ``"run.rrd"`` saves to a file.  The classifier cal
 :meth:`LiveRerunLogger.log` with each message it receives or publishes (an rclpy message of
 ``activeclass_msgs``) *after* publishing, so the loop does not wait for logging; rows are
 buffered and sent at most every ``send_period`` seconds, and :meth:`LiveRerunLogger.close`
-sends the rest.  It draws exactly what ``activeclass view`` draws from a bag.
+sends the rest.  It draws exactly what ``activeclass view`` draws from a bag: the same
+entities and timelines, and the same blueprint, sent again whenever a new target appears and
+on :meth:`LiveRerunLogger.close` (then opening on the last episode, as ``view`` does).
 """
 
 from __future__ import annotations
@@ -36,9 +38,9 @@ class LiveRerunLogger:
                  send_period: float = DEFAULT_SEND_PERIOD):
         self.recording = recording
         self.send_period = send_period
+        self.problem = problem
         self.rerun_log = RerunLog(problem, recording)
-        recording.send_blueprint(activeclass_blueprint(self.rerun_log.scene, problem.task.attribute,
-                                                       len(problem.goal_values)))
+        self._send_blueprint()
         self._last_send = time.monotonic()
 
     @staticmethod
@@ -64,9 +66,16 @@ class LiveRerunLogger:
 
     def send(self) -> None:
         self.rerun_log.send()
+        if len(self.rerun_log.target_ids) != self._blueprint_targets:
+            self._send_blueprint()
         self._last_send = time.monotonic()
+
+    def _send_blueprint(self) -> None:
+        self._blueprint_targets = len(self.rerun_log.target_ids)
+        self.recording.send_blueprint(activeclass_blueprint(self.problem, self.rerun_log.layout))
 
     def close(self) -> None:
         self.send()
+        self._send_blueprint()
         self.recording.flush()
         self.recording.disconnect()

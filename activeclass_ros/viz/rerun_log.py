@@ -1,30 +1,38 @@
-"""activeclass messages -> rerun entities on the ``time`` timeline, sent in columns.
+"""activeclass messages -> rerun entities, one subtree per target, sent in columns.
 
 :class:`RerunLog` takes decoded messages (rclpy messages or a bag's rosbags objects: the
 same fields) one by one with :meth:`RerunLog.add`, buffers what each entity shows at that
-time, and :meth:`RerunLog.send` ships the buffer with ``send_columns``: one call per entity,
-so converting a whole bag is fast, and a live logger just sends more often.
+moment, and :meth:`RerunLog.send` ships the buffer with ``send_columns``: one call per
+entity, so converting a whole bag is fast, and a live logger just sends more often.
+
+Every row carries three timelines: ``time`` (the log time), ``episode`` and ``step`` (the
+message's episode and step of the receding-horizon loop), so the time panel scrubs by wall
+time, by episode or by step.
 
 Entities (``t`` a target id; coordinates of :mod:`.scene`):
 
-* ``map/grid``, ``map/cells`` -- the map image and cell borders (static);
-* ``map/t/target``, ``map/t/trail`` -- the target and its path in the current episode;
-* ``map/t/uav``, ``map/t/uav_trail``, ``map/t/animals``, ``map/t/animal_trails``,
-  ``map/t/sight`` -- the sensor, the detected animals (coloured by observed type) and the
-  lines of sight (wildlife);
-* ``belief/t/<value>``, ``belief/t/threshold_<value>`` -- belief mass of each value of the
-  classified attribute, and its threshold lambda;
-* ``bars/t`` -- the current belief as bars (one slot per value, targets side by side) with
-  threshold marks (``bars/t/thresholds``);
-* ``timeline/t/stage``, ``timeline/t/treatment`` -- state and action indices (1-based) of a
+* ``map/grid``, ``map/cells`` -- the map image and cell borders (static, shared);
+* ``targets/t/map/target``, ``targets/t/map/trail`` -- the target and its path in the current episode;
+* ``targets/t/map/uav``, ``targets/t/map/uav_trail`` -- the sensor (a black cross) and its path;
+  ``targets/t/map/animals``, ``targets/t/map/animal_trails``, ``targets/t/map/sight`` -- the
+  detected animals (coloured by observed type, labelled by id) and the lines of sight (wildlife);
+* ``targets/t/belief/<value>`` -- belief mass of each value of the classified attribute
+  (the goal ``b(value) >= lambda`` of Section 3);
+* ``targets/t/belief/lambda_<l>`` -- one threshold line per distinct lambda, named with the values it covers;
+* ``targets/t/belief/decisions/<OUTCOME>[_<value>]`` -- one row per decision: a marker at the
+  decision's confidence, its series named by outcome and value;
+* ``targets/t/bars`` -- the current belief as bars, ``targets/t/bars/labels`` their values and
+  ``targets/t/bars/thresholds`` a mark at each value's lambda (targets side by side);
+* ``targets/t/stage``, ``targets/t/treatment`` -- state and action names as state changes, for a
   problem without a map (the medical example);
-* ``log`` -- actions, decisions, ground truths and rejected reports as text.
+* ``targets/t/log`` -- actions, decisions, ground truths and rejected reports as text.
 """
 
 from __future__ import annotations
 
 import math
 from collections import defaultdict
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -35,22 +43,61 @@ from ..core.problem import ClassificationProblem
 from .scene import grid_scene
 
 TIMELINE = "time"
-PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-           (227, 119, 194), (23, 190, 207))
-TYPE_COLOURS = {"kangaroo": (235, 130, 20), "other": (70, 90, 210)}
+EPISODE_TIMELINE = "episode"
+STEP_TIMELINE = "step"
+#: Colours of the values of the classified attribute (belief curves, bars, decision markers).
+VALUE_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                 (227, 119, 194), (23, 190, 207))
+#: Colours of the targets on the map (none of them a colour of the map or of an animal type).
+TARGET_COLOURS = ((30, 80, 200), (0, 150, 150), (150, 40, 150), (120, 80, 20), (0, 0, 0), (90, 90, 90))
+TYPE_COLOURS = {"kangaroo": (235, 130, 20), "other": (130, 60, 200)}
 UNKNOWN_COLOUR = (128, 128, 128)
+UAV_COLOUR = (20, 20, 20)
 GREY = (150, 150, 150)
-BAR_WIDTH = 0.8
-#: Scene units of a belief of 1 in the bar view (bars are ``BAR_WIDTH`` wide).
-BAR_SCALE = 4.0
+#: Bar view geometry, in scene units: one slot per value (an empty one between targets), a
+#: bar ``BAR_WIDTH`` wide in each, a belief of 1 ``BAR_SCALE`` high, its value written below.
+BAR_SLOT = 3.0
+BAR_WIDTH = 2.0
+BAR_SCALE = 6.0
+BAR_LABEL_Y = 0.8
+#: Half the size of the UAV's cross, in cells.
+UAV_CROSS = 0.45
+#: Marker of each outcome's decisions on the belief plot.
+OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Cross", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down"}
 
 
-def _colour(index: int) -> tuple[int, int, int]:
-    return PALETTE[index % len(PALETTE)]
+def value_colour(index: int) -> tuple[int, int, int]:
+    return VALUE_COLOURS[index % len(VALUE_COLOURS)]
+
+
+def target_colour(index: int) -> tuple[int, int, int]:
+    return TARGET_COLOURS[index % len(TARGET_COLOURS)]
 
 
 def _xy(point: Any) -> tuple[float, float]:
     return float(point.x), float(point.y)
+
+
+def target_root(target_id: str) -> str:
+    """The entity subtree of one target."""
+    return f"targets/{target_id}"
+
+
+@dataclass
+class EpisodeSpan:
+    """First and last log time (ns) of one episode, over all targets."""
+
+    start: int
+    end: int
+
+
+@dataclass
+class RunLayout:
+    """What the blueprint depends on, as far as the messages have shown it."""
+
+    target_ids: list[str] = field(default_factory=list)
+    episodes: dict[int, EpisodeSpan] = field(default_factory=dict)
+    has_uav: bool = False
 
 
 class RerunLog:
@@ -60,12 +107,14 @@ class RerunLog:
         self.problem = problem
         self.recording = recording
         self.scene = grid_scene(problem)
-        self.state_numbers = ({name: i + 1 for i, name in enumerate(problem.model.states)}
-                              if self.scene is None and hasattr(problem, "model") else {})
-        self.action_numbers = {name: i + 1 for i, name in enumerate(problem.action_names)}
-        self._rows: dict[tuple[str, str], list[tuple[int, Any]]] = defaultdict(list)
+        self.value_index = {value: j for j, value in enumerate(problem.goal_values)}
+        self.layout = RunLayout()
+        self._rows: dict[tuple[str, str], list[tuple[int, int, int, Any]]] = defaultdict(list)
+        self.buffered = 0
         self._targets: dict[str, int] = {}
-        self._episodes: dict[str, int] = {}
+        self._episodes: dict[str, int] = {}  # the episode of each target's trails
+        self._current: dict[str, tuple[int, int]] = {}  # (episode, step) of each target's rows
+        self._styled: set[str] = set()
         self._trails: dict[tuple[str, str], list[tuple[float, float]]] = {}
         self.handlers: dict[str, Callable[[Any, int], None]] = {
             OBSERVATION_TYPE: self.observation, BELIEF_TYPE: self.belief, ACTION_TYPE: self.action,
@@ -87,96 +136,136 @@ class RerunLog:
 
     def observation(self, msg: Any, time_ns: int) -> None:
         target = self._target(msg.target_id)
+        root = target_root(msg.target_id)
+        self._at(msg.target_id, msg.episode, msg.step, time_ns)
         if self._episodes.get(msg.target_id) != msg.episode or msg.step == 0:
             self._episodes[msg.target_id] = msg.episode
             self._trails = {k: v for k, v in self._trails.items() if k[0] != msg.target_id}
-            self._text(time_ns, f"{msg.target_id} episode {msg.episode}: starts in {msg.state}", "INFO")
+            self._text(msg.target_id, time_ns, f"episode {msg.episode}: starts in {msg.state}", "INFO")
             for value in self.problem.goal_values:  # NaN: a gap, so episodes are not joined by a line
-                self._row(f"belief/{msg.target_id}/{value}", "scalar", time_ns - 1, math.nan)
+                self._row(f"{root}/belief/{value}", "scalar", time_ns - 1, msg.target_id, math.nan)
         if self.scene is None:
-            if msg.state in self.state_numbers:
-                self._row(f"timeline/{msg.target_id}/stage", "scalar", time_ns, self.state_numbers[msg.state])
+            self._row(f"{root}/stage", "state", time_ns, msg.target_id, msg.state)
             return
-        colour = _colour(target)
+        colour = target_colour(target)
         if msg.row >= 0:
             trail = self._trail(msg.target_id, "target", _xy(msg.position))
-            self._row(f"map/{msg.target_id}/trail", "strips", time_ns, _path([trail], [colour]))
-            self._row(f"map/{msg.target_id}/target", "points", time_ns, ([trail[-1]], [colour], [msg.target_id]))
+            self._row(f"{root}/map/trail", "strips", time_ns, msg.target_id, _path([trail], [colour]))
+            self._row(f"{root}/map/target", "points", time_ns, msg.target_id, ([trail[-1]], [colour], [msg.target_id]))
         sensor = _xy(msg.sensor_position)
         if sensor != (0.0, 0.0):
+            self.layout.has_uav = True
             trail = self._trail(msg.target_id, "uav", sensor)
-            self._row(f"map/{msg.target_id}/uav_trail", "strips", time_ns, _path([trail], [colour]))
-            self._row(f"map/{msg.target_id}/uav", "points", time_ns, ([sensor], [colour], ["UAV"]))
+            self._row(f"{root}/map/uav_trail", "strips", time_ns, msg.target_id, _path([trail], [UAV_COLOUR], 0.04))
+            self._row(f"{root}/map/uav", "strips", time_ns, msg.target_id, _cross(sensor))
         if len(msg.detections) or sensor != (0.0, 0.0):
-            self._detections(msg, sensor, time_ns)
+            self._detections(msg, root, sensor, time_ns)
 
-    def _detections(self, msg: Any, sensor: tuple[float, float], time_ns: int) -> None:
+    def _detections(self, msg: Any, root: str, sensor: tuple[float, float], time_ns: int) -> None:
         positions, colours, labels, trails, sight = [], [], [], [], []
         for d in msg.detections:
             position = _xy(d.position)
             colour = TYPE_COLOURS.get(d.observed_type, UNKNOWN_COLOUR)
             positions.append(position)
             colours.append(colour)
-            labels.append(f"{d.animal_id}: {d.observed_type}")
+            labels.append(d.animal_id)
             trails.append(self._trail(msg.target_id, f"animal {d.animal_id}", position))
             if d.line_of_sight:
                 sight.append([sensor, position])
-        self._row(f"map/{msg.target_id}/animals", "points", time_ns, (positions, colours, labels))
-        self._row(f"map/{msg.target_id}/animal_trails", "strips", time_ns, _path(trails, colours))
-        self._row(f"map/{msg.target_id}/sight", "strips", time_ns, _path(sight, [GREY] * len(sight), 0.03))
+        target = msg.target_id
+        self._row(f"{root}/map/animals", "points", time_ns, target, (positions, colours, labels))
+        self._row(f"{root}/map/animal_trails", "strips", time_ns, target, _path(trails, colours))
+        self._row(f"{root}/map/sight", "strips", time_ns, target, _path(sight, [GREY] * len(sight), 0.03))
 
     def belief(self, msg: Any, time_ns: int) -> None:
         target = self._target(msg.target_id)
+        root = target_root(msg.target_id)
+        self._at(msg.target_id, msg.episode, msg.step, time_ns)
         if msg.status == "rejected":
-            self._text(time_ns, f"{msg.target_id} episode {msg.episode} step {msg.step}: rejected: "
-                                f"{msg.status_detail}", "WARN")
+            self._text(msg.target_id, time_ns, f"episode {msg.episode} step {msg.step}: rejected: "
+                                               f"{msg.status_detail}", "WARN")
         marginals, thresholds = np.asarray(msg.marginals, float), np.asarray(msg.thresholds, float)
         if len(marginals) == 0 or len(marginals) != len(msg.values) or len(thresholds) != len(marginals):
             return
+        by_threshold: dict[float, list[str]] = {}
         for j, value in enumerate(msg.values):
-            self._row(f"belief/{msg.target_id}/{value}", "scalar", time_ns, marginals[j])
-            self._row(f"belief/{msg.target_id}/threshold_{value}", "scalar", time_ns, thresholds[j])
-        left = target * (len(marginals) + 1)
-        x = left + np.arange(len(marginals), dtype=float)
-        self._row(f"bars/{msg.target_id}", "boxes", time_ns,
-                  (x, marginals, [_colour(j) for j in range(len(x))], [f"{v}: {m:.2f}" for v, m in zip(msg.values, marginals)]))
+            self._row(f"{root}/belief/{value}", "scalar", time_ns, msg.target_id, marginals[j])
+            by_threshold.setdefault(float(thresholds[j]), []).append(value)
+        for threshold, values in by_threshold.items():
+            entity = f"{root}/belief/lambda_{threshold:g}"
+            if entity not in self._styled:
+                self._styled.add(entity)
+                self.recording.log(entity, rr.SeriesLines(colors=GREY, widths=1.0, names=(
+                    f"lambda = {threshold:g} ({', '.join(values)})")), static=True)
+            self._row(entity, "scalar", time_ns, msg.target_id, threshold)
+        x = BAR_SLOT * (target * (len(marginals) + 1) + np.arange(len(marginals), dtype=float))
+        colours = [value_colour(self.value_index.get(v, j)) for j, v in enumerate(msg.values)]
+        self._row(f"{root}/bars", "boxes", time_ns, msg.target_id, (x, marginals, colours))
+        self._row(f"{root}/bars/labels", "labels", time_ns, msg.target_id, (
+            [(xi, BAR_LABEL_Y) for xi in x], colours, [f"{v}\n{m:.2f}" for v, m in zip(msg.values, marginals)]))
         marks = [np.array([[xi - BAR_WIDTH / 2, -t * BAR_SCALE], [xi + BAR_WIDTH / 2, -t * BAR_SCALE]])
                  for xi, t in zip(x, thresholds)]
-        self._row(f"bars/{msg.target_id}/thresholds", "strips", time_ns,
-                  (marks, [(240, 240, 240)] * len(marks), [0.02] * len(marks), [""] * len(marks)))
+        self._row(f"{root}/bars/thresholds", "strips", time_ns, msg.target_id,
+                  (marks, [(225, 225, 225)] * len(marks), [0.06] * len(marks), [""] * len(marks)))
 
     def action(self, msg: Any, time_ns: int) -> None:
-        self._text(time_ns, f"{msg.target_id} episode {msg.episode} step {msg.step}: {msg.action} "
-                            f"({msg.planner}, value {msg.value_estimate:.3f}, {msg.planning_time * 1000:.1f} ms)",
-                   "DEBUG")
-        if self.scene is None and msg.action in self.action_numbers:
-            self._row(f"timeline/{msg.target_id}/treatment", "scalar", time_ns, self.action_numbers[msg.action])
+        self._at(msg.target_id, msg.episode, msg.step, time_ns)
+        self._text(msg.target_id, time_ns, f"episode {msg.episode} step {msg.step}: {msg.action} "
+                                           f"({msg.planner}, value {msg.value_estimate:.3f}, "
+                                           f"{msg.planning_time * 1000:.1f} ms)", "DEBUG")
+        if self.scene is None:
+            self._row(f"{target_root(msg.target_id)}/treatment", "state", time_ns, msg.target_id, msg.action)
 
     def decision(self, msg: Any, time_ns: int) -> None:
+        self._target(msg.target_id)
+        self._at(msg.target_id, msg.episode, msg.steps, time_ns)
         what = f"{msg.attribute}={msg.value} ({msg.confidence:.3f})" if msg.value else "no classification"
-        self._text(time_ns, f"{msg.target_id} episode {msg.episode}: {msg.outcome_name} {what} after "
-                            f"{msg.steps} steps, cost {msg.cost:g}", "INFO" if msg.value else "WARN")
+        self._text(msg.target_id, time_ns, f"episode {msg.episode}: {msg.outcome_name} {what} after "
+                                           f"{msg.steps} steps, cost {msg.cost:g}", "INFO" if msg.value else "WARN")
+        name = f"{msg.outcome_name}_{msg.value}" if msg.value else msg.outcome_name
+        entity = f"{target_root(msg.target_id)}/belief/decisions/{name}"
+        if entity not in self._styled:
+            self._styled.add(entity)
+            label = f"{msg.outcome_name} {msg.attribute}={msg.value}" if msg.value else msg.outcome_name
+            colour = value_colour(self.value_index[msg.value]) if msg.value in self.value_index else GREY
+            self.recording.log(entity, rr.SeriesPoints(colors=colour, markers=OUTCOME_MARKERS.get(msg.outcome_name, "Asterisk"),
+                                                       marker_sizes=8.0, names=f"decision: {label}"), static=True)
+        self._row(entity, "scalar", time_ns, msg.target_id, msg.confidence if msg.value else 0.0)
 
     def ground_truth(self, msg: Any, time_ns: int) -> None:
+        self._target(msg.target_id)  # (published before the episode's first observation: not in its span)
+        episode, step = self._current.get(msg.target_id, (msg.episode, 0))
+        self._current[msg.target_id] = (int(msg.episode), step if episode == msg.episode else 0)
         truth = ", ".join(f"{k}={v}" for k, v in zip(msg.attribute_names, msg.attribute_values))
-        self._text(time_ns, f"{msg.target_id} episode {msg.episode}: ground truth {msg.model_name} ({truth})", "INFO")
+        self._text(msg.target_id, time_ns, f"episode {msg.episode}: ground truth {msg.model_name} ({truth})", "INFO")
 
     # ------------------------------------------------------------------ output
     def send(self) -> None:
         """Write every buffered row (one ``send_columns`` per entity) and clear the buffer."""
-        rows, self._rows = self._rows, defaultdict(list)
+        rows, self._rows, self.buffered = self._rows, defaultdict(list), 0
         for (entity, kind), entries in rows.items():
-            times = np.array([t for t, _ in entries], dtype="datetime64[ns]")
-            payloads = [p for _, p in entries]
-            rr.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, timestamp=times)],
-                            columns=_COLUMNS[kind](payloads), recording=self.recording)
+            indexes = [rr.TimeColumn(TIMELINE, timestamp=np.array([e[0] for e in entries], dtype="datetime64[ns]")),
+                       rr.TimeColumn(EPISODE_TIMELINE, sequence=[e[1] for e in entries]),
+                       rr.TimeColumn(STEP_TIMELINE, sequence=[e[2] for e in entries])]
+            rr.send_columns(entity, indexes=indexes, columns=_COLUMNS[kind]([e[3] for e in entries]),
+                            recording=self.recording)
 
     # ------------------------------------------------------------------ helpers
-    def _row(self, entity: str, kind: str, time_ns: int, payload: Any) -> None:
-        self._rows[(entity, kind)].append((time_ns, payload))
+    def _at(self, target_id: str, episode: int, step: int, time_ns: int) -> None:
+        """Note that ``target_id`` is at ``episode``/``step`` at ``time_ns`` (for rows and the blueprint)."""
+        self._current[target_id] = (int(episode), int(step))
+        span = self.layout.episodes.get(episode)
+        if span is None:
+            self.layout.episodes[episode] = EpisodeSpan(time_ns, time_ns)
+        else:
+            span.start, span.end = min(span.start, time_ns), max(span.end, time_ns)
 
-    def _text(self, time_ns: int, text: str, level: str) -> None:
-        self._row("log", "text", time_ns, (text, level))
+    def _row(self, entity: str, kind: str, time_ns: int, target_id: str, payload: Any) -> None:
+        self._rows[(entity, kind)].append((time_ns, *self._current[target_id], payload))
+        self.buffered += 1
+
+    def _text(self, target_id: str, time_ns: int, text: str, level: str) -> None:
+        self._row(f"{target_root(target_id)}/log", "text", time_ns, target_id, (text, level))
 
     def _trail(self, target_id: str, what: str, point: tuple[float, float]) -> list[tuple[float, float]]:
         trail = self._trails.setdefault((target_id, what), [])
@@ -186,23 +275,16 @@ class RerunLog:
     def _target(self, target_id: str) -> int:
         if target_id not in self._targets:
             self._targets[target_id] = index = len(self._targets)
+            self.layout.target_ids.append(target_id)
             self._style_target(target_id, index)
         return self._targets[target_id]
 
     def _style_target(self, target_id: str, index: int) -> None:
-        log = self.recording.log
+        root, log = target_root(target_id), self.recording.log
         for j, value in enumerate(self.problem.goal_values):
-            log(f"belief/{target_id}/{value}", rr.SeriesLines(colors=_colour(j), widths=2.5,
-                                                               names=f"{target_id}: {value}"), static=True)
-            log(f"belief/{target_id}/threshold_{value}", rr.SeriesLines(colors=_colour(j), widths=1.0,
-                                                                         names=f"{target_id}: lambda {value}"),
+            log(f"{root}/belief/{value}", rr.SeriesLines(colors=value_colour(j), widths=2.5,
+                                                          names=f"b({value})" if index == 0 else f"{target_id}: b({value})"),
                 static=True)
-        if self.scene is None:
-            log(f"timeline/{target_id}/stage", rr.SeriesLines(colors=_colour(2 * index), widths=2.5,
-                                                               names=f"{target_id}: stage",
-                                                               interpolation_mode="StepAfter"), static=True)
-            log(f"timeline/{target_id}/treatment", rr.SeriesPoints(colors=_colour(2 * index + 1), marker_sizes=5,
-                                                                   names=f"{target_id}: treatment"), static=True)
 
     def _log_map(self) -> None:
         if self.scene is None:
@@ -217,17 +299,33 @@ def _scalars(payloads: list) -> rr.ComponentColumnList:
     return rr.Scalars.columns(scalars=np.asarray(payloads, dtype=float))
 
 
-def _points(payloads: list) -> rr.ComponentColumnList:
+def _states(payloads: list) -> rr.ComponentColumnList:
+    return rr.StateChange.columns(state=payloads)
+
+
+def _points(payloads: list, radius: float = 0.3) -> rr.ComponentColumnList:
     positions = [p for pos, _, _ in payloads for p in pos]
     colours = [c for _, cols, _ in payloads for c in cols]
     labels = [label for _, _, ls in payloads for label in ls]
     return rr.Points2D.columns(positions=np.array(positions, dtype=float).reshape(-1, 2), colors=colours,
-                               labels=labels, radii=[0.3] * len(positions)).partition([len(p) for p, _, _ in payloads])
+                               labels=labels, radii=[radius] * len(positions)).partition([len(p) for p, _, _ in payloads])
+
+
+def _labels(payloads: list) -> rr.ComponentColumnList:
+    """Text at a point too small to see (the values under the bars)."""
+    return _points(payloads, 0.01)
 
 
 def _path(points: list, colours: list, radius: float = 0.06) -> tuple:
     """A ``strips`` payload of unlabeled polylines (trails, lines of sight)."""
     return [np.array(p, dtype=float).reshape(-1, 2) for p in points], colours, [radius] * len(points), [""] * len(points)
+
+
+def _cross(centre: tuple[float, float]) -> tuple:
+    """A ``strips`` payload: the UAV as a black cross (a shape no target or animal has)."""
+    x, y = centre
+    return _path([[(x - UAV_CROSS, y - UAV_CROSS), (x + UAV_CROSS, y + UAV_CROSS)],
+                  [(x - UAV_CROSS, y + UAV_CROSS), (x + UAV_CROSS, y - UAV_CROSS)]], [UAV_COLOUR] * 2, 0.08)
 
 
 def _strips(payloads: list) -> rr.ComponentColumnList:
@@ -241,14 +339,13 @@ def _strips(payloads: list) -> rr.ComponentColumnList:
 
 def _boxes(payloads: list) -> rr.ComponentColumnList:
     """Solid bars: a box outline as thick as half the bar fills it (Boxes2D has no fill)."""
-    x = np.concatenate([x for x, _, _, _ in payloads])
-    height = np.concatenate([m for _, m, _, _ in payloads]) * BAR_SCALE
+    x = np.concatenate([x for x, _, _ in payloads])
+    height = np.concatenate([m for _, m, _ in payloads]) * BAR_SCALE
     stroke = BAR_WIDTH / 4
     half = np.column_stack([np.full_like(x, stroke), np.maximum(height / 2 - stroke, 0.0)])
     return rr.Boxes2D.columns(centers=np.column_stack([x, -np.maximum(height / 2, stroke)]), half_sizes=half,
-                              radii=np.full(len(x), stroke), colors=[c for _, _, cs, _ in payloads for c in cs],
-                              labels=[label for _, _, _, ls in payloads for label in ls]).partition(
-        [len(x) for x, _, _, _ in payloads])
+                              radii=np.full(len(x), stroke), colors=[c for _, _, cs in payloads for c in cs]).partition(
+        [len(x) for x, _, _ in payloads])
 
 
 def _texts(payloads: list) -> rr.ComponentColumnList:
@@ -256,5 +353,5 @@ def _texts(payloads: list) -> rr.ComponentColumnList:
 
 
 _COLUMNS: dict[str, Callable[[list], rr.ComponentColumnList]] = {
-    "scalar": _scalars, "points": _points, "strips": _strips, "boxes": _boxes, "text": _texts,
+    "scalar": _scalars, "state": _states, "points": _points, "labels": _labels, "strips": _strips, "boxes": _boxes, "text": _texts,
 }

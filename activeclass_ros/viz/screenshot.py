@@ -2,7 +2,8 @@
 
 Needs a Vulkan driver; on a machine without a GPU that is Mesa's lavapipe
 (``scripts/system_deps.sh`` installs ``mesa-vulkan-drivers``), selected with
-``WGPU_BACKEND=vulkan``.
+``WGPU_BACKEND=vulkan``.  The viewer listens on the loopback interface only (``--bind
+127.0.0.1``), on a free port.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import os
 import shutil
 import socket
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -17,6 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from .rerun_log import TIMELINE
+
+LOOPBACK = "127.0.0.1"
+#: Seconds the viewer may take to start listening.
+START_SECONDS = 30.0
 
 #: Seconds the viewer gets to load and paint, and its start-up notifications to fade.
 SETTLE_SECONDS = 10.0
@@ -43,8 +49,28 @@ def vulkan_available() -> bool:
 
 def _free_port() -> int:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
+        s.bind((LOOPBACK, 0))
         return s.getsockname()[1]
+
+
+def spawn_headless_viewer(port: int) -> subprocess.Popen:
+    """A headless viewer listening on ``LOOPBACK:port`` only, once it accepts connections.
+
+    (``ViewerClient.spawn`` binds every interface, so the viewer is started here.)"""
+    viewer = subprocess.Popen([viewer_executable(), "--headless", "--bind", LOOPBACK, "--port", str(port),
+                               "--hide-welcome-screen"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + START_SECONDS
+    while time.monotonic() < deadline:
+        if viewer.poll() is not None:
+            raise ScreenshotUnavailable(f"the headless viewer exited with status {viewer.returncode}: "
+                                        + viewer.stderr.read().decode(errors="replace").strip()[-300:])
+        with socket.socket() as probe:
+            if probe.connect_ex((LOOPBACK, port)) == 0:
+                return viewer
+        time.sleep(0.1)
+    viewer.kill()
+    viewer.wait()
+    raise ScreenshotUnavailable(f"the headless viewer did not listen on {LOOPBACK}:{port} within {START_SECONDS:g} s")
 
 
 def screenshot_rrd(rrd_path: str | Path, png_path: str | Path, *, at_ns: int | None = None,
@@ -57,14 +83,20 @@ def screenshot_rrd(rrd_path: str | Path, png_path: str | Path, *, at_ns: int | N
 
     os.environ.setdefault("WGPU_BACKEND", "vulkan")
     png_path = Path(png_path).resolve()
-    viewer = ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
-                                executable_path=viewer_executable())
+    port = _free_port()
+    process = spawn_headless_viewer(port)
     try:
+        viewer = ViewerClient.connect(f"rerun+http://{LOOPBACK}:{port}/proxy")
         viewer.open(str(Path(rrd_path).resolve()))
         if at_ns is not None:
             viewer.set_time(TIMELINE, timestamp=np.datetime64(int(at_ns), "ns"), play_state="paused")
         time.sleep(settle)
         viewer.save_screenshot(str(png_path))
     finally:
-        viewer.quit()
+        process.terminate()
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
     return png_path
