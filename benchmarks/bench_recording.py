@@ -1,19 +1,22 @@
-"""Recording and conversion benchmarks; prints one JSON line.
+"""Recording benchmarks; prints one JSON line.
 
-* decision latency of `activeclass demo` with and without `--record` (runs alternate, so load
-  drifts hit both alike); target: with recording within 10 % of without;
-* converting a 10,000-message bag (episodes of bags/intruder.mcap repeated) to .rrd;
-  target: under 5 s.
+* streaming against bag size: bags of ``--sizes`` messages (the episodes of bags/intruder.mcap
+  repeated, :mod:`large_bags`) are read by ``bag info`` (summary only), ``bag info --verify``
+  and ``bag recover`` (every chunk); each in a fresh process, with its wall time, messages per
+  second and peak RSS.  Target (issue 13), on the 1 M-message bag (``--large``): ``bag info``
+  < 0.5 s, and memory that does not grow with the bag (``view --rrd``: bench_view.py);
+* with ``--demo``: decision latency of `activeclass demo` with and without `--record` (runs
+  alternate, so load drifts hit both alike); target: with recording within 10 % of without.
 
-Usage: benchmarks/bench_recording.py [--episodes 20] [--rounds 2] [--messages 10000]
-                                    [--planner exact] [--deadline 0]
+Usage: benchmarks/bench_recording.py [--sizes 10000 100000] [--large] [--demo [--rounds 2]
+                                     [--episodes 20] [--planner exact] [--deadline 0]]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
+import resource
 import statistics
 import subprocess
 import sys
@@ -21,11 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from activeclass_ros.bag import BagWriter, read_bag
-from activeclass_ros.online.interface import DECISION_TYPE, GROUND_TRUTH_TYPE
-from activeclass_ros.viz.convert import bag_to_rrd
+from activeclass_ros.bag import read_bag
+from large_bags import repeated_bag
 
 ROOT = Path(__file__).resolve().parents[1]
+#: What each streaming measurement does, in its own process (``--measure NAME BAG OUT``).
+MEASUREMENTS = ("info", "info_verify", "recover")
+TARGETS = {"info_seconds_at_1M": 0.5}   # the summary read (info.seconds); info_command_seconds adds start-up
 
 
 def demo_latency(args: argparse.Namespace, record: Path | None) -> dict:
@@ -38,66 +43,76 @@ def demo_latency(args: argparse.Namespace, record: Path | None) -> dict:
     return {k: summary[k] for k in ("latency_p50", "latency_p95", "timed_actions")}
 
 
-def large_bag(source: Path, target: Path, messages: int) -> int:
-    """Repeat the episodes of ``source`` (renumbered, shifted in time) up to ``messages`` messages."""
-    bag = read_bag(source)
-    span = bag.messages[-1].log_time - bag.messages[0].log_time + 10**8
-    written = 0
-    with BagWriter(target, metadata=bag.metadata) as writer:
-        ids = {c.id: writer.add_topic(c.topic, c.type_name, definition=c.definition, channel_metadata=c.metadata)
-               for c in bag.channels.values()}
-        episodes = 1 + max(bag.decode(m).episode for m in bag.of_type(DECISION_TYPE) + bag.of_type(GROUND_TRUTH_TYPE))
-        copy = 0
-        while written < messages:
-            for m in bag.messages:
-                if written >= messages:
-                    break
-                decoded = bag.decode(m)
-                renumbered = dataclasses.replace(decoded, episode=decoded.episode + copy * episodes)
-                data = bag.encode(renumbered, m.channel.type_name)
-                writer.write(ids[m.channel.id], data, m.log_time + copy * span)
-                written += 1
-            copy += 1
-    return written
+def measure(name: str, bag_path: Path, out: Path) -> dict:
+    """One measurement in this process: wall seconds, messages handled, peak RSS."""
+    from activeclass_ros.bag.recovery import bag_summary, recover_bag
+
+    start = time.perf_counter()
+    if name == "recover":
+        messages = recover_bag(read_bag(bag_path), out).messages
+    else:
+        messages = bag_summary(read_bag(bag_path), verify=name == "info_verify")["messages"]
+    seconds = time.perf_counter() - start
+    return {"seconds": seconds, "messages": messages, "messages_per_second": messages / seconds if seconds else None,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def streaming(sizes: list[int], folder: Path) -> list[dict]:
+    rows = []
+    for size in sizes:
+        bag_path = folder / f"bag{size}.mcap"
+        start = time.perf_counter()
+        repeated_bag(ROOT / "bags" / "intruder.mcap", bag_path, size)
+        row = {"messages": size, "bag_bytes": bag_path.stat().st_size, "write_seconds": time.perf_counter() - start}
+        for name in MEASUREMENTS:
+            out = folder / f"out{size}.mcap"
+            result = subprocess.run([sys.executable, __file__, "--measure", name, str(bag_path), str(out)],
+                                    capture_output=True, text=True, check=True, timeout=900)
+            row[name] = json.loads(result.stdout.strip().splitlines()[-1])
+            out.unlink(missing_ok=True)
+        start = time.perf_counter()  # the whole command, interpreter start-up and imports included
+        subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "bag", "info", str(bag_path)],
+                       capture_output=True, check=True, timeout=300)
+        row["info_command_seconds"] = time.perf_counter() - start
+        bag_path.unlink()
+        rows.append(row)
+    return rows
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000], help="bag sizes in messages")
+    p.add_argument("--large", action="store_true", help="also the 1,000,000-message bag of the targets")
+    p.add_argument("--demo", action="store_true", help="also demo latency with and without --record")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--rounds", type=int, default=2, help="demo runs of each kind, alternating")
-    p.add_argument("--messages", type=int, default=10000)
     p.add_argument("--planner", default="exact", help="classifier planner of the demo runs")
     p.add_argument("--deadline", type=float, default=0.0, help="classifier deadline of the demo runs (0: none)")
+    p.add_argument("--measure", nargs=3, metavar=("NAME", "BAG", "OUT"), help=argparse.SUPPRESS)
     args = p.parse_args()
+    if args.measure:
+        name, bag_path, out = args.measure
+        print(json.dumps(measure(name, Path(bag_path), Path(out))))
+        return
+    record: dict = {"benchmark": "recording"}
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
-        off, on = [], []
-        for k in range(args.rounds):
-            off.append(demo_latency(args, None))
-            on.append(demo_latency(args, folder / f"run{k}.mcap"))
-        p50_off = statistics.median(r["latency_p50"] for r in off)
-        p50_on = statistics.median(r["latency_p50"] for r in on)
-        p95_off = statistics.median(r["latency_p95"] for r in off)
-        p95_on = statistics.median(r["latency_p95"] for r in on)
-
-        big = folder / "big.mcap"
-        count = large_bag(ROOT / "bags" / "intruder.mcap", big, args.messages)
-        start = time.perf_counter()
-        bag = read_bag(big)
-        read_seconds = time.perf_counter() - start
-        result = bag_to_rrd(bag, folder / "big.rrd")
-        convert_seconds = time.perf_counter() - start
-        rrd_bytes = (folder / "big.rrd").stat().st_size
-    print(json.dumps({
-        "benchmark": "recording", "planner": args.planner, "deadline": args.deadline,
-        "latency_p50_s": {"without_recording": p50_off, "with_recording": p50_on,
-                          "ratio": p50_on / p50_off if p50_off else None},
-        "latency_p95_s": {"without_recording": p95_off, "with_recording": p95_on,
-                          "ratio": p95_on / p95_off if p95_off else None},
-        "demo_runs": {"without_recording": off, "with_recording": on},
-        "convert": {"messages": count, "logged": result.messages, "read_seconds": read_seconds,
-                    "total_seconds": convert_seconds, "rrd_bytes": rrd_bytes, "target_seconds": 5.0},
-    }))
+        sizes = sorted(set(args.sizes + ([1_000_000] if args.large else [])))
+        record["streaming"] = streaming(sizes, folder)
+        record["targets"] = TARGETS
+        if args.demo:
+            off, on = [], []
+            for k in range(args.rounds):
+                off.append(demo_latency(args, None))
+                on.append(demo_latency(args, folder / f"run{k}.mcap"))
+            for key in ("latency_p50", "latency_p95"):
+                without = statistics.median(r[key] for r in off)
+                with_ = statistics.median(r[key] for r in on)
+                record[f"{key}_s"] = {"without_recording": without, "with_recording": with_,
+                                      "ratio": with_ / without if without else None}
+            record.update(planner=args.planner, deadline=args.deadline,
+                          demo_runs={"without_recording": off, "with_recording": on})
+    print(json.dumps(record))
 
 
 if __name__ == "__main__":

@@ -2,22 +2,25 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import pytest
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.msg import get_types_from_msg
 
 from activeclass_ros.bag import BagError, BagWriter, RunMetadata, read_bag
-from activeclass_ros.bag.metadata import BAG_FORMAT, RUN_RECORD
+from activeclass_ros.bag.metadata import BAG_FORMAT, ROSBAG2_RECORD, RUN_RECORD
 from activeclass_ros.bag.playback import playback_schedule
 from activeclass_ros.bag.recovery import RECOVERY_RECORD, bag_summary, default_recovery_path, recover_bag
 from activeclass_ros.bag.scenario import rebuild_problem, run_metadata
-from activeclass_ros.bag.schemas import SEPARATOR, SchemaError, dependencies, message_definition
+from activeclass_ros.bag.schemas import SEPARATOR, SchemaError, dependencies, message_definition, share_directories
 from activeclass_ros.online.interface import BELIEF_TYPE, OBSERVATION_TYPE
-from activeclass_ros.bag.writer import offered_qos_profiles
+from activeclass_ros.bag.writer import Rosbag2Writer, offered_qos_profiles
 from activeclass_ros.cli import main
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
@@ -33,13 +36,17 @@ def typestore():
 
 
 def observation(store, step: int):
+    """An observation of the installed definition (string, number and flag fields not set here are empty)."""
     cls = store.types[OBSERVATION_TYPE]
     point, header, time = (store.types["geometry_msgs/msg/Point"], store.types["std_msgs/msg/Header"],
                            store.types["builtin_interfaces/msg/Time"])
-    return cls(header=header(stamp=time(sec=step, nanosec=0), frame_id="map"), target_id="t0", scenario="medical",
-               episode=1, step=step, state="s1", row=-1, col=-1, position=point(x=0.0, y=0.0, z=0.0),
-               sensor_position=point(x=0.0, y=0.0, z=0.0), observation="", detections=[],
-               last_action="a1" if step else "", terminal=False)
+    values = dict(header=header(stamp=time(sec=step, nanosec=0), frame_id="map"), target_id="t0", scenario="medical",
+                  episode=1, step=step, state="s1", row=-1, col=-1, position=point(x=0.0, y=0.0, z=0.0),
+                  sensor_position=point(x=0.0, y=0.0, z=0.0), observation="", detections=[],
+                  last_action="a1" if step else "", terminal=False)
+    empty = {"str": "", "int": 0, "float": 0.0, "bool": False}
+    values.update({f.name: empty[f.type] for f in dataclasses.fields(cls) if f.name not in values and f.type in empty})
+    return cls(**values)
 
 
 def write_bag(path: Path, count: int = 50, *, run: RunMetadata | None = None, flush_interval: float = 0.5,
@@ -264,3 +271,67 @@ def test_sample_bags_are_small_complete_and_self_describing(name):
     assert bag.run.scenario == name
     assert all(count > 0 for count in bag.topic_counts().values()), bag.topic_counts()
     rebuild_problem(bag.run)
+
+
+# ------------------------------------------------------------------------------ rosbag2 interop
+def rosidl_type_hash(type_name: str) -> str:
+    """The RIHS01 hash in the type description rosidl generated for the installed interface package."""
+    package, _, name = type_name.split("/")
+    for share in share_directories():
+        path = share / package / "msg" / f"{name}.json"
+        if path.is_file():
+            hashes = json.loads(path.read_text())["type_hashes"]
+            return next(h["hash_string"] for h in hashes if h["type_name"] == type_name)
+    raise AssertionError(f"no rosidl type description of {type_name}")
+
+
+def test_bags_carry_what_rosbag2_writes(tmp_path):
+    """Issue: no `rosbag2` metadata record (ROS_DISTRO) and no `topic_type_hash` per channel."""
+    path = tmp_path / "run.mcap"
+    write_bag(path, 3)
+    bag = read_bag(path)
+    assert bag.metadata[ROSBAG2_RECORD] == {"ROS_DISTRO": "kilted"}
+    assert {c.topic: c.metadata["topic_type_hash"] for c in bag.channels.values()} == {
+        OBS_TOPIC: rosidl_type_hash(OBSERVATION_TYPE), BELIEF_TOPIC: rosidl_type_hash(BELIEF_TYPE)}
+
+
+def test_rosbag2_directory_with_split_files_everywhere(tmp_path, capsys):
+    """Issue: a rosbag2 directory was refused (`Is a directory`).  Written split here, read by rosbags
+    (hashes as rosidl generates them) and by every bag command."""
+    store = typestore()
+    bag_dir = tmp_path / "run"
+    with Rosbag2Writer(bag_dir, metadata={RUN_RECORD: medical_run().to_record()}, max_file_size=3000,
+                       chunk_size=1024, flush_interval=0.0) as writer:
+        channel = writer.add_topic(OBS_TOPIC, OBSERVATION_TYPE, channel_metadata={
+            "offered_qos_profiles": offered_qos_profiles(reliable=True, transient_local=False, depth=50)})
+        writer.add_topic(BELIEF_TOPIC, BELIEF_TYPE)
+        for step in range(60):
+            writer.write(channel, bytes(store.serialize_cdr(observation(store, step), OBSERVATION_TYPE)),
+                         10**9 + step * 10**7)
+    files = sorted(p.name for p in bag_dir.glob("*.mcap"))
+    assert len(files) >= 3 and files[0] == "run_0.mcap"
+    with AnyReader([bag_dir]) as reader:  # through metadata.yaml
+        assert {c.topic: c.msgcount for c in reader.connections} == {OBS_TOPIC: 60, BELIEF_TOPIC: 0}
+        assert {c.topic: c.digest for c in reader.connections} == {
+            OBS_TOPIC: rosidl_type_hash(OBSERVATION_TYPE), BELIEF_TOPIC: rosidl_type_hash(BELIEF_TYPE)}
+        steps = [reader.deserialize(raw, c.msgtype).step for c, _, raw in reader.messages()]
+    assert steps == list(range(60))
+    with Rosbag2Reader(bag_dir) as reader:
+        assert (reader.ros_distro, reader.message_count) == ("kilted", 60)
+
+    bag = read_bag(bag_dir)
+    assert bag.complete and len(bag.files) == len(files) and bag.run.scenario == "medical"
+    assert [bag.decode(m).step for m in bag.messages(OBSERVATION_TYPE)] == list(range(60))
+    assert len(bag.channels) == 2  # one per topic across the split files
+    assert main(["bag", "info", str(bag_dir)]) == 0
+    assert "60 messages over 0.590 s, complete" in capsys.readouterr().out
+    copy = tmp_path / "copy"
+    assert main(["bag", "recover", str(bag_dir), "-o", str(copy)]) == 0
+    assert sorted(p.name for p in copy.iterdir()) == ["copy_0.mcap", "metadata.yaml"]
+    with AnyReader([copy]) as reader:
+        assert sum(c.msgcount for c in reader.connections) == 60
+    killed = tmp_path / "killed"  # a rosbag2 recorder killed: no metadata.yaml; files in number order
+    killed.mkdir()
+    for name in files:
+        shutil.copy(bag_dir / name, killed / name)
+    assert [bag.decode(m).step for m in read_bag(killed).messages(OBSERVATION_TYPE)] == list(range(60))

@@ -12,12 +12,13 @@ with the messages per topic and the time span it cost.  Messages are kept serial
 
 A rosbag2 directory is read through its ``metadata.yaml`` (``relative_file_paths``, split
 bags included); a directory without one (a rosbag2 recorder that was killed) by its ``.mcap``
-files in name order.
+files in name order (``run_2`` before ``run_10``).
 """
 
 from __future__ import annotations
 
 import heapq
+import re
 from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
@@ -27,10 +28,6 @@ from typing import Any, Iterable, Iterator, NamedTuple
 
 import yaml
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.base import TypesysError
-from rosbags.typesys.msg import get_types_from_msg
-
 from .errors import BagError
 from .mcap_file import McapFile, McapFormatError, Segment, SegmentError, chunk_message_counts, open_mcap
 from .metadata import RUN_RECORD, RunMetadata
@@ -276,6 +273,8 @@ class Bag:
                                f"{type_name} (activeclass_ros {version}); this version cannot read it")
 
     def _types_of(self, channel: BagChannel) -> dict[str, Any]:
+        from rosbags.typesys.base import TypesysError
+
         try:
             return _parsed_types(channel.definition, channel.type_name)
         except (TypesysError, ValueError) as err:
@@ -304,12 +303,16 @@ class Bag:
 
 @lru_cache(maxsize=64)
 def _parsed_types(definition: str, type_name: str) -> dict[str, Any]:
+    from rosbags.typesys.msg import get_types_from_msg  # rosbags only to decode: `bag info` starts faster
+
     return get_types_from_msg(definition, type_name)
 
 
 @lru_cache(maxsize=16)
 def _typestore_for(definitions: tuple[tuple[str, str], ...]):
     """A rosbags type store of these ``(type name, ros2msg definition)`` pairs (shared by bags)."""
+    from rosbags.typesys import Stores, get_typestore
+
     store = get_typestore(Stores.EMPTY)
     for type_name, definition in definitions:
         store.register(_parsed_types(definition, type_name))
@@ -346,7 +349,7 @@ def bag_files(path: Path) -> list[Path]:
         if missing:
             raise BagError(f"{path}: {ROSBAG2_METADATA_FILE} lists files that are not there: {', '.join(missing)}")
         return files
-    files = sorted(path.glob("*.mcap"))
+    files = sorted(path.glob("*.mcap"), key=lambda f: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", f.name)])
     if not files:
         raise BagError(f"{path}: a directory with neither {ROSBAG2_METADATA_FILE} nor .mcap files, not a bag")
     return files

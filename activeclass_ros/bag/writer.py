@@ -27,8 +27,6 @@ from typing import Callable
 import yaml
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, Writer
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.msg import get_types_from_msg
 
 from .metadata import ROSBAG2_RECORD, package_version, ros_distro
 from .schemas import message_definition
@@ -56,6 +54,9 @@ def offered_qos_profiles(*, reliable: bool, transient_local: bool, depth: int) -
 @lru_cache(maxsize=64)
 def type_hash(type_name: str, definition: str) -> str:
     """The RIHS01 type hash of a ``ros2msg`` definition (what rosidl writes in its type description)."""
+    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.msg import get_types_from_msg
+
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(definition, type_name))
     return store.hash_rihs01(type_name)

@@ -14,8 +14,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import print_json
-
 #: ``bag recover`` exit status when the output was written but part of the source was unreadable.
 DATA_LOST = 1
 
@@ -50,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
                          directory=is_directory_form(output)) as temporary:
             result = recover_bag(bag, temporary, file_stem=output.name)
         if args.json:
+            from .common import print_json  # it imports the planner stack: only for --json
             print_json({"source": str(result.source), "output": str(output), "messages": result.messages,
                         "lost_data": result.lost_data, "losses": [loss.to_json() for loss in result.losses]})
         else:
@@ -59,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     bag = read_bag(args.bag)
     summary = bag_summary(bag, verify=args.verify)
     if args.json:
+        from .common import print_json
         print_json(summary)
         return 0
     if summary["complete"]:
