@@ -52,7 +52,6 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
     "activeclass experiment": ("--quick", "--out", "{tmp}/results"),  # not over docs/results
     "benchmarks/bench_exact.py": ("--repeat", "1", "--horizons", "2"),
     "benchmarks/bench_domains.py": ("--quick",),
-    "benchmarks/bench_recording.py": ("--rounds", "1", "--episodes", "1", "--messages", "300"),
     "activeclass_ros.nodes.bag_player_node": ("--wait-for-subscribers", "0", "--delay", "0"),
 }
 
@@ -65,6 +64,7 @@ NOT_RUN: dict[str, str] = {
     "activeclass_ros.nodes.recorder_node": "a node: it spins until interrupted (test_recorder.py runs it)",
     "activeclass view --screenshot": "renders through a Vulkan driver (a GPU or Mesa lavapipe; test_view.py)",
     "benchmarks/bench_planners.py": "POMCP's closed loop takes minutes even with --quick",
+    "benchmarks/bench_recording.py": "demo rounds with and without a recorder, and large bags: minutes",
 }
 
 
