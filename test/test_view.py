@@ -287,19 +287,15 @@ def _count(image: np.ndarray, colour, tolerance: int = 12) -> int:
     return int(np.all(np.abs(image[..., :3].astype(int) - np.array(colour)) <= tolerance, axis=-1).sum())
 
 
-def _listening_addresses(pid: int) -> set[str]:
-    """Local addresses of the TCP sockets ``pid`` listens on (from /proc)."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        target = str(fd.readlink()) if fd.is_symlink() else ""
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
+def _listening_addresses(port: int) -> set[str]:
+    """Local addresses (hex, as /proc/net/tcp{,6} write them) of the TCP sockets listening on ``port``."""
     addresses = set()
-    for table, width in (("tcp", 8), ("tcp6", 32)):
-        for line in Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]:
-            fields = line.split()
-            if fields[3] == "0A" and fields[9] in inodes:  # state LISTEN
-                addresses.add(fields[1].split(":")[0][:width])
+    for table in ("tcp", "tcp6"):
+        for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            address, local_port = local.split(":")
+            if state == "0A" and int(local_port, 16) == port:  # 0A: LISTEN
+                addresses.add(address)
     return addresses
 
 
@@ -320,12 +316,12 @@ def test_headless_screenshot_shows_grid_colours_and_plots(intruder_rrd, tmp_path
 
     def spawn_and_look(port: int):
         process = spawn(port)
-        listening.append(_listening_addresses(process.pid))
+        listening.append(_listening_addresses(port))
         return process
 
     monkeypatch.setattr(screenshot, "spawn_headless_viewer", spawn_and_look)
     png = screenshot_rrd(intruder_rrd, tmp_path / "view.png")
-    assert listening and listening[0] and listening[0] <= {"0100007F"}, listening  # 127.0.0.1 only
+    assert listening == [{"0100007F"}], listening  # 127.0.0.1 only, not 0.0.0.0 or ::
     image = np.asarray(Image.open(png).convert("RGB"))
     height, width, _ = image.shape
     left, right = image[:, : width // 2], image[:, width // 2:]

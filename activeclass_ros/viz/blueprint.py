@@ -22,7 +22,7 @@ def map_title(scene: GridScene, layout: RunLayout) -> str:
     marks = ["obstacles red"] + (["sensitive zone green"] if scene.sensitive else []) + (
         ["hiding cell yellow"] if scene.hiding else [])
     if layout.has_uav:
-        moving = "UAV black cross and its path, detected animals orange (seen as kangaroo) or purple (other), lines of sight grey"
+        moving = "UAV black cross; animals orange (seen as kangaroo) or purple (other); sight lines grey"
     else:
         moving = "target dot and its path in the episode"
     return f"{rows}x{cols} map: {', '.join(marks)}; {moving}"
@@ -70,7 +70,8 @@ def activeclass_blueprint(problem: ClassificationProblem, layout: RunLayout, epi
     belief = plots[0] if len(plots) == 1 else rrb.Tabs(*plots, active_tab=0)
     slots = len(targets) * (len(problem.goal_values) + 1) - 1
     bars = rrb.Spatial2DView(origin="/", contents=[f"+ /{target_root(t)}/bars/**" for t in targets],
-                             name="current belief (bars, targets side by side) and thresholds (marks)",
+                             name=f"current belief in each {attribute} value (bars, targets side by side) "
+                                  "and its lambda (marks)",
                              visual_bounds=rrb.VisualBounds2D(x_range=(-0.5 * BAR_SLOT, (slots - 0.5) * BAR_SLOT),
                                                               y_range=(-1.05 * BAR_SCALE, 2.5 * BAR_LABEL_Y)))
     log = rrb.TextLogView(origin="/", contents=[f"+ /{target_root(t)}/log" for t in targets],
@@ -82,7 +83,8 @@ def activeclass_blueprint(problem: ClassificationProblem, layout: RunLayout, epi
                               rrb.encodings.TextLogColumn("LogLevel"), rrb.encodings.TextLogColumn("Body")]))
     selection = None if span is None else rr.encodings.AbsoluteTimeRange(min=span.start, max=span.end)
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Vertical(world, log, row_shares=[3, 2]), rrb.Vertical(belief, bars, row_shares=[3, 2]),
+        rrb.Horizontal(rrb.Vertical(world, log, row_shares=[3, 2] if scene is not None else [1, 2]),
+                       rrb.Vertical(belief, bars, row_shares=[3, 2]),
                        column_shares=[1, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(timeline=TIMELINE, state="collapsed", time_selection=selection),

@@ -15,7 +15,8 @@ Entities (``t`` a target id; coordinates of :mod:`.scene`):
 * ``targets/t/map/target``, ``targets/t/map/trail`` -- the target and its path in the current episode;
 * ``targets/t/map/uav``, ``targets/t/map/uav_trail`` -- the sensor (a black cross) and its path;
   ``targets/t/map/animals``, ``targets/t/map/animal_trails``, ``targets/t/map/sight`` -- the
-  detected animals (coloured by observed type, labelled by id) and the lines of sight (wildlife);
+  detected animals (dots coloured by observed type, labelled by id; paths one colour per animal)
+  and the lines of sight (wildlife);
 * ``targets/t/belief/<value>`` -- belief mass of each value of the classified attribute
   (the goal ``b(value) >= lambda`` of Section 3);
 * ``targets/t/belief/lambda_<l>`` -- one threshold line per distinct lambda, named with the values it covers;
@@ -50,7 +51,9 @@ VALUE_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (
                  (227, 119, 194), (23, 190, 207))
 #: Colours of the targets on the map (none of them a colour of the map or of an animal type).
 TARGET_COLOURS = ((30, 80, 200), (0, 150, 150), (150, 40, 150), (120, 80, 20), (0, 0, 0), (90, 90, 90))
+#: An animal's dot: the type the sensor saw it as; its path: one colour per animal.
 TYPE_COLOURS = {"kangaroo": (235, 130, 20), "other": (130, 60, 200)}
+ANIMAL_TRAIL_COLOURS = ((0, 150, 150), (150, 100, 40), (200, 60, 120), (90, 140, 40))
 UNKNOWN_COLOUR = (128, 128, 128)
 UAV_COLOUR = (20, 20, 20)
 GREY = (150, 150, 150)
@@ -162,19 +165,19 @@ class RerunLog:
             self._detections(msg, root, sensor, time_ns)
 
     def _detections(self, msg: Any, root: str, sensor: tuple[float, float], time_ns: int) -> None:
-        positions, colours, labels, trails, sight = [], [], [], [], []
-        for d in msg.detections:
+        positions, colours, labels, trails, trail_colours, sight = [], [], [], [], [], []
+        for k, d in enumerate(msg.detections):
             position = _xy(d.position)
-            colour = TYPE_COLOURS.get(d.observed_type, UNKNOWN_COLOUR)
             positions.append(position)
-            colours.append(colour)
+            colours.append(TYPE_COLOURS.get(d.observed_type, UNKNOWN_COLOUR))
             labels.append(d.animal_id)
             trails.append(self._trail(msg.target_id, f"animal {d.animal_id}", position))
+            trail_colours.append(ANIMAL_TRAIL_COLOURS[k % len(ANIMAL_TRAIL_COLOURS)])
             if d.line_of_sight:
                 sight.append([sensor, position])
         target = msg.target_id
         self._row(f"{root}/map/animals", "points", time_ns, target, (positions, colours, labels))
-        self._row(f"{root}/map/animal_trails", "strips", time_ns, target, _path(trails, colours))
+        self._row(f"{root}/map/animal_trails", "strips", time_ns, target, _path(trails, trail_colours))
         self._row(f"{root}/map/sight", "strips", time_ns, target, _path(sight, [GREY] * len(sight), 0.03))
 
     def belief(self, msg: Any, time_ns: int) -> None:
@@ -341,10 +344,10 @@ def _boxes(payloads: list) -> rr.ComponentColumnList:
     """Solid bars: a box outline as thick as half the bar fills it (Boxes2D has no fill)."""
     x = np.concatenate([x for x, _, _ in payloads])
     height = np.concatenate([m for _, m, _ in payloads]) * BAR_SCALE
-    stroke = BAR_WIDTH / 4
-    half = np.column_stack([np.full_like(x, stroke), np.maximum(height / 2 - stroke, 0.0)])
+    stroke = np.clip(height / 2, 0.02, BAR_WIDTH / 4)  # a low bar gets a thin outline, so it stays low
+    half = np.column_stack([BAR_WIDTH / 2 - stroke, np.maximum(height / 2 - stroke, 0.0)])
     return rr.Boxes2D.columns(centers=np.column_stack([x, -np.maximum(height / 2, stroke)]), half_sizes=half,
-                              radii=np.full(len(x), stroke), colors=[c for _, _, cs in payloads for c in cs]).partition(
+                              radii=stroke, colors=[c for _, _, cs in payloads for c in cs]).partition(
         [len(x) for x, _, _ in payloads])
 
 
