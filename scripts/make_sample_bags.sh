@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-.venv/bin/python}"
-demo() { "$PYTHON" -m activeclass_ros.cli demo --deadline 0 "$@"; }
+demo() { "$PYTHON" -m activeclass_ros.cli demo --deadline 0 --force "$@"; }  # regenerates: replaces the bags
 
 # Intruder (Sec. 5.2): seed 3 gives hostile (human) and animal targets among its 6 episodes.
 demo --scenario intruder --planner exact --episodes 6 --seed 3 --record bags/intruder.mcap

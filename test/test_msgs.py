@@ -35,6 +35,7 @@ EXPECTED_FIELDS = {
         **HEADER,
         "target_id": "string",
         "scenario": "string",
+        "run_id": "string",
         "episode": "uint32",
         "step": "uint32",
         "state": "string",
@@ -67,6 +68,7 @@ EXPECTED_FIELDS = {
     "PlannedAction": {
         **HEADER,
         "target_id": "string",
+        "run_id": "string",
         "episode": "uint32",
         "step": "uint32",
         "action": "string",
@@ -78,6 +80,7 @@ EXPECTED_FIELDS = {
     "ClassificationDecision": {
         **HEADER,
         "target_id": "string",
+        "run_id": "string",
         "episode": "uint32",
         "attribute": "string",
         "value": "string",
@@ -86,6 +89,7 @@ EXPECTED_FIELDS = {
         "cost": "double",
         "outcome": "uint8",
         "outcome_name": "string",
+        "detail": "string",
     },
     "GroundTruth": {
         **HEADER,
@@ -121,7 +125,7 @@ def test_constants():
     assert msg.Belief.STATUS_REJECTED == "rejected"
     assert msg.Belief.STATUS_TERMINAL == "terminal"
     d = msg.ClassificationDecision
-    assert (d.CLASSIFIED, d.UNSAFE, d.COST_EXHAUSTED, d.HORIZON_REACHED) == (0, 1, 2, 3)
+    assert (d.CLASSIFIED, d.UNSAFE, d.COST_EXHAUSTED, d.HORIZON_REACHED, d.ABORTED) == (0, 1, 2, 3, 4)
     assert set(d.get_fields_and_field_types()) >= {"outcome", "outcome_name"}
 
 

@@ -205,8 +205,8 @@ class Probe:
 
     def publish_action(self, observation: TargetObservation, action: str) -> None:
         self.acted_on = observation.step
-        self.action_pub.publish(PlannedAction(target_id=observation.target_id, episode=observation.episode,
-                                              step=observation.step, action=action))
+        self.action_pub.publish(PlannedAction(target_id=observation.target_id, run_id=observation.run_id,
+                                              episode=observation.episode, step=observation.step, action=action))
 
     def send(self, msg: TargetObservation, timeout: float = 10.0) -> Belief:
         """Publish one observation; the belief message the classifier answers with."""

@@ -99,7 +99,11 @@ def started(problem, target="t"):
     (dict(observation="z"), "not an observation"),
     (dict(step=2), "step 2 skips"),
     (dict(episode=4), "episode 4 is not the current episode 0"),
-    (dict(target_id="ghost"), "unknown target 'ghost'"),
+    (dict(position=(3.5, 0.5, 0.0)), "position"),
+    (dict(scenario="wildlife"), "this classifier runs 'intruder'"),
+    (dict(target_id=""), "need 1 to 64 printable characters"),
+    (dict(target_id="x" * 1_000_000), "need 1 to 64 printable characters"),
+    (dict(stamp=-1.0), "is older than the last report's"),
     (dict(state="r0c0", row=0, col=0, position=(0.5, 0.5, 0.0)), "impossible observation"),
 ])
 def test_bad_reports_are_rejected_and_the_belief_kept(intruder, change, message):
@@ -118,12 +122,24 @@ def test_repeated_steps_are_rejected(intruder):
     first = dataclasses.replace(report, step=0, last_action="", observation="")
     assert "step 0 repeated" in tracker.observe(first).detail
     assert tracker.observe(report).status == BeliefStatus.OK
-    assert "step 1 repeats" in tracker.observe(report).detail
+    assert "step 1 repeated (re-sent report)" in tracker.observe(report).detail
+    other = "r0c0" if report.state != "r0c0" else "r0c1"
+    assert "step 1 repeated with other content" in tracker.observe(dataclasses.replace(
+        report, state=other, row=-1, col=-1, position=(0.0, 0.0, 0.0))).detail
+    assert "step 0 repeated" in tracker.observe(first).detail
+    assert tracker.sessions["t"].node.step == 1
 
 
-def test_unknown_target_has_no_belief(intruder):
-    update = exact_tracker(intruder).observe(TargetReport("ghost", 0, 3, "r7c7"))
-    assert update.status == BeliefStatus.REJECTED and update.belief is None
+def test_unknown_target_has_no_belief_and_its_episode_is_aborted(intruder):
+    tracker = exact_tracker(intruder)
+    update = tracker.observe(TargetReport("ghost", 0, 3, "r7c7", last_action="observe", run_id="r1"))
+    assert update.status == BeliefStatus.REJECTED and update.belief is None and not update.plan_next
+    assert (update.decision.outcome, update.decision.run_id, update.decision.episode) == (Outcome.ABORTED, "r1", 0)
+    assert "never arrived" in update.decision.detail and "ghost" not in tracker.sessions
+    # the re-sent report gets the same answer; a step 0 of that episode is stale, of the next one starts it
+    assert tracker.observe(TargetReport("ghost", 0, 3, "r7c7", last_action="observe", run_id="r1")).decision is not None
+    assert "stale" in tracker.observe(TargetReport("ghost", 0, 0, "r7c7", run_id="r1")).detail
+    assert tracker.observe(TargetReport("ghost", 1, 0, "r7c7", run_id="r1")).status == BeliefStatus.OK
 
 
 def test_expected_targets_only(intruder):
@@ -134,12 +150,72 @@ def test_expected_targets_only(intruder):
     assert tracker.observe(dataclasses.replace(report, target_id="t0")).status == BeliefStatus.OK
 
 
-def test_a_decided_episode_number_may_start_again(medical):
+def test_a_decided_episode_never_reopens_but_a_new_run_may_reuse_its_number(medical):
     tracker, _ = started(medical)
     for step in range(1, 6):
         update = tracker.observe(TargetReport("t", 0, step, "s1", last_action="a1"))
     assert update.decision is not None
-    assert tracker.observe(TargetReport("t", 0, 0, "s1")).status == BeliefStatus.OK  # a restarted simulator
+    stale = tracker.observe(TargetReport("t", 0, 0, "s1"))
+    assert stale.status == BeliefStatus.REJECTED and "never reopens" in stale.detail
+    assert tracker.sessions["t"].decision is update.decision
+    again = tracker.observe(TargetReport("t", 0, update.decision.steps, "s1", last_action="a1"))
+    assert again.status == BeliefStatus.TERMINAL and again.decision is update.decision  # the deciding report re-sent
+    restarted = tracker.observe(TargetReport("t", 0, 0, "s1", run_id="run-2"))  # a restarted simulator
+    assert restarted.status == BeliefStatus.OK and restarted.superseded is None
+
+
+def test_a_restarted_simulator_aborts_the_open_episode(intruder):
+    tracker, report = started(intruder)
+    step0 = SimulatedTarget(intruder, "t", intruder.horizon).reset(0, seed=1, true_model=1)
+    update = tracker.observe(dataclasses.replace(step0, run_id="run-2"))
+    assert update.status == BeliefStatus.OK and update.plan_next
+    aborted = update.superseded
+    assert (aborted.outcome, aborted.run_id, aborted.episode, aborted.value) == (Outcome.ABORTED, "", 0, "")
+    assert "simulator restarted" in aborted.detail
+    assert tracker.sessions["t"].run_id == "run-2"
+    # the old run's reports are now of an episode this tracker no longer follows
+    late = tracker.observe(report)
+    assert late.status == BeliefStatus.REJECTED and tracker.sessions["t"].node.step == 0
+
+
+def test_a_resent_report_gets_the_last_action_again(intruder):
+    tracker, report = started(intruder)
+    assert tracker.observe(report).plan_next
+    planned = tracker.plan("t")
+    update = tracker.observe(report)
+    assert update.resend is planned and update.status == BeliefStatus.REJECTED and "re-sent" in update.detail
+    assert tracker.sessions["t"].node.step == 1
+
+
+def test_silent_open_episodes_expire(intruder):
+    now = [0.0]
+    tracker = Tracker(intruder, lambda target_id: make_planner("exact", intruder), session_timeout=5.0,
+                      clock=lambda: now[0])
+    world = SimulatedTarget(intruder, "t", intruder.horizon)
+    tracker.observe(world.reset(0, seed=5, true_model=0))
+    now[0] = 4.0
+    assert tracker.expire() == []
+    now[0] = 9.5
+    [decision] = tracker.expire()
+    assert decision.outcome == Outcome.ABORTED and "no report for 5 s" in decision.detail
+    assert tracker.expire() == [] and not tracker.sessions["t"].is_open
+
+
+def test_sessions_are_bounded_and_evicted(intruder):
+    tracker = Tracker(intruder, lambda target_id: make_planner("exact", intruder), max_targets=2)
+    world = SimulatedTarget(intruder, "t", intruder.horizon)
+    first = world.reset(0, seed=5, true_model=0)
+    for target in ("a", "b"):
+        assert tracker.observe(dataclasses.replace(first, target_id=target)).plan_next
+    refused = tracker.observe(dataclasses.replace(first, target_id="c"))
+    assert refused.status == BeliefStatus.REJECTED and "max_targets (2) targets are open" in refused.detail
+    ended = tracker.observe(dataclasses.replace(first, target_id="a", step=1, terminal=True, last_action="observe",
+                                                state=world.step(0).state, row=-1, col=-1,
+                                                position=(0.0, 0.0, 0.0), observation=""))
+    assert ended.decision is not None
+    assert tracker.observe(dataclasses.replace(first, target_id="c")).plan_next  # "a" evicted
+    assert set(tracker.sessions) == {"b", "c"} and tracker.ended["a"] is ended.decision
+    assert "never reopens" in tracker.observe(dataclasses.replace(first, target_id="a")).detail
 
 
 def test_new_episode_restarts_from_the_prior(intruder):
@@ -186,10 +262,13 @@ def test_decision_and_terminal_after_it(medical):
     assert late.status == BeliefStatus.TERMINAL and late.decision is None
 
 
-def test_world_terminal_report_ends_the_episode(intruder):
+def test_world_terminal_report_before_the_belief_ends_it_is_an_abort(intruder):
     tracker, report = started(intruder)
     update = tracker.observe(dataclasses.replace(report, terminal=True))
-    assert update.decision is not None and update.decision.outcome in (Outcome.HORIZON_REACHED, Outcome.CLASSIFIED)
+    decision = update.decision
+    assert decision is not None and decision.outcome in (Outcome.ABORTED, Outcome.CLASSIFIED)
+    if decision.outcome == Outcome.ABORTED:
+        assert decision.value == "" and "world ended the episode at step 1" in decision.detail
 
 
 # ------------------------------------------------------------------------------ simulation
@@ -208,7 +287,18 @@ def test_simulation_episodes_and_actions(intruder):
     for step in range(3):
         report = sim.step("a", sim.check_action("a", 0, step, "observe"))
     assert report.terminal and sim.active == {"b"}  # max_steps reached (or S_green)
+    assert sim.last_reports["a"] is report and sim.undecided == {"a", "b"}  # "a" waits for its decision
     assert sim.end_target("b", 0) and not sim.end_target("b", 0) and not sim.active
+    assert sim.end_target("a", 0) and not sim.undecided
+
+
+def test_simulation_reports_carry_the_run_and_refuse_other_runs_actions(intruder):
+    sim = Simulation(intruder, ("a",), max_steps=3, seed=0, run_id="run-1")
+    [report] = sim.start_episode()
+    assert report.run_id == "run-1"
+    with pytest.raises(RejectedAction, match="action for run 'run-0', this is run 'run-1'"):
+        sim.check_action("a", 0, 0, "observe", run_id="run-0")
+    assert sim.step("a", sim.check_action("a", 0, 0, "observe", run_id="run-1")).run_id == "run-1"
 
 
 def test_timer_mode_steps_with_queued_or_default_actions(intruder):
@@ -324,7 +414,7 @@ def test_constants_match_the_messages():
     assert {o.name: c for o, c in DECISION_OUTCOMES.items()} == {
         "CLASSIFIED": msg.ClassificationDecision.CLASSIFIED, "UNSAFE": msg.ClassificationDecision.UNSAFE,
         "COST_EXHAUSTED": msg.ClassificationDecision.COST_EXHAUSTED,
-        "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED}
+        "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED, "ABORTED": msg.ClassificationDecision.ABORTED}
     for outcome, constant in DECISION_OUTCOMES.items():
         assert decision_outcome(msg.ClassificationDecision(outcome=constant)) == outcome
     assert (BeliefStatus.OK, BeliefStatus.REJECTED, BeliefStatus.TERMINAL) == (

@@ -9,16 +9,26 @@ per-step ``deadline`` and publishes it on ``/activeclass/action``, then the beli
 observation it receives and every message it publishes to rerun
 (:class:`~activeclass_ros.viz.live.LiveRerunLogger`), after publishing.  Parameters:
 ``config/params/classifier.yaml``, ``docs/ros.md``.
+
+Timing: the subscription callback only stamps each report with its arrival (the middleware's
+reception time) and queues it; one planning thread takes every queued report, updates the
+beliefs, and plans the open targets earliest deadline first, each within an equal share of
+the time left before its deadline (``deadline`` seconds from arrival), so more targets at once
+mean fewer simulations each, not later actions.  ``PlannedAction.simulations`` says how many ran.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
+from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -29,7 +39,7 @@ from ..core.problem import ClassificationProblem
 from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..online.reports import report_from_msg
 from ..domains.scenarios import parse_overrides
-from ..online.tracking import BeliefStatus, PlannerSettings, Tracker, Update
+from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, PlannerSettings, Tracker, Update
 from . import messages
 from .entry import run_node
 from .params import (PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem, params_file_values,
@@ -56,6 +66,10 @@ CLASSIFIER_SPECS = PROBLEM_SPECS + (
     Spec("backup", "bellman", "MCTS: Q backup (bellman: partial Bellman backup, mean: Algorithm 3)",
          choices=BACKUPS),
     Spec("target_ids", Parameter.Type.STRING_ARRAY, "accepted target ids; empty: any target announced at step 0"),
+    Spec("max_targets", DEFAULT_MAX_TARGETS, "targets tracked at once, each with a planner: a new one evicts the "
+         "least recently heard decided one and is refused when all are open", low=1, high=100_000),
+    Spec("session_timeout", 30.0, "seconds without a report after which an open episode ends ABORTED; 0: never",
+         low=0.0, high=1e6),
     Spec("rerun", "", "live rerun logging: empty = off; 'spawn' (a new viewer), a rerun+http:// URL or a .rrd path"),
 )
 
@@ -107,12 +121,49 @@ def open_rerun_logger(problem: ClassificationProblem, sink: str) -> LiveRerunLog
         raise ParameterError(f"parameter rerun: {str(err).strip().splitlines()[0]}") from None
 
 
+#: Seconds before the deadline that planning stops, for the belief update and publishing.
+PUBLISH_MARGIN = 0.005
+#: Seconds between two looks for silent open episodes (``session_timeout``).
+EXPIRE_PERIOD = 0.5
+#: Reports queued per tracked target before the oldest are dropped (counted, logged; the
+#: simulator re-sends what goes unanswered).
+INBOX_PER_TARGET = 20
+
+
+@dataclass
+class Arrival:
+    """One report as it arrived: the message, its reception time (``perf_counter``, and ns since the epoch)."""
+
+    msg: TargetObservation
+    perf: float
+    received_ns: int
+
+
+@dataclass
+class PendingPlan:
+    """An open target waiting for its action: the update of its report and the deadline (``perf_counter``)."""
+
+    arrival: Arrival
+    update: Update
+    deadline: float | None
+
+
+def arrival_of(msg: TargetObservation, info: dict) -> Arrival:
+    """When ``msg`` arrived: the middleware's reception stamp (``info``), mapped onto ``perf_counter``;
+    now when the middleware gives none (or one from the future)."""
+    perf, now_ns = time.perf_counter(), time.time_ns()
+    received = info.get("received_timestamp") or 0 if isinstance(info, dict) else 0
+    waited = (now_ns - received) * 1e-9 if 0 < received <= now_ns else 0.0
+    return Arrival(msg, perf - min(waited, 60.0), received if waited else now_ns)
+
+
 class ClassifierNode(Node):
     """Adapter: observation message -> :class:`Tracker` -> action, belief, decision messages."""
 
     def __init__(self, **node_options):
         super().__init__(NODE_NAME, **node_options)
         self.rerun_logger: LiveRerunLogger | None = None  # (destroy_node may run on a half-built node)
+        self.worker: threading.Thread | None = None
         values = declare(self, CLASSIFIER_SPECS)
         self.problem = load_selected_problem(values, effective_overrides(values))
         self.planner_settings = PlannerSettings(values["planner"], values["samples"], values["seed"],
@@ -120,15 +171,23 @@ class ClassifierNode(Node):
                                                 values["backup"])
         self.deadline = self.planner_settings.time_limit
         self.tracker = Tracker(self.problem, lambda target_id: self.planner_settings.make(self.problem, target_id),
-                               values["target_ids"])
+                               values["target_ids"], values["max_targets"], values["session_timeout"] or None)
         self.warm_up()
         self.rerun_logger = open_rerun_logger(self.problem, values["rerun"])
+        self.inbox: deque[Arrival] = deque()
+        self.inbox_limit = INBOX_PER_TARGET * values["max_targets"]
+        self.dropped = 0  # reports dropped: inbox overflow, and what the middleware says it lost
+        self.wakeup = threading.Condition()
+        self.stopping = False
         # The observation subscription first: a simulator that sees this node's action
         # publisher can then count on its observations being heard.
-        self.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS)
+        self.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
+                                 event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
         self.action_pub = self.create_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
         self.belief_pub = self.create_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
         self.decision_pub = self.create_publisher(ClassificationDecision, ri.DECISION_TOPIC, ri.DECISION_QOS)
+        self.worker = threading.Thread(target=self.work, name="classifier-planning", daemon=True)
+        self.worker.start()
         task = self.problem.task
         self.get_logger().info(
             f"classifying {self.problem.name!r} ({task.attribute}: "
@@ -144,43 +203,120 @@ class ClassifierNode(Node):
         planner.plan(self.problem.root(), None if self.deadline is None else started + self.deadline)
         self.get_logger().info(f"planner warmed up in {time.perf_counter() - started:.2f} s")
 
-    def on_observation(self, msg: TargetObservation) -> None:
-        received_ns = time.time_ns()
-        deadline = None if self.deadline is None else time.perf_counter() + self.deadline
-        report = report_from_msg(msg)
+    # ------------------------------------------------------------------ executor thread
+    def on_observation(self, msg: TargetObservation, info: dict) -> None:
+        """Queue the report with its arrival time; the planning thread does the rest."""
+        arrival = arrival_of(msg, info)
+        with self.wakeup:
+            self.inbox.append(arrival)
+            overflow = len(self.inbox) - self.inbox_limit
+            for _ in range(max(0, overflow)):
+                self.inbox.popleft()
+            self.wakeup.notify()
+        if overflow > 0:
+            self._count_lost(overflow, "the planning queue is full")
+
+    def on_message_lost(self, info: QoSMessageLostInfo) -> None:
+        self._count_lost(info.total_count_change, "the middleware lost them")
+
+    def _count_lost(self, count: int, why: str) -> None:
+        self.dropped += count
+        self.get_logger().warning(f"{count} observation(s) dropped ({why}); {self.dropped} in all; the simulator "
+                                  "re-sends what goes unanswered", throttle_duration_sec=1.0)
+
+    # ------------------------------------------------------------------ planning thread
+    def work(self) -> None:
+        """Take the queued reports, answer them, plan the open targets earliest deadline first."""
+        pending: dict[str, PendingPlan] = {}
+        next_expiry = time.monotonic() + EXPIRE_PERIOD
+        while True:
+            with self.wakeup:
+                while not self.inbox and not pending and not self.stopping and time.monotonic() < next_expiry:
+                    self.wakeup.wait(timeout=max(0.0, next_expiry - time.monotonic()))
+                if self.stopping:
+                    return
+                arrivals = list(self.inbox)
+                self.inbox.clear()
+            try:
+                for arrival in arrivals:
+                    self.receive(arrival, pending)
+                if pending:
+                    self.plan_one(pending)
+                if time.monotonic() >= next_expiry:
+                    next_expiry = time.monotonic() + EXPIRE_PERIOD
+                    for decision in self.tracker.expire():
+                        pending.pop(decision.target_id, None)
+                        self._publish_decision(decision, self.get_clock().now().to_msg())
+            except Exception as err:  # noqa: BLE001 - one bad message must not stop the classifier
+                if self.stopping:
+                    return
+                self.get_logger().error(f"classifier step failed: {type(err).__name__}: {err}")
+
+    def receive(self, arrival: Arrival, pending: dict[str, PendingPlan]) -> None:
+        """Update the belief of one report; answer it now unless its target is to be planned."""
+        report = report_from_msg(arrival.msg)
         update = self.tracker.observe(report)
-        if update.status == BeliefStatus.REJECTED:
-            self.get_logger().warning(f"rejected observation (target {report.target_id!r}, episode "
-                                      f"{report.episode}, step {report.step}): {update.detail}")
-        published = []
-        if update.plan_next:
-            published.append(self._plan_and_act(update, deadline))
         stamp = self.get_clock().now().to_msg()
-        published.append(messages.rejection_msg(report, update.detail, stamp) if update.belief is None
-                         else messages.belief_msg(update.belief, stamp))
+        if update.superseded is not None:
+            self._publish_decision(update.superseded, stamp)
+        if update.resend is not None:
+            self.action_pub.publish(self._action(update, report.run_id, update.resend))
+            self.get_logger().info(f"re-sent the action of target {report.target_id!r} step {report.step}")
+        elif update.status == BeliefStatus.REJECTED:
+            self.get_logger().warning(f"rejected observation (target {report.target_id[:64]!r}, episode "
+                                      f"{report.episode}, step {report.step}): {update.detail}")
+        if update.status != BeliefStatus.REJECTED:
+            pending.pop(report.target_id, None)  # an older report of the target is moot
+        if update.plan_next:
+            deadline = None if self.deadline is None else arrival.perf + self.deadline - PUBLISH_MARGIN
+            pending[report.target_id] = PendingPlan(arrival, update, deadline)
+        else:
+            self.answer(arrival, update, None)
+
+    def plan_one(self, pending: dict[str, PendingPlan]) -> None:
+        """Plan the target with the earliest deadline in its share of the time left: the time to its
+        deadline divided among the targets waiting (all of whose deadlines are later)."""
+        first = min(pending.values(), key=lambda p: (p.deadline is None, p.deadline or 0.0))
+        del pending[first.update.target_id]
+        deadline = first.deadline
+        if deadline is not None:
+            now = time.perf_counter()
+            deadline = now + max(0.0, deadline - now) / (1 + len(pending))
+        try:
+            result = self.tracker.plan(first.update.target_id, deadline)
+        except Exception as err:  # noqa: BLE001 - a failed plan must not stop the node or other targets
+            self.get_logger().error(f"planning failed for target {first.update.target_id!r}: {err}")
+            self.answer(first.arrival, first.update, None)
+            return
+        action = self._action(first.update, first.arrival.msg.run_id, result)
+        self.action_pub.publish(action)
+        self.answer(first.arrival, first.update, action)
+
+    def _action(self, update: Update, run_id: str, result) -> PlannedAction:
+        belief = update.belief
+        return messages.action_msg(update.target_id, run_id, belief.episode, belief.step,
+                                   self.problem.action_names[result.action], self.planner_settings.planner, result,
+                                   self.get_clock().now().to_msg())
+
+    def answer(self, arrival: Arrival, update: Update, action: PlannedAction | None) -> None:
+        """Publish the belief (after the action) and the decision of one report; log them to rerun."""
+        report_msg = arrival.msg
+        stamp = self.get_clock().now().to_msg()
+        published = [] if action is None else [action]
+        published.append(messages.rejection_msg(report_from_msg(report_msg), update.detail, stamp)
+                         if update.belief is None else messages.belief_msg(update.belief, stamp))
         self.belief_pub.publish(published[-1])
         if update.decision is not None:
-            published.append(messages.decision_msg(update.decision, stamp))
-            self.decision_pub.publish(published[-1])
-            d = update.decision
-            self.get_logger().info(f"target {d.target_id!r} episode {d.episode}: {d.outcome.name}"
-                                   + (f" {d.value} ({d.confidence:.3f})" if d.value else "")
-                                   + f" after {d.steps} steps, cost {d.cost:g}")
+            published.append(self._publish_decision(update.decision, stamp))
         if self.rerun_logger is not None:
-            self._log_to_rerun(msg, received_ns, [m for m in published if m is not None])
+            self._log_to_rerun(report_msg, arrival.received_ns, published)
 
-    def _plan_and_act(self, update: Update, deadline: float | None) -> PlannedAction | None:
-        """Plan and publish the next action of an open target; the message (``None`` if planning failed)."""
-        belief = update.belief
-        try:
-            result = self.tracker.plan(update.target_id, deadline)
-        except Exception as err:  # noqa: BLE001 - a failed plan must not stop the node or other targets
-            self.get_logger().error(f"planning failed for target {update.target_id!r}: {err}")
-            return None
-        action = self.problem.action_names[result.action]
-        msg = messages.action_msg(update.target_id, belief.episode, belief.step, action,
-                                  self.planner_settings.planner, result, self.get_clock().now().to_msg())
-        self.action_pub.publish(msg)
+    def _publish_decision(self, d: Decision, stamp) -> ClassificationDecision:
+        msg = messages.decision_msg(d, stamp)
+        self.decision_pub.publish(msg)
+        self.get_logger().info(f"target {d.target_id!r} episode {d.episode}: {d.outcome.name}"
+                               + (f" {d.value} ({d.confidence:.3f})" if d.value else "")
+                               + f" after {d.steps} steps, cost {d.cost:g}" + (f": {d.detail}" if d.detail else ""))
         return msg
 
     def _log_to_rerun(self, observation: TargetObservation, received_ns: int, published: list) -> None:
@@ -193,7 +329,12 @@ class ClassifierNode(Node):
             self.get_logger().error(f"rerun logging failed: {err}", throttle_duration_sec=10.0)
 
     def destroy_node(self) -> None:
-        """Send what the rerun logger still buffers, then destroy the node."""
+        """Stop the planning thread, send what the rerun logger still buffers, then destroy the node."""
+        if self.worker is not None:
+            with self.wakeup:
+                self.stopping = True
+                self.wakeup.notify()
+            self.worker.join(timeout=10.0)
         if self.rerun_logger is not None:
             logger, self.rerun_logger = self.rerun_logger, None
             try:

@@ -38,7 +38,8 @@ def run_node(make_node: Callable[[], Node], name: str, description: str, specs: 
     """Build the node and spin it until Ctrl-C or an external shutdown; the exit status.
 
     Non-ROS arguments are only ``-h``/``--help``; an invalid parameter logs one fatal line
-    and returns 2.
+    and returns 2.  SIGINT or SIGTERM at any moment, while the node is still being built (the
+    classifier's warm-up) included, is a clean stop: status 0, no traceback.
     """
     argv = parse_node_arguments(name, description, specs, args)
     rclpy.init(args=argv)
@@ -51,6 +52,11 @@ def run_node(make_node: Callable[[], Node], name: str, description: str, specs: 
     except ParameterError as err:
         rclpy.logging.get_logger(name).fatal(str(err))
         return 2
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down under the node (rclpy's handler): whatever failed after
+        # that (creating a subscription during warm-up, ...) is the interrupted start, not an error
     finally:
         if node is not None:
             node.destroy_node()

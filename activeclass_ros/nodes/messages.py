@@ -26,6 +26,7 @@ DECISION_OUTCOMES = {
     Outcome.UNSAFE: ClassificationDecision.UNSAFE,
     Outcome.COST_EXHAUSTED: ClassificationDecision.COST_EXHAUSTED,
     Outcome.HORIZON_REACHED: ClassificationDecision.HORIZON_REACHED,
+    Outcome.ABORTED: ClassificationDecision.ABORTED,
 }
 _OUTCOMES_BY_CONSTANT = {constant: outcome for outcome, constant in DECISION_OUTCOMES.items()}
 
@@ -46,8 +47,8 @@ def _point(p: tuple[float, float, float]) -> Point:
 
 def observation_msg(report: TargetReport, stamp: Time) -> TargetObservation:
     msg = TargetObservation(
-        target_id=report.target_id, scenario=report.scenario, episode=report.episode, step=report.step,
-        state=report.state, row=report.row, col=report.col, position=_point(report.position),
+        target_id=report.target_id, scenario=report.scenario, run_id=report.run_id, episode=report.episode,
+        step=report.step, state=report.state, row=report.row, col=report.col, position=_point(report.position),
         sensor_position=_point(report.sensor_position), observation=report.observation,
         last_action=report.last_action, terminal=report.terminal)
     msg.detections = [TypeDetection(animal_id=d.animal_id, observed_type=d.observed_type, distance=float(d.distance),
@@ -77,20 +78,21 @@ def rejection_msg(report: TargetReport, detail: str, stamp: Time) -> Belief:
     return msg
 
 
-def action_msg(target_id: str, episode: int, step: int, action: str, planner: str, result: PlanResult,
-               stamp: Time) -> PlannedAction:
-    msg = PlannedAction(target_id=target_id, episode=episode, step=step, action=action, planner=planner,
-                        value_estimate=float(result.value), simulations=int(result.simulations),
-                        planning_time=float(result.seconds))
+def action_msg(target_id: str, run_id: str, episode: int, step: int, action: str, planner: str,
+               result: PlanResult, stamp: Time) -> PlannedAction:
+    msg = PlannedAction(target_id=target_id, run_id=run_id, episode=episode, step=step, action=action,
+                        planner=planner, value_estimate=float(result.value),
+                        simulations=int(result.simulations), planning_time=float(result.seconds))
     msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
     return msg
 
 
 def decision_msg(decision: Decision, stamp: Time) -> ClassificationDecision:
     msg = ClassificationDecision(
-        target_id=decision.target_id, episode=decision.episode, attribute=decision.attribute,
-        value=decision.value, confidence=float(decision.confidence), steps=decision.steps,
-        cost=float(decision.cost), outcome=DECISION_OUTCOMES[decision.outcome], outcome_name=decision.outcome.name)
+        target_id=decision.target_id, run_id=decision.run_id, episode=decision.episode,
+        attribute=decision.attribute, value=decision.value, confidence=float(decision.confidence),
+        steps=decision.steps, cost=float(decision.cost), outcome=DECISION_OUTCOMES[decision.outcome],
+        outcome_name=decision.outcome.name, detail=decision.detail)
     msg.header.stamp, msg.header.frame_id = stamp, FRAME_ID
     return msg
 

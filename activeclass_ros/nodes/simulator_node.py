@@ -6,18 +6,28 @@ latched ``/activeclass/ground_truth``; applies the actions of ``/activeclass/act
 every ``step_period`` seconds, with ``default_action`` when no action for the current step
 arrived in time.  A target stops when the world ends its episode or its decision arrives on
 ``/activeclass/decision``.  ``/activeclass/reset_episode`` starts a new episode; with
-``auto_episodes > 0`` the node also starts that many by itself, one after the other.  The
-step-0 reports of an episode go out once a classifier is connected.  The episode logic is
-:class:`~activeclass_ros.online.simulation.Simulation`; parameters: ``config/params/simulator.yaml``.
+``auto_episodes > 0`` the node also starts that many by itself, one after the other (each
+once every target of the previous one is decided).  The step-0 reports of an episode go out
+once a classifier is connected.
+
+Liveness (``docs/ros.md``, "Protocol"): every report carries this process's ``run_id``, drawn
+at start, so a classifier recognises a restarted simulator; actions and decisions of other runs
+are ignored.  A target whose decision has not arrived gets its last report again every
+``resend_timeout`` seconds without an answer, so a lost message or a restarted classifier (which
+answers ``ABORTED`` for an episode it never saw start) cannot stall the loop.  The episode logic
+is :class:`~activeclass_ros.online.simulation.Simulation`; parameters:
+``config/params/simulator.yaml``.
 """
 
 from __future__ import annotations
 
 import sys
+import time
+import uuid
 
+from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.time import Time
 
 from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
 from activeclass_msgs.srv import ResetEpisode
@@ -47,6 +57,8 @@ SIMULATOR_SPECS = PROBLEM_SPECS + (
          low=0, high=10**9),
     Spec("min_subscribers", 1, "observation subscribers (classifier, recorder, ...) to wait for before an "
          "episode's first reports go out", low=1, high=1000),
+    Spec("resend_timeout", 2.0, "seconds without an action or decision after which a target's last report is "
+         "sent again; 0: never", low=0.0, high=3600.0),
 )
 
 
@@ -58,9 +70,10 @@ class SimulatorNode(Node):
         values = declare(self, SIMULATOR_SPECS)
         problem = load_selected_problem(values)
         target_ids = values["target_ids"] or tuple(f"t{k}" for k in range(values["n_targets"]))
+        self.run_id = uuid.uuid4().hex[:12]
         try:
             self.sim = Simulation(problem, target_ids, values["max_steps"] or problem.horizon,
-                                  values["seed"], values["true_model"])
+                                  values["seed"], values["true_model"], self.run_id)
         except ValueError as err:
             raise ParameterError(f"parameters target_ids/true_model: {err}") from None
         default = values["default_action"] or problem.action_names[0]
@@ -70,24 +83,28 @@ class SimulatorNode(Node):
         self.auto_episodes_left = values["auto_episodes"]
         self.min_subscribers = values["min_subscribers"]
         self.unsent: list[TargetReport] = []  # step-0 reports waiting for a classifier
-        self.episode_started = self.get_clock().now()
+        self.resend_timeout = values["resend_timeout"]
+        self.sent_at: dict[str, float] = {}  # target -> monotonic time of its last report (or answer)
+        self.resent = 0
 
         self.observation_pub = self.create_publisher(TargetObservation, ri.OBSERVATION_TOPIC, ri.OBSERVATION_QOS)
         self.truth_pub = self.create_publisher(GroundTruth, ri.GROUND_TRUTH_TOPIC, ri.GROUND_TRUTH_QOS)
-        self.action_sub = self.create_subscription(PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS)
+        self.action_sub = self.create_subscription(
+            PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS,
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
         self.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS)
         self.create_service(ResetEpisode, ri.RESET_EPISODE_SERVICE, self.on_reset)
         self.create_timer(POLL_PERIOD, self.poll)
         self.lockstep = values["mode"] == "lockstep"
         self.step_timer = None if self.lockstep else self.create_timer(values["step_period"], self.tick)
         self.get_logger().info(f"simulating {problem.name!r} with targets {', '.join(target_ids)} "
-                               f"({values['mode']}); waiting for a reset or automatic episode")
+                               f"({values['mode']}, run {self.run_id}); waiting for a reset or automatic episode")
 
     # ------------------------------------------------------------------ episodes
     def start_episode(self, episode: int = 0, seed: int = -1, true_model: str = "") -> int:
         reports = self.sim.start_episode(episode, seed, true_model)
-        self.episode_started = self.get_clock().now()
-        stamp = self.episode_started.to_msg()
+        self.sent_at.clear()
+        stamp = self.get_clock().now().to_msg()
         for truth in self.sim.ground_truth():
             self.truth_pub.publish(messages.ground_truth_msg(truth.target_id, truth.episode, truth.model_name,
                                                              truth.attributes, stamp))
@@ -101,14 +118,17 @@ class SimulatorNode(Node):
                 and self.action_sub.get_publisher_count() > 0)
 
     def poll(self) -> None:
-        """Send waiting step-0 reports once a classifier listens; start automatic episodes."""
+        """Send waiting step-0 reports once a classifier listens; re-send unanswered reports; start
+        automatic episodes."""
         if self.unsent and self.classifier_connected():
             reports, self.unsent = self.unsent, []
             for report in reports:
                 self.publish(report)
             if self.step_timer is not None:
                 self.step_timer.reset()  # a full step_period for the first action
-        if not self.unsent and not self.sim.active and self.auto_episodes_left > 0:
+        if not self.unsent and self.resend_timeout > 0:
+            self.resend_unanswered()
+        if not self.unsent and not self.sim.undecided and self.auto_episodes_left > 0:
             self.auto_episodes_left -= 1
             self.start_episode()
 
@@ -121,13 +141,30 @@ class SimulatorNode(Node):
             response.success, response.message, response.episode = False, str(err), max(self.sim.episode, 0)
         return response
 
+    def resend_unanswered(self) -> None:
+        """Publish again the last report of every undecided target unanswered for ``resend_timeout``."""
+        now = time.monotonic()
+        late = [t for t in sorted(self.sim.undecided) if now - self.sent_at.get(t, now) > self.resend_timeout]
+        for target_id in late:
+            self.publish(self.sim.last_reports[target_id])
+        if late:
+            self.resent += len(late)
+            self.get_logger().warning(f"no answer for {self.resend_timeout:g} s: re-sent the last report of "
+                                      f"{len(late)} target(s) ({self.resent} re-sent in all)",
+                                      throttle_duration_sec=5.0)
+
+    def on_message_lost(self, info: QoSMessageLostInfo) -> None:
+        self.get_logger().warning(f"{info.total_count_change} action(s) lost by the middleware "
+                                  f"({info.total_count} in all); unanswered reports are re-sent")
+
     # ------------------------------------------------------------------ steps
     def on_action(self, msg: PlannedAction) -> None:
         try:
-            action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action)
+            action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action, msg.run_id)
         except RejectedAction as err:
-            self.get_logger().warning(f"ignored action: {err}")
+            self.get_logger().warning(f"ignored action: {err}", throttle_duration_sec=1.0)
             return
+        self.sent_at[msg.target_id] = time.monotonic()  # answered (timer mode: until the next tick)
         if self.lockstep:
             self.publish(self.sim.step(msg.target_id, action))
         else:
@@ -140,12 +177,15 @@ class SimulatorNode(Node):
                 self.publish(report)
 
     def on_decision(self, msg: ClassificationDecision) -> None:
-        if Time.from_msg(msg.header.stamp) < self.episode_started:
-            return  # latched from before this episode (an earlier run with the same numbers)
+        if msg.run_id != self.run_id:
+            return  # of another run (latched from before this simulator started)
         if self.sim.end_target(msg.target_id, msg.episode):
-            self.get_logger().info(f"target {msg.target_id!r} episode {msg.episode}: {msg.outcome_name} {msg.value}")
+            self.sent_at.pop(msg.target_id, None)
+            self.get_logger().info(f"target {msg.target_id!r} episode {msg.episode}: {msg.outcome_name} {msg.value}"
+                                   + (f" ({msg.detail})" if msg.detail else ""))
 
     def publish(self, report: TargetReport) -> None:
+        self.sent_at[report.target_id] = time.monotonic()
         self.observation_pub.publish(messages.observation_msg(report, self.get_clock().now().to_msg()))
 
 

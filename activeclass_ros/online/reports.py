@@ -10,6 +10,15 @@ Positions are ``(x, y, 0)`` with ``(x, y)`` the centre of a ``(row, col)`` cell
 (:func:`~activeclass_ros.domains.grid.centre`).  A report gives the target's cell in
 ``row``/``col`` when it has exactly one (the intruder), else ``-1``; the wildlife animals are
 in ``detections``, the UAV in ``sensor_position``.
+
+What the decoder checks (the trust model, ``docs/ros.md``): the target id (1 to
+:data:`MAX_TARGET_ID_LENGTH` printable characters), the scenario the report names (empty or the
+model's name), the state, observation and action names, and that every geometric field is the
+one the state implies, where given: ``row``/``col`` the state's cell, ``position`` its centre,
+``sensor_position`` the centre of the sensor cell and the detections those of the state and
+observation (``-1`` and the origin mean "not given").  A grid field on a model without a grid
+is rejected.  The run id, episode, step, stamp and ``terminal`` are checked against the
+target's session by :class:`~activeclass_ros.online.tracking.Tracker`.
 """
 
 from __future__ import annotations
@@ -23,6 +32,10 @@ from ..domains.grid import Cell, Grid, centre
 
 Point = tuple[float, float, float]
 ORIGIN: Point = (0.0, 0.0, 0.0)
+#: The longest target id accepted (characters): ids are echoed in every answer and keyed in memory.
+MAX_TARGET_ID_LENGTH = 64
+#: How far (grid units) a reported position may be from the centre of its cell (float round-off).
+POSITION_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -53,6 +66,8 @@ class TargetReport:
     detections: tuple[DetectionReport, ...] = ()
     terminal: bool = False  # the world ended the episode (step limit or unsafe state)
     scenario: str = ""
+    run_id: str = ""  # the simulator run that sent it (a new one per simulator start)
+    stamp: float = 0.0  # header stamp, seconds; 0: none
 
 
 def point(cell: Cell) -> Point:
@@ -88,6 +103,7 @@ class ReportDecoder:
 
     def decode(self, report: TargetReport) -> Decoded:
         problem = self.problem
+        self._check_names(report)
         self._check_numbers(report)
         try:
             state = problem.state_from_name(report.state)
@@ -111,6 +127,17 @@ class ReportDecoder:
             raise InvalidReport(f"last_action {report.last_action!r}: not an action ({', '.join(problem.action_names)})")
         return Decoded(state, observation, action)
 
+    def _check_names(self, report: TargetReport) -> None:
+        """The target id is 1..MAX_TARGET_ID_LENGTH printable characters; the scenario is ours."""
+        target_id = report.target_id
+        if not target_id or len(target_id) > MAX_TARGET_ID_LENGTH or not target_id.isprintable():
+            shown = target_id[:MAX_TARGET_ID_LENGTH] + ("..." if len(target_id) > MAX_TARGET_ID_LENGTH else "")
+            raise InvalidReport(f"target_id {shown!r} ({len(target_id)} characters): need 1 to "
+                                f"{MAX_TARGET_ID_LENGTH} printable characters")
+        if report.scenario and report.scenario != self.problem.name:
+            raise InvalidReport(f"scenario {report.scenario[:MAX_TARGET_ID_LENGTH]!r}: this classifier runs "
+                                f"{self.problem.name!r}")
+
     def _check_numbers(self, report: TargetReport) -> None:
         """Positions finite and on the grid; a distance may be +inf (no line of sight), not NaN."""
         points = {"position": report.position, "sensor_position": report.sensor_position}
@@ -125,17 +152,31 @@ class ReportDecoder:
                 raise InvalidReport(f"{name}: ({x}, {y}) is outside the {self.grid.n_rows}x{self.grid.n_cols} grid")
 
     def _check_cells(self, report: TargetReport, state: int, observation: int) -> None:
-        """``row``/``col`` and the detections must be those of the state (and observation)."""
+        """``row``/``col``, the positions and the detections, where given, must be those of the state
+        (and observation); ``-1`` and the origin mean "not given"."""
         cell = (report.row, report.col)
-        if cell != (-1, -1):
-            grid = self.grid
-            if grid is None:
+        grid = self.grid
+        given = {name: getattr(report, name) for name in ("position", "sensor_position")
+                 if getattr(report, name) != ORIGIN}
+        if grid is None:
+            if cell != (-1, -1):
                 raise InvalidReport(f"cell {cell}: model {self.problem.name!r} has no grid")
-            if not grid.contains(cell):
-                raise InvalidReport(f"cell {cell}: outside the {grid.n_rows}x{grid.n_cols} grid")
-            cells = self.problem.target_cells(state)
-            if len(cells) != 1 or tuple(cells[0]) != cell:
-                raise InvalidReport(f"cell {cell}: not the cell of state {report.state!r}")
+            if given:
+                name, got = next(iter(given.items()))
+                raise InvalidReport(f"{name}: {got}: model {self.problem.name!r} has no grid")
+            return
+        if cell != (-1, -1) and not grid.contains(cell):
+            raise InvalidReport(f"cell {cell}: outside the {grid.n_rows}x{grid.n_cols} grid")
+        cells = self.problem.target_cells(state)
+        own = tuple(cells[0]) if len(cells) == 1 else None
+        if cell != (-1, -1) and cell != own:
+            raise InvalidReport(f"cell {cell}: not the cell of state {report.state!r} ({own or 'none'})")
+        sensor = self.problem.sensor_cell(state)
+        for name, got in given.items():
+            where = own if name == "position" else sensor
+            if where is None or max(abs(a - b) for a, b in zip(got, point(where))) > POSITION_TOLERANCE:
+                raise InvalidReport(f"{name}: {got} is not where state {report.state!r} puts it "
+                                    f"({'nowhere' if where is None else point(where)})")
         if report.detections:
             expected = self.problem.detections(state, observation) if self.grid is not None and observation >= 0 else ()
             got = [(d.animal_id, d.observed_type, d.line_of_sight, d.position[:2]) for d in report.detections]
@@ -158,4 +199,5 @@ def report_from_msg(msg: Any) -> TargetReport:
         position=_xyz(msg.position), sensor_position=_xyz(msg.sensor_position),
         detections=tuple(DetectionReport(d.animal_id, d.observed_type, d.distance, d.line_of_sight, _xyz(d.position))
                          for d in msg.detections),
-        terminal=msg.terminal, scenario=msg.scenario)
+        terminal=msg.terminal, scenario=msg.scenario, run_id=getattr(msg, "run_id", ""),  # older bags: none
+        stamp=msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)

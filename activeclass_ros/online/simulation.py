@@ -41,8 +41,9 @@ class SimulatedTarget:
     """One target in its true model; the world ends an episode after ``max_steps`` steps or
     in an unsafe state (the intruder reached ``S_green``, the disease its late stage)."""
 
-    def __init__(self, problem: ClassificationProblem, target_id: str, max_steps: int):
+    def __init__(self, problem: ClassificationProblem, target_id: str, max_steps: int, run_id: str = ""):
         self.problem = problem
+        self.run_id = run_id
         self.env = ClassificationEnv(problem if grid_of(problem) is not None else GridlessView(problem))
         self.target_id = target_id
         self.max_steps = max_steps
@@ -74,7 +75,7 @@ class SimulatedTarget:
             sensor_position=ORIGIN if obs.sensor_cell is None else point(obs.sensor_cell),
             detections=tuple(DetectionReport(d.animal_id, d.observed_type, float(d.distance), bool(d.line_of_sight),
                                              point(d.cell)) for d in obs.detections),
-            terminal=obs.terminal or obs.step >= self.max_steps, scenario=self.problem.name)
+            terminal=obs.terminal or obs.step >= self.max_steps, scenario=self.problem.name, run_id=self.run_id)
 
 
 class RejectedAction(ValueError):
@@ -96,20 +97,26 @@ class Simulation:
 
     Episode numbers increase; target ``k`` has its own random stream, seeded
     ``(seed, k)``, and its own true model, fixed by ``true_model`` or drawn from the prior.
+    Every report carries ``run_id`` (the simulator node draws a new one at each start).
     A target is *active* from its step-0 report until the world ends its episode or
-    :meth:`end_target` (the classifier's decision) stops it.
+    :meth:`end_target` (the classifier's decision) stops it, and *undecided* until its
+    decision arrives; :attr:`last_reports` holds each target's latest report of the episode
+    (what is re-sent when the classifier stays silent).
     """
 
     def __init__(self, problem: ClassificationProblem, target_ids: tuple[str, ...], max_steps: int,
-                 seed: int, true_model: str = ""):
+                 seed: int, true_model: str = "", run_id: str = ""):
         if not target_ids or len(set(target_ids)) != len(target_ids):
             raise ValueError(f"target ids {list(target_ids)}: need at least one, all distinct")
         self.problem = problem
         self.true_model = self._model_index(true_model) if true_model else None
-        self.targets = {tid: SimulatedTarget(problem, tid, max_steps) for tid in target_ids}
+        self.run_id = run_id
+        self.targets = {tid: SimulatedTarget(problem, tid, max_steps, run_id) for tid in target_ids}
         self.seed: int | None = seed  # applied at the next episode start
         self.episode = -1  # none played yet
         self.active: set[str] = set()
+        self.undecided: set[str] = set()
+        self.last_reports: dict[str, TargetReport] = {}
         self.queued: dict[str, tuple[int, int]] = {}  # timer mode: target -> (step, action)
 
     def _model_index(self, name: str) -> int:
@@ -133,6 +140,8 @@ class Simulation:
         reports = [target.reset(number, self._target_seed(k), fixed) for k, target in enumerate(self.targets.values())]
         self.seed = None
         self.active = {r.target_id for r in reports if not r.terminal}
+        self.undecided = set(self.targets)
+        self.last_reports = {r.target_id: r for r in reports}
         self.queued.clear()
         return reports
 
@@ -146,11 +155,13 @@ class Simulation:
         return [GroundTruth(tid, self.episode, problem.model_names[t.true_model], dict(problem.model_values[t.true_model]))
                 for tid, t in self.targets.items()]
 
-    def check_action(self, target_id: str, episode: int, step: int, action: str) -> int:
-        """The index of an action planned for ``target_id`` at ``step``; raises :class:`RejectedAction`."""
+    def check_action(self, target_id: str, episode: int, step: int, action: str, run_id: str = "") -> int:
+        """The index of an action planned for ``target_id`` at ``step`` of this run; raises :class:`RejectedAction`."""
         target = self.targets.get(target_id)
         if target is None:
-            raise RejectedAction(f"unknown target {target_id!r}")
+            raise RejectedAction(f"unknown target {target_id[:64]!r}")
+        if run_id != self.run_id:
+            raise RejectedAction(f"target {target_id!r}: action for run {run_id[:64]!r}, this is run {self.run_id!r}")
         if episode != self.episode or target_id not in self.active:
             raise RejectedAction(f"target {target_id!r}: episode {episode} is not running")
         if step != target.step_count:
@@ -164,6 +175,7 @@ class Simulation:
         report = self.targets[target_id].step(action)
         if report.terminal:
             self.active.discard(target_id)
+        self.last_reports[target_id] = report
         return report
 
     def queue(self, target_id: str, step: int, action: int) -> None:
@@ -180,8 +192,9 @@ class Simulation:
         return reports
 
     def end_target(self, target_id: str, episode: int) -> bool:
-        """The classifier decided ``target_id`` in ``episode``: stop it (False if not active)."""
-        if episode != self.episode or target_id not in self.active:
+        """The classifier decided ``target_id`` in ``episode``: stop it (False if it was decided already)."""
+        if episode != self.episode or target_id not in self.undecided:
             return False
         self.active.discard(target_id)
+        self.undecided.discard(target_id)
         return True

@@ -3,31 +3,54 @@
 The classifier node is a thin adapter over :class:`Tracker`; the offline replay tool feeds it
 the same :class:`~activeclass_ros.online.reports.TargetReport` values read from a recording, with
 each target's planner built by the same :class:`PlannerSettings`.
-For every target id the tracker keeps one :class:`TargetSession`: the belief node
-``(s, b, e, k)`` of the current episode, its planner and, once the episode is over, its
-:class:`Decision`.
+For every target id the tracker keeps one :class:`TargetSession`: the simulator run and
+episode it follows, the belief node ``(s, b, e, k)`` of that episode, its planner and, once the
+episode is over, its :class:`Decision`.
 
-An episode of a target starts with its step-0 report (any episode number but that of the
-current, undecided episode) and then advances one step per report.  A report is *rejected* -- the session
-keeps its last good belief -- when it does not decode against the model (see
-:class:`~activeclass_ros.online.reports.ReportDecoder`), names a target never started, skips or
-repeats a step, belongs to another episode, or is impossible under every model with
-positive belief (eq. (2)).  A report after the episode's decision changes nothing either;
-it gets the status ``terminal``.
+The protocol (``docs/ros.md``, "Protocol"), per target:
+
+* a step-0 report starts an episode: of a new run (a restarted simulator; an open episode of
+  the old run ends ``ABORTED``), or of the same run with a larger episode number (an open
+  episode ends ``ABORTED``, superseded).  A step 0 of an episode already started or decided, or
+  of an older one, is *stale*: rejected, a decided episode never reopens;
+* a step-``k+1`` report of the open episode advances its belief by eq. (2);
+* a repeat of the current step with the same content is a re-sent report (the simulator heard
+  no action): rejected, and :attr:`Update.resend` asks the node to send the last action again;
+  a repeat of the deciding report brings the decision again;
+* a step > 0 of an episode this tracker never saw start (the classifier restarted, or its
+  step 0 was lost) cannot be tracked -- the belief depends on the whole history -- so that
+  episode ends ``ABORTED`` at once, and the simulator moves on;
+* an open episode with no accepted report for ``session_timeout`` seconds ends ``ABORTED``
+  (:meth:`Tracker.expire`).
+
+A report is otherwise *rejected* -- the session keeps its last good belief -- when it does not
+decode against the model (see :class:`~activeclass_ros.online.reports.ReportDecoder`), names a
+target not allowed, skips or repeats a step, belongs to another episode of the run, carries a
+stamp older than the target's last one, or is impossible under every model with positive
+belief (eq. (2)).  A report after the episode's decision changes nothing either; it gets the
+status ``terminal``.
 
 The episode ends when its node is terminal by the one outcome rule
 (:mod:`~activeclass_ros.core.outcome`: ``UNSAFE``, ``CLASSIFIED``, ``HORIZON_REACHED``,
-``COST_EXHAUSTED``); a report the simulator marks ``terminal`` (the world stopped) also ends
-it, as ``HORIZON_REACHED``.
+``COST_EXHAUSTED``); a report the simulator marks ``terminal`` (the world stopped) at an open
+node ends it ``ABORTED``: the world stopped before the belief could end it.
+
+Memory is bounded: at most ``max_targets`` sessions (each with a planner); a new target
+evicts the least recently heard *decided* session, whose decision is remembered in a table of
+at most :data:`ENDED_MEMORY` entries (so a stale report of it is still recognised), and is
+refused when every session is open.
 """
 
 from __future__ import annotations
 
+import time
 import zlib
+from collections import OrderedDict
 from dataclasses import dataclass
 from enum import Enum
 from typing import Callable
 
+import numpy as np
 
 from ..core.episode import EpisodeResult
 from ..core.planner import Planner, PlanResult
@@ -35,7 +58,12 @@ from ..core.outcome import Outcome
 from ..core.problem import ClassificationProblem, ImpossibleObservation, Node
 from ..core.summary import summarise
 from ..core.solvers import PLANNER_OPTIONS, make_planner
-from .reports import InvalidReport, ReportDecoder, TargetReport
+from .reports import Decoded, InvalidReport, ReportDecoder, TargetReport
+
+#: Default ``max_targets``: targets tracked at once, each with its own planner.
+DEFAULT_MAX_TARGETS = 100
+#: Decisions of evicted sessions remembered (to reject their stale reports).
+ENDED_MEMORY = 1000
 
 
 class BeliefStatus(str, Enum):
@@ -48,7 +76,10 @@ class BeliefStatus(str, Enum):
 
 @dataclass(frozen=True)
 class Decision:
-    """The end of one episode of one target: the claimed value (empty unless classified)."""
+    """The end of one episode of one target: the claimed value (empty unless classified).
+
+    ``detail`` says why in words when the outcome alone does not (``ABORTED``).
+    """
 
     target_id: str
     episode: int
@@ -58,6 +89,8 @@ class Decision:
     steps: int
     cost: float
     outcome: Outcome
+    run_id: str = ""
+    detail: str = ""
 
 
 @dataclass(frozen=True)
@@ -85,8 +118,12 @@ class Update:
     """What :meth:`Tracker.observe` did with one report.
 
     ``plan_next`` is true when the episode is open after an accepted report: call
-    :meth:`Tracker.plan`.  ``decision`` is set on the report that ended the episode.
-    ``belief`` is ``None`` only for a target the tracker has never seen.
+    :meth:`Tracker.plan`.  ``decision`` is set on the report that ended the episode (or
+    that repeats the deciding report, or that belongs to an episode this tracker cannot
+    follow: ``ABORTED``).  ``superseded`` is the ``ABORTED`` decision of the open episode
+    this report's new episode (or run) cut short.  ``resend`` is the last action of the
+    current step, to publish again for a re-sent report.  ``belief`` is ``None`` only for a
+    target the tracker holds no belief of.
     """
 
     target_id: str
@@ -95,6 +132,8 @@ class Update:
     belief: BeliefSnapshot | None
     decision: Decision | None = None
     plan_next: bool = False
+    superseded: Decision | None = None
+    resend: PlanResult | None = None
 
 
 class Rejected(ValueError):
@@ -106,48 +145,52 @@ class PlanningError(RuntimeError):
 
 
 class TargetSession:
-    """One target: the belief node of its current episode, its planner and its decision."""
+    """One target: the run and episode it follows, the belief node, its planner and decision."""
 
     def __init__(self, target_id: str, problem: ClassificationProblem, planner: Planner):
         self.target_id = target_id
         self.problem = problem
         self.planner = planner
+        self.run_id: str | None = None
         self.episode: int | None = None
         self.node: Node | None = None
         self.decision: Decision | None = None
+        self.last_report: Decoded | None = None  # of the current step, to recognise a re-sent one
+        self.last_plan: PlanResult | None = None  # the answer at the current step
+        self.stamp = 0.0  # header stamp of the last accepted report
+        self.heard = 0.0  # tracker clock at the last accepted report
 
-    def start(self, episode: int, state: int) -> None:
-        """A new episode from the prior belief at ``state`` (the step-0 report).
+    @property
+    def is_open(self) -> bool:
+        return self.node is not None and self.decision is None
 
-        The number of a decided episode may come again: a restarted simulator counts anew.
-        """
-        if episode == self.episode and self.decision is None:
-            raise Rejected(f"target {self.target_id!r}: episode {episode} already started (step 0 repeated)")
+    def start(self, run_id: str, episode: int, decoded: Decoded) -> None:
+        """A new episode from the prior belief at the step-0 state."""
         self.planner.reset()
-        self.episode = episode
-        self.node = Node(state, self.problem.priors.copy(), 0.0, 0)
-        self.decision = None
+        self.run_id, self.episode = run_id, episode
+        self.node = Node(decoded.state, self.problem.priors.copy(), 0.0, 0)
+        self.decision, self.last_report, self.last_plan = None, decoded, None
 
-    def advance(self, episode: int, step: int, action: int, state: int, observation: int) -> None:
+    def advance(self, step: int, decoded: Decoded) -> None:
         """Apply the observed transition of step ``step`` (eq. (2)); raises :class:`Rejected`."""
-        if episode != self.episode:
-            raise Rejected(f"target {self.target_id!r}: episode {episode} is not the current episode {self.episode}")
         expected = self.node.step + 1
         if step != expected:
-            word = "repeats" if step < expected else "skips"
+            word = "repeats" if step < expected else "skips (a report was lost or forged)"
             raise Rejected(f"target {self.target_id!r}: step {step} {word} (expected step {expected})")
         try:
-            belief = self.problem.update_belief(self.node.state, self.node.belief, action, state, observation)
+            belief = self.problem.update_belief(self.node.state, self.node.belief, decoded.action, decoded.state,
+                                                decoded.observation)
         except ImpossibleObservation as err:
             raise Rejected(f"target {self.target_id!r}: impossible observation: {err}") from None
-        self.node = self.problem.step_node(self.node, action, state, observation, belief)
+        self.node = self.problem.step_node(self.node, decoded.action, decoded.state, decoded.observation, belief)
+        self.last_report, self.last_plan = decoded, None
 
-    def finish(self, outcome: Outcome) -> Decision:
+    def finish(self, outcome: Outcome, detail: str = "") -> Decision:
         """Record the end of the episode."""
         value, mass = self.problem.decision(self.node.belief)
         self.decision = Decision(self.target_id, self.episode, self.problem.task.attribute,
                                  value if outcome == Outcome.CLASSIFIED else "", mass,
-                                 self.node.step, self.node.cost, outcome)
+                                 self.node.step, self.node.cost, outcome, self.run_id or "", detail)
         return self.decision
 
     def plan(self, deadline: float | None) -> PlanResult:
@@ -156,6 +199,7 @@ class TargetSession:
         if result.action is None:
             raise PlanningError(f"target {self.target_id!r}: planner {self.planner.name!r} returned no action "
                                 f"at an open node ({result.reason or 'no reason given'})")
+        self.last_plan = result
         return result
 
     def snapshot(self, status: BeliefStatus, detail: str = "") -> BeliefSnapshot:
@@ -170,59 +214,186 @@ class TargetSession:
             status=status, detail=detail)
 
 
+def _stale(last: Decision | None, run_id: str, episode: int, step: int) -> str:
+    """Why a report of ``(run_id, episode)`` is stale after ``last`` (empty: it is not)."""
+    if last is None or last.run_id != run_id or episode > last.episode:
+        return ""
+    if episode < last.episode:
+        return f"episode {episode} is older than episode {last.episode} of this run"
+    return "" if step > 0 else f"episode {episode} was decided ({last.outcome.name}); it never reopens"
+
+
 class Tracker:
     """All targets of one classifier: routes each report to its :class:`TargetSession`.
 
     ``make_planner(target_id)`` builds the planner of a new target.  With ``expected_targets``
-    only those ids are accepted; otherwise any id announced by a step-0 report is.
+    only those ids are accepted; otherwise any id announced by a step-0 report is, up to
+    ``max_targets`` at once.  ``session_timeout`` (seconds of ``clock``; ``None``: never) is
+    the silence after which :meth:`expire` aborts an open episode.
     """
 
     def __init__(self, problem: ClassificationProblem, make_planner: Callable[[str], Planner],
-                 expected_targets: tuple[str, ...] = ()):
+                 expected_targets: tuple[str, ...] = (), max_targets: int = DEFAULT_MAX_TARGETS,
+                 session_timeout: float | None = None, clock: Callable[[], float] = time.monotonic):
+        if max_targets < 1:
+            raise ValueError(f"max_targets must be at least 1, got {max_targets}")
         self.problem = problem
         self.decoder = ReportDecoder(problem)
         self.make_planner = make_planner
         self.expected_targets = frozenset(expected_targets)
-        self.sessions: dict[str, TargetSession] = {}
+        self.max_targets = max_targets
+        self.session_timeout = session_timeout
+        self.clock = clock
+        self.sessions: OrderedDict[str, TargetSession] = OrderedDict()  # least recently heard first
+        self.ended: OrderedDict[str, Decision] = OrderedDict()  # last decision of an evicted session
 
     def observe(self, report: TargetReport) -> Update:
         """Validate ``report`` and update its target's belief; never raises on bad input."""
         session = self.sessions.get(report.target_id)
         try:
             decoded = self.decoder.decode(report)
-            if (session is not None and session.decision is not None and report.episode == session.episode
-                    and report.step > 0):
-                return Update(report.target_id, BeliefStatus.TERMINAL, "episode already decided",
-                              session.snapshot(BeliefStatus.TERMINAL, "episode already decided"))
+            if session is not None and session.run_id == report.run_id and report.stamp < session.stamp:
+                raise Rejected(f"target {report.target_id!r}: stamp {report.stamp:.6f} is older than the last "
+                               f"report's ({session.stamp:.6f})")
+            if (session is not None and session.is_open and (session.run_id, session.episode, session.node.step)
+                    == (report.run_id, report.episode, report.step)):
+                return self._repeat(session, report, decoded)
             if report.step == 0:
-                session = session or self._new_session(report.target_id)
-                session.start(report.episode, decoded.state)
-            elif session is None:
-                raise Rejected(f"unknown target {report.target_id!r}: no step-0 report started it")
+                session, superseded = self._start(session, report, decoded)
             else:
-                session.advance(report.episode, report.step, decoded.action, decoded.state, decoded.observation)
+                update = self._follow(session, report, decoded)
+                if update is not None:
+                    return update
+                superseded = None
         except (InvalidReport, Rejected) as err:
+            session = self.sessions.get(report.target_id)
             belief = None if session is None or session.node is None else session.snapshot(BeliefStatus.REJECTED, str(err))
             return Update(report.target_id, BeliefStatus.REJECTED, str(err), belief)
-        outcome = self.problem.outcome(session.node)
+        session.stamp, session.heard = report.stamp, self.clock()
+        self.sessions.move_to_end(report.target_id)
+        outcome, detail = self.problem.outcome(session.node), ""
         if outcome == Outcome.OPEN and report.terminal:
-            outcome = Outcome.HORIZON_REACHED
+            outcome = Outcome.ABORTED
+            detail = (f"the world ended the episode at step {session.node.step}, before the belief did "
+                      f"(H={self.problem.horizon})")
         if outcome == Outcome.OPEN:
-            return Update(report.target_id, BeliefStatus.OK, "", session.snapshot(BeliefStatus.OK), plan_next=True)
-        decision = session.finish(outcome)
-        return Update(report.target_id, BeliefStatus.TERMINAL, outcome.name,
-                      session.snapshot(BeliefStatus.TERMINAL, outcome.name), decision)
+            return Update(report.target_id, BeliefStatus.OK, "", session.snapshot(BeliefStatus.OK), plan_next=True,
+                          superseded=superseded)
+        decision = session.finish(outcome, detail)
+        return Update(report.target_id, BeliefStatus.TERMINAL, detail or outcome.name,
+                      session.snapshot(BeliefStatus.TERMINAL, outcome.name), decision, superseded=superseded)
+
+    def _start(self, session: TargetSession | None, report: TargetReport,
+               decoded: Decoded) -> tuple[TargetSession, Decision | None]:
+        """Start the episode of a step-0 report; the session and the open episode it cut short."""
+        last = self.ended.get(report.target_id) if session is None else session.decision
+        if session is not None and session.is_open and session.run_id == report.run_id:
+            if report.episode == session.episode:
+                raise Rejected(f"target {report.target_id!r}: episode {report.episode} already started "
+                               "(step 0 repeated)")
+            if report.episode < session.episode:
+                raise Rejected(f"target {report.target_id!r}: stale step 0: episode {report.episode} is older "
+                               f"than the open episode {session.episode}")
+        why = _stale(last, report.run_id, report.episode, 0)
+        if why:
+            raise Rejected(f"target {report.target_id!r}: stale step 0: {why}")
+        superseded = None
+        if session is None:
+            session = self._new_session(report.target_id)
+        elif session.is_open:
+            cause = (f"episode {report.episode} started before it ended" if session.run_id == report.run_id
+                     else f"the simulator restarted (run {session.run_id!r}, now run {report.run_id!r})")
+            superseded = session.finish(Outcome.ABORTED, cause)
+        session.start(report.run_id, report.episode, decoded)
+        return session, superseded
+
+    def _follow(self, session: TargetSession | None, report: TargetReport, decoded: Decoded) -> Update | None:
+        """A step > 0: ``None`` after advancing the open episode, else the answer (raises :class:`Rejected`)."""
+        target_id = report.target_id
+        last = self.ended.get(target_id) if session is None else session.decision
+        why = _stale(last, report.run_id, report.episode, report.step)
+        if why:
+            raise Rejected(f"target {target_id!r}: stale report: {why}")
+        if last is not None and (last.run_id, last.episode) == (report.run_id, report.episode):
+            again = last if report.step == last.steps else None  # the deciding report, re-sent
+            belief = (None if session is None or session.node is None
+                      else session.snapshot(BeliefStatus.TERMINAL, "episode already decided"))
+            return Update(target_id, BeliefStatus.TERMINAL, "episode already decided", belief, again)
+        if session is not None and session.is_open:
+            if session.run_id != report.run_id:
+                raise Rejected(f"target {target_id!r}: a report of run {report.run_id!r} while episode "
+                               f"{session.episode} of run {session.run_id!r} is open (stale, or its step 0 was lost)")
+            if report.episode != session.episode:
+                raise Rejected(f"target {target_id!r}: episode {report.episode} is not the current episode "
+                               f"{session.episode}")
+            session.advance(report.step, decoded)
+            return None
+        return self._lost(session, report)
+
+    def _repeat(self, session: TargetSession, report: TargetReport, decoded: Decoded) -> Update:
+        """The current step again: a re-sent report gets the last action again."""
+        if decoded != session.last_report:
+            raise Rejected(f"target {report.target_id!r}: step {report.step} repeated with other content")
+        session.heard = self.clock()
+        detail = f"target {report.target_id!r}: step {report.step} repeated (re-sent report)"
+        return Update(report.target_id, BeliefStatus.REJECTED, detail, session.snapshot(BeliefStatus.REJECTED, detail),
+                      resend=session.last_plan)
+
+    def _lost(self, session: TargetSession | None, report: TargetReport) -> Update:
+        """A step > 0 of an episode this tracker never saw start (and no episode open): it ends ``ABORTED`` now."""
+        target_id = report.target_id
+        if session is None:
+            self._check_allowed(target_id)
+        detail = (f"target {target_id!r}: no belief for episode {report.episode} of run {report.run_id!r}: "
+                  "its step 0 never arrived here (the classifier restarted?)")
+        decision = Decision(target_id, report.episode, self.problem.task.attribute, "", 0.0, report.step, 0.0,
+                            Outcome.ABORTED, report.run_id, detail)
+        if session is None:
+            self._remember(decision)
+        else:
+            session.run_id, session.episode, session.node, session.decision = (report.run_id, report.episode,
+                                                                               None, decision)
+        return Update(target_id, BeliefStatus.REJECTED, detail, None, decision)
+
+    def expire(self) -> list[Decision]:
+        """End (``ABORTED``) every open episode silent for ``session_timeout``; their decisions."""
+        if self.session_timeout is None:
+            return []
+        now, out = self.clock(), []
+        for session in self.sessions.values():
+            if session.is_open and now - session.heard > self.session_timeout:
+                out.append(session.finish(Outcome.ABORTED, f"no report for {self.session_timeout:g} s "
+                                                           "(the simulator stopped?)"))
+        return out
 
     def plan(self, target_id: str, deadline: float | None = None) -> PlanResult:
         """Plan the next action of an open target (after an update with ``plan_next``)."""
         return self.sessions[target_id].plan(deadline)
 
-    def _new_session(self, target_id: str) -> TargetSession:
+    def _check_allowed(self, target_id: str) -> None:
         if self.expected_targets and target_id not in self.expected_targets:
             raise Rejected(f"unknown target {target_id!r}: not one of the expected targets "
                            f"({', '.join(sorted(self.expected_targets))})")
+
+    def _remember(self, decision: Decision) -> None:
+        self.ended[decision.target_id] = decision
+        self.ended.move_to_end(decision.target_id)
+        while len(self.ended) > ENDED_MEMORY:
+            self.ended.popitem(last=False)
+
+    def _new_session(self, target_id: str) -> TargetSession:
+        """A session for a new target, evicting the least recently heard decided one when full."""
+        self._check_allowed(target_id)
+        if len(self.sessions) >= self.max_targets:
+            evicted = next((s for s in self.sessions.values() if not s.is_open), None)
+            if evicted is None:
+                raise Rejected(f"target {target_id!r} refused: max_targets ({self.max_targets}) targets are open")
+            del self.sessions[evicted.target_id]
+            if evicted.decision is not None:
+                self._remember(evicted.decision)
         session = TargetSession(target_id, self.problem, self.make_planner(target_id))
         self.sessions[target_id] = session
+        self.ended.pop(target_id, None)
         return session
 
 

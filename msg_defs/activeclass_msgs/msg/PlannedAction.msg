@@ -2,6 +2,8 @@
 std_msgs/Header header
 
 string target_id
+# The run_id of the report this action answers (a simulator ignores other runs' actions).
+string run_id
 uint32 episode
 uint32 step
 string action

@@ -3,6 +3,9 @@ std_msgs/Header header
 
 string target_id
 string scenario
+# The simulator run that sent this report: a new value each time a simulator starts, so a
+# restarted simulator is recognised (docs/ros.md, "Protocol").
+string run_id
 uint32 episode
 uint32 step
 # State name as in the model.
