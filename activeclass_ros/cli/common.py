@@ -5,10 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
 
 from ..core.problem import ClassificationProblem
 from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES, PLANNER_OPTIONS
 from ..domains.scenarios import SCENARIOS, load_problem, parse_overrides
+from ..scaleout.cluster import Cluster
+from ..scaleout.engine import EpisodeRunner
+from ..scaleout.results_file import ResultsFile
 
 
 def add_problem_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,6 +56,30 @@ def planner_options(args: argparse.Namespace, planner: str | None = None) -> dic
         raise ValueError(f"--{unknown[0]}: planner {planner!r} has no such option "
                          f"(its options: {', '.join('--' + o for o in PLANNER_OPTIONS[planner]) or 'none'})")
     return given
+
+
+def add_scaleout_arguments(p: argparse.ArgumentParser, force_help: str) -> None:
+    """``--jobs``, ``--scheduler``, ``--resume`` and ``--force``: where the episodes run (docs/scale-out.md)."""
+    p.add_argument("--jobs", "-j", type=int, default=1,
+                   help="worker processes of a local Dask cluster (default 1: in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on a running Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument("--resume", action="store_true", help="continue the results file: skip the episodes it holds")
+    p.add_argument("--force", action="store_true", help=force_help)
+
+
+@contextmanager
+def episode_runner(cluster: Cluster, results: Path | None, args: argparse.Namespace,
+                   progress: bool | None = None) -> Iterator[EpisodeRunner]:
+    """An episode runner on ``cluster`` streaming to the results file ``results`` (if any), with
+    ``--resume`` and ``--force`` from ``args``; the file is closed at the end."""
+    if args.resume and results is None:
+        raise ValueError("--resume needs a results file (--out)")
+    file = None if results is None else ResultsFile(results, resume=args.resume, force=args.force)
+    try:
+        yield EpisodeRunner(cluster, file, progress)
+    finally:
+        if file is not None:
+            file.close()
 
 
 def problem_from_args(args: argparse.Namespace) -> ClassificationProblem:

@@ -2,26 +2,20 @@
 
 Episodes are independent and seeded: episode ``k`` of seed ``s`` takes its randomness from
 ``SeedSequence(s, spawn_key=(k,))`` -- one stream for the world (the true model and its
-moves), one for the planner (which is reset with it) -- so the result depends on neither the
-number of worker processes (``jobs``) nor the order the episodes run in.  The result is the
-one summary of :mod:`~activeclass_ros.core.summary`.
+moves), one for the planner (which is reset with it) -- so the result depends on neither
+where the episodes run (this process, a local Dask cluster, a remote one) nor the order
+they finish in.  :func:`evaluate` runs them with the scale-out engine
+(:mod:`activeclass_ros.scaleout`); the result is the one summary of
+:mod:`~activeclass_ros.core.summary`.
 """
 
 from __future__ import annotations
 
-import math
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_all_start_methods, get_context
-
 import numpy as np
-from tqdm import tqdm
 
 from .episode import EpisodeResult, ModelWorld, play_episode
 from .planner import Planner
 from .problem import ClassificationProblem
-from .solvers import make_planner
 from .summary import summarise
 
 
@@ -40,69 +34,38 @@ def seeded_episode(problem: ClassificationProblem, planner: Planner, seed: int, 
 
 def evaluate(problem: ClassificationProblem, solver: str, *, episodes: int, samples: int | None = None,
              seed: int = 0, jobs: int = 1, true_model: int | None = None, time_limit: float | None = None,
-             progress: bool | None = None, **options) -> dict:
+             progress: bool | None = None, runner=None, identity: dict | None = None, batch: int | None = None,
+             **options) -> dict:
     """Run ``episodes`` closed-loop episodes of the named planner and aggregate them.
 
-    ``jobs > 1`` spreads the episodes over worker processes (each builds its own planner);
-    ``progress`` (default: stderr is a terminal) shows a progress bar; ``options`` go to
-    :func:`~activeclass_ros.core.solvers.make_planner`.  Returns the summary
-    (:func:`~activeclass_ros.core.summary.summarise`).
+    The episodes run on ``runner`` (an :class:`~activeclass_ros.scaleout.engine.EpisodeRunner`:
+    a cluster, a results file to stream to and resume from, a progress bar); without one, on
+    ``jobs`` local worker processes (``1``: this process) with a progress bar when
+    ``progress`` (default: stderr is a terminal).  ``batch`` is the episodes per block, each
+    block with a fresh planner (default :data:`~activeclass_ros.scaleout.jobs.BATCH`; the
+    result depends on it, see :mod:`~activeclass_ros.scaleout.jobs`).  ``identity`` names the
+    problem in a results file; ``options`` go to :func:`~activeclass_ros.core.solvers.make_planner`.  Returns the
+    summary (:func:`~activeclass_ros.core.summary.summarise`); Ctrl-C raises
+    :class:`~activeclass_ros.scaleout.engine.Interrupted` with the summary of the completed
+    episodes.
     """
+    from ..scaleout.cluster import Cluster
+    from ..scaleout.engine import EpisodeRunner, Interrupted
+    from ..scaleout.jobs import BATCH, EpisodeJob, PlannerSpec
+
     if episodes < 1:
         raise ValueError(f"need at least one episode, got {episodes}")
     if true_model is not None and not 0 <= true_model < problem.n_models:
         raise ValueError(f"true model index {true_model} is outside 0..{problem.n_models - 1}")
-    jobs = max(1, min(jobs, episodes))
-    spec = (solver, samples, time_limit, options)
-    chunks = _chunks(episodes, jobs)
-    start = time.perf_counter()
-    results: list[EpisodeResult] = []
-    with tqdm(total=episodes, desc=f"{solver} episodes", unit="ep", file=sys.stderr,
-              disable=not (sys.stderr.isatty() if progress is None else progress)) as bar:
-        if jobs == 1:
-            planner = _build_planner(problem, spec)
-            for lo, hi in chunks:
-                results += _run_range(problem, planner, true_model, seed, lo, hi)
-                bar.update(hi - lo)
-        else:
-            with ProcessPoolExecutor(jobs, mp_context=_context(), initializer=_init_worker,
-                                     initargs=(problem, spec)) as pool:
-                futures = [pool.submit(_run_chunk, true_model, seed, lo, hi) for lo, hi in chunks]
-                for future, (lo, hi) in zip(futures, chunks):
-                    results += future.result()
-                    bar.update(hi - lo)
-    return summarise(results, time.perf_counter() - start)
-
-
-# ---------------------------------------------------------------------- workers
-def _build_planner(problem: ClassificationProblem, spec: tuple) -> Planner:
-    solver, samples, time_limit, options = spec
-    return make_planner(solver, problem, samples=samples, seed=0, time_limit=time_limit, **options)
-
-
-def _run_range(problem: ClassificationProblem, planner: Planner, true_model: int | None, seed: int,
-               lo: int, hi: int) -> list[EpisodeResult]:
-    """Episodes ``lo .. hi - 1`` of ``seed`` with one planner (its caches serve them all)."""
-    return [seeded_episode(problem, planner, seed, index, true_model) for index in range(lo, hi)]
-
-
-_worker: dict = {}  # the problem and planner of a worker process
-
-
-def _init_worker(problem: ClassificationProblem, spec: tuple) -> None:
-    _worker.update(problem=problem, planner=_build_planner(problem, spec))
-
-
-def _run_chunk(true_model: int | None, seed: int, lo: int, hi: int) -> list[EpisodeResult]:
-    return _run_range(_worker["problem"], _worker["planner"], true_model, seed, lo, hi)
-
-
-def _chunks(episodes: int, jobs: int) -> list[tuple[int, int]]:
-    """Episode index ranges: about 8 per worker (balance) and at most 250 episodes each (progress)."""
-    size = max(1, min(250, math.ceil(episodes / (8 * jobs))))
-    return [(lo, min(lo + size, episodes)) for lo in range(0, episodes, size)]
-
-
-def _context():
-    """Fork where available (workers inherit compiled kernels and loaded models), else spawn."""
-    return get_context("fork" if "fork" in get_all_start_methods() else "spawn")
+    if runner is not None and jobs != 1:
+        raise ValueError("give either jobs or a runner, not both")
+    job = EpisodeJob(f"{problem.name}/{solver}", problem, PlannerSpec(solver, samples, time_limit,
+                                                                      tuple(sorted(options.items()))),
+                     seed, episodes, true_model, identity, BATCH if batch is None else batch)
+    with Cluster(jobs) as cluster:
+        try:
+            done = (runner or EpisodeRunner(cluster, progress=progress)).run([job], desc=f"{solver} episodes")
+        except Interrupted as stop:
+            raise Interrupted(stop.done, {**summarise(stop.done.all(), stop.done.seconds), "interrupted": True}) \
+                from None
+    return summarise(done.results[job.name], done.seconds)

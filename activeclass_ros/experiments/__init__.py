@@ -1,13 +1,17 @@
 """Reproductions of the paper's experiments (``activeclass experiment NAME``), one module each.
 
-Every module has ``run(options: ExperimentOptions) -> dict``; it writes JSON and PNG files
-under ``options.out_dir`` (``docs/results/`` by default) and returns the JSON record.
-``docs/REPRODUCTION.md`` discusses the results.
+Every module has ``FILES`` (the files it writes) and ``run(options: ExperimentOptions) ->
+dict``; it writes those JSON and PNG files under ``options.out_dir`` (``docs/results/`` by
+default) and returns the JSON record.  Existing results are never replaced unless
+``options.force``.  Experiments that play many episodes run them with ``options.episodes()``
+(:mod:`activeclass_ros.scaleout`).  ``docs/REPRODUCTION.md`` discusses the results.
 """
 
 from __future__ import annotations
 
 import importlib
+
+from ..cli.outputs import check_output
 
 #: Experiment name -> module under ``activeclass_ros.experiments``.
 EXPERIMENTS = {
@@ -18,8 +22,22 @@ EXPERIMENTS = {
 }
 
 
-def run_experiment(name: str, options) -> dict:
-    """Run the named experiment (see :data:`EXPERIMENTS`)."""
+def _module(name: str):
     if name not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {name!r} (choose from {', '.join(EXPERIMENTS)})")
-    return importlib.import_module(f"{__name__}.{EXPERIMENTS[name]}").run(options)
+    return importlib.import_module(f"{__name__}.{EXPERIMENTS[name]}")
+
+
+def check_outputs(name: str, options) -> None:
+    """Refuse (``OutputError``) to run the named experiment over existing results without
+    ``options.force``; creates the output folder."""
+    module = _module(name)
+    options.out_dir.mkdir(parents=True, exist_ok=True)
+    for file in module.FILES:
+        check_output(options.out_dir / file, force=options.force)
+
+
+def run_experiment(name: str, options) -> dict:
+    """Run the named experiment (see :data:`EXPERIMENTS`) after :func:`check_outputs`."""
+    check_outputs(name, options)
+    return _module(name).run(options)

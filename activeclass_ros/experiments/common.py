@@ -1,4 +1,10 @@
-"""Shared plumbing of the experiments: options, progress bars, timing, intervals, JSON output."""
+"""Shared plumbing of the experiments: options, progress bars, timing, intervals, JSON output.
+
+Every file an experiment writes replaces its target atomically (a temporary file beside it,
+renamed into place: :func:`~activeclass_ros.cli.outputs.safe_output`);
+:func:`~activeclass_ros.experiments.run_experiment` has checked before the run that
+replacing is allowed (``--force``).
+"""
 
 from __future__ import annotations
 
@@ -14,22 +20,30 @@ from typing import Any, Callable, Iterable, TypeVar
 
 import numpy as np
 
+from ..cli.outputs import safe_output
 from ..core.summary import Z90, wilson_interval
+from ..scaleout.engine import EpisodeRunner
 
 T = TypeVar("T")
 
 
 @dataclass(frozen=True)
 class ExperimentOptions:
-    """How to run an experiment: where to write, how big, which seed."""
+    """How to run an experiment: where to write, how big, which seed, where the episodes run."""
 
     out_dir: Path
     quick: bool = False  # a small, fast version of every code path (tests, smoke runs)
     seed: int = 0
     progress: bool | None = None  # None: show bars when stderr is a terminal
+    force: bool = False  # replace existing results
+    runner: EpisodeRunner | None = None  # None: in this process, no results file
 
     def show_progress(self) -> bool:
         return sys.stderr.isatty() if self.progress is None else self.progress
+
+    def episodes(self) -> EpisodeRunner:
+        """The runner of the experiment's episodes (:mod:`activeclass_ros.scaleout`)."""
+        return self.runner or EpisodeRunner(progress=self.show_progress())
 
 
 def progress(items: Iterable[T], options: ExperimentOptions, desc: str, total: int | None = None) -> Iterable[T]:
@@ -69,7 +83,7 @@ def machine() -> dict[str, Any]:
 
 
 def write_json(path: Path, record: dict[str, Any]) -> Path:
-    """Write ``record`` (infinite floats become null) and return the path."""
+    """Write ``record`` (infinite floats become null) atomically and return the path."""
     def clean(x):
         if isinstance(x, float) and not math.isfinite(x):
             return None
@@ -82,5 +96,6 @@ def write_json(path: Path, record: dict[str, Any]) -> Path:
         return x
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(clean(record), indent=1) + "\n")
+    with safe_output(path, force=True) as temporary:
+        temporary.write_text(json.dumps(clean(record), indent=1) + "\n")
     return path

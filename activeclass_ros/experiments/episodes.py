@@ -31,6 +31,8 @@ from .plots import GREEN, HIDING, START, draw_belief, draw_cells, draw_trail, pl
 
 SEARCH = 200  # seeds tried before giving up on the selection rule
 MIN_WILDLIFE_STEPS = 6  # a wildlife episode shorter than this shows little
+#: What the experiment writes under the output folder.
+FILES = ("episodes.json", "episode_intruder.png", "episode_wildlife.png")
 
 
 @dataclass(frozen=True)
@@ -89,15 +91,15 @@ def run(options: ExperimentOptions) -> dict:
         wild_frames = record_episode(wild, make_planner("mcts", wild, samples=samples), layout_seed, truth)
         if (wild_frames[-1].outcome == Outcome.CLASSIFIED.name and len(wild_frames) > MIN_WILDLIFE_STEPS) or options.quick:
             break
-    out = options.out_dir
+    json_file, intruder_png, wildlife_png = (options.out_dir / f for f in FILES)
     record = {"experiment": "episodes", "machine": machine(), "quick": options.quick,
               "intruder": {cls: {"seed": seed, "frames": [_frame_json(f) for f in frames]}
                            for cls, (seed, frames) in shown.items()},
               "wildlife": {"seed": layout_seed, "samples": samples, "true_model": truth,
                            "frames": [_frame_json(f) for f in wild_frames]}}
-    record["files"] = [p.name for p in (draw_intruder(intruder, shown, out / "episode_intruder.png"),
-                                        draw_wildlife(wild, wild_frames, truth, out / "episode_wildlife.png"),
-                                        write_json(out / "episodes.json", record))]
+    record["files"] = [p.name for p in (draw_intruder(intruder, shown, intruder_png),
+                                        draw_wildlife(wild, wild_frames, truth, wildlife_png),
+                                        write_json(json_file, record))]
     return record
 
 

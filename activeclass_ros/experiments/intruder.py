@@ -24,6 +24,8 @@ from .plots import GREEN, HIDING, START, draw_cells, plt, save
 #: The paper's numbers for this experiment (Section 5.2).
 PAPER = {"exact": {"value": 0.802, "seconds": 6.01}, "ams": {"value": 0.79, "seconds": 0.40},
          "mcts": {"value": 0.79, "seconds": 0.074}}
+#: What the experiment writes under the output folder.
+FILES = ("intruder.json", "intruder_map.png", "intruder_gamma.png", "intruder_start_cells.png")
 
 
 def run(options: ExperimentOptions) -> dict:
@@ -38,12 +40,12 @@ def run(options: ExperimentOptions) -> dict:
     record["animal_wander_sweep"] = [
         {"animal_wander": w, "value": solve_exact(load_problem("intruder", {"animal_wander": w})).value}
         for w in ((0.0, 1.0) if quick else np.round(np.linspace(0, 1, 11), 2).tolist())]
-    out = options.out_dir
+    json_file, map_png, gamma_png, start_png = (options.out_dir / f for f in FILES)
     record["files"] = [str(p.name) for p in (
-        draw_map(problem, out / "intruder_map.png"),
-        plot_gamma(record["gamma_sweep"], out / "intruder_gamma.png"),
-        plot_start_cells(problem, record["start_cells"], out / "intruder_start_cells.png"),
-        write_json(out / "intruder.json", record))]
+        draw_map(problem, map_png),
+        plot_gamma(record["gamma_sweep"], gamma_png),
+        plot_start_cells(problem, record["start_cells"], start_png),
+        write_json(json_file, record))]
     return record
 
 
@@ -68,13 +70,14 @@ def compare_algorithms(problem, options: ExperimentOptions) -> dict:
 
 
 def closed_loop(problem, options: ExperimentOptions) -> dict:
-    """Classified and correct rates of online classification against the simulator (true class from the prior)."""
+    """Classified and correct rates of online classification against the simulator (true class from the
+    prior), on the experiment's episode runner."""
     episodes = {"exact": 20 if options.quick else 5000, "ams": 3 if options.quick else 500,
                 "mcts": 5 if options.quick else 2000}
     samples = {"exact": None, "ams": 300, "mcts": 100}
     return {name: {"samples": samples[name],
                    **evaluate(problem, name, episodes=n, samples=samples[name], seed=options.seed,
-                              progress=options.show_progress())}
+                              runner=options.episodes())}
             for name, n in episodes.items()}
 
 

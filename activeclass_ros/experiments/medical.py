@@ -29,6 +29,8 @@ PAPER_TABLE_2 = {
           "mcts": [1.61, 3.97, 5.82, 7.64, 8.80, 9.83]},
 }
 SAMPLES = {"ams": 300, "mcts": 100}
+#: What the experiment writes under the output folder.
+FILES = ("medical.json", "medical_times.png", "medical_values.png")
 
 
 def run(options: ExperimentOptions) -> dict:
@@ -51,10 +53,9 @@ def run(options: ExperimentOptions) -> dict:
         rows.append(row)
     record = {"experiment": "medical", "machine": machine(), "quick": options.quick, "runs": runs,
               "samples": SAMPLES, "paper_table_2": PAPER_TABLE_2, "rows": rows}
-    out = options.out_dir
-    record["files"] = [p.name for p in (plot_times(rows, out / "medical_times.png"),
-                                        plot_values(rows, out / "medical_values.png"),
-                                        write_json(out / "medical.json", record))]
+    json_file, times_png, values_png = (options.out_dir / f for f in FILES)
+    record["files"] = [p.name for p in (plot_times(rows, times_png), plot_values(rows, values_png),
+                                        write_json(json_file, record))]
     return record
 
 

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
+from ..cli.outputs import safe_output  # noqa: E402
 from ..domains.grid import Cell, Grid  # noqa: E402
 
 FREE, OBSTACLE, GREEN, HIDING, START = range(5)
@@ -57,7 +58,9 @@ def draw_belief(ax, names: list[str], belief: np.ndarray, thresholds: list[float
 
 
 def save(fig, path: Path) -> Path:
+    """Write ``fig`` to the PNG ``path`` atomically (see :mod:`~activeclass_ros.experiments.common`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    with safe_output(path, force=True) as temporary:
+        fig.savefig(temporary, dpi=110, bbox_inches="tight", format="png")
     plt.close(fig)
     return path

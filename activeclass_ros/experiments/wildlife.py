@@ -7,16 +7,18 @@ and the true types come from the seed; one closed-loop episode runs MCTS at ever
 online budget; the simulations actually run are reported).  Reported per (N, H): the mean
 wall-clock time and simulations per decision, and the classified rate (90% Wilson interval)
 over the seeds.  Writes ``wildlife.json``, ``wildlife_time.png`` and ``wildlife_classified.png``.
+
+Every (N, H, seed) is one job of one episode (:func:`episode_jobs`); all of them go to the
+scale-out engine at once, so ``--jobs`` / ``--scheduler`` spread the sweep and ``--resume``
+continues it.  The workers load each layout themselves from its scenario reference.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.evaluation import seeded_episode
-from ..core.solvers import make_planner
-from ..domains.scenarios import load_problem
-from .common import ExperimentOptions, binomial90, machine, progress, write_json
+from ..scaleout.jobs import EpisodeJob, PlannerSpec, ScenarioRef
+from .common import ExperimentOptions, binomial90, machine, write_json
 from .plots import plt, save
 
 SIZES = (10, 25, 50, 100)
@@ -24,31 +26,38 @@ HORIZONS = (5, 10, 20, 30)
 SEEDS = 100
 #: MCTS simulations per decision, and the wall-clock budget of one decision (seconds).
 SAMPLES, TIME_LIMIT = 1000, 0.1
+#: What the experiment writes under the output folder.
+FILES = ("wildlife.json", "wildlife_time.png", "wildlife_classified.png")
+
+
+def episode_jobs(size: int, horizon: int, seeds: range, samples: int) -> list[EpisodeJob]:
+    """One job per seed on the N x N grid with horizon H: the layout of ``seed`` and its episode 0 (MCTS)."""
+    return [EpisodeJob(f"N={size} H={horizon} seed={seed}",
+                       ScenarioRef("wildlife", (("grid_size", size), ("horizon", horizon), ("seed", seed))),
+                       PlannerSpec("mcts", samples, TIME_LIMIT), seed, 1)
+            for seed in seeds]
 
 
 def run(options: ExperimentOptions) -> dict:
     sizes, horizons, seeds, samples = ((10, 25), (3, 5), 2, 50) if options.quick else (SIZES, HORIZONS, SEEDS, SAMPLES)
-    cases = [(n, h) for n in sizes for h in horizons]
+    jobs = {(n, h): episode_jobs(n, h, range(options.seed, options.seed + seeds), samples)
+            for n in sizes for h in horizons}
+    done = options.episodes().run([j for case in jobs.values() for j in case], desc="wildlife episodes").results
     rows = []
-    for size, horizon in progress(cases, options, "wildlife (N, H)"):
-        classified, latencies, simulations = 0, [], 0
-        for seed in range(options.seed, options.seed + seeds):
-            problem = load_problem("wildlife", {"grid_size": size, "horizon": horizon, "seed": seed})
-            planner = make_planner("mcts", problem, samples=samples, time_limit=TIME_LIMIT)
-            episode = seeded_episode(problem, planner, seed, 0)
-            classified += episode.classified
-            latencies += episode.latencies
-            simulations += episode.simulations
+    for (size, horizon), case in jobs.items():
+        episodes = [done[job.name][0] for job in case]
+        classified = sum(e.classified for e in episodes)
+        latencies = [t for e in episodes for t in e.latencies]
+        simulations = sum(e.simulations for e in episodes)
         rows.append({"grid_size": size, "horizon": horizon, "seeds": seeds, "classified": binomial90(classified, seeds),
                      "decisions": len(latencies), "seconds_per_decision_mean": float(np.mean(latencies)),
                      "seconds_per_decision_p95": float(np.percentile(latencies, 95)),
                      "simulations_per_decision": simulations / max(len(latencies), 1)})
     record = {"experiment": "wildlife", "machine": machine(), "quick": options.quick, "samples": samples,
               "time_limit": TIME_LIMIT, "rows": rows}
-    out = options.out_dir
-    record["files"] = [p.name for p in (plot(rows, "seconds_per_decision_mean", out / "wildlife_time.png"),
-                                        plot(rows, "classified", out / "wildlife_classified.png"),
-                                        write_json(out / "wildlife.json", record))]
+    json_file, time_png, classified_png = (options.out_dir / f for f in FILES)
+    record["files"] = [p.name for p in (plot(rows, "seconds_per_decision_mean", time_png),
+                                        plot(rows, "classified", classified_png), write_json(json_file, record))]
     return record
 
 
