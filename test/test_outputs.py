@@ -97,3 +97,13 @@ def test_a_directory_output_replaces_a_bag_directory_only(tmp_path):
         check_output(bag_dir, force=True)
     with pytest.raises(OutputError, match="holds\\) the input"):
         check_output(tmp_path, inputs=[bag_dir / "run_0.mcap"], force=True)
+
+
+def test_notes_go_to_stderr(tmp_path, capsys):
+    """Issue: "note:" lines went to stdout, mixed with what a script reads."""
+    killed = tmp_path / "killed.mcap"
+    write_bag(killed, 20, close=False)
+    assert main(["view", str(killed), "--rrd", str(tmp_path / "killed.rrd")]) == 0
+    captured = capsys.readouterr()
+    assert "note:" not in captured.out and "killed.rrd: " in captured.out
+    assert captured.err.startswith(f"note: {killed}: truncated: killed.mcap bytes")
