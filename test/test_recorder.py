@@ -305,31 +305,34 @@ def test_recorder_refuses_an_existing_output(tmp_path):
     assert not partial_path(existing).exists()
 
 
-@pytest.mark.slow
-def test_bag_player_republishes_at_rate(tmp_path):
-    env, bag_path, count = ros_env(), tmp_path / "source.mcap", 20
+def record_and_play(tmp_path: Path, count: int, period: float, rate: str):
+    """Record the fake loop (``count`` steps, ``period`` s apart), then, on a fresh graph, record what
+    the player sends of that bag at ``rate``; ``(source bag, copy bag, the player's result)``."""
+    env, bag_path = ros_env(), tmp_path / "source.mcap"
     recorder = start_recorder(bag_path, env)
     try:
         wait_for_file(bag_path, recorder)
-        publisher = run_publisher(env, count, 0.05)  # about 1 s of messages
-        publisher.communicate(timeout=60)
+        run_publisher(env, count, period).communicate(timeout=60)
     finally:
         stop(recorder)
-    source = read_bag(bag_path)
-
-    env = ros_env()  # a fresh graph: record what the player sends
+    env = ros_env()
     copy_path = tmp_path / "copy.mcap"
     recorder = start_recorder(copy_path, env)
     try:
         wait_for_file(copy_path, recorder)
         player = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
-                                 "--rate", "2", "--wait-for-subscribers", "30", "--delay", "1.0"], env=env,
-                                capture_output=True, text=True, timeout=90)
-        assert player.returncode == 0, player.stderr
+                                 "--rate", rate, "--wait-for-subscribers", "30", "--delay", "1.0"], env=env,
+                                capture_output=True, text=True, timeout=120)
         time.sleep(0.5)
     finally:
         stop(recorder, signal.SIGTERM)  # SIGTERM finishes the bag like SIGINT
-    copy = read_bag(copy_path)
+    return read_bag(bag_path), read_bag(copy_path), player
+
+
+@pytest.mark.slow
+def test_bag_player_republishes_at_rate(tmp_path):
+    source, copy, player = record_and_play(tmp_path, 20, 0.05, "2")  # about 1 s of messages
+    assert player.returncode == 0, player.stderr
     assert copy.complete, copy.damage
     assert copy.topic_counts() == source.topic_counts()
     assert [m.data for m in copy.messages(OBSERVATION_TYPE)] == [m.data for m in source.messages(OBSERVATION_TYPE)]
@@ -341,29 +344,11 @@ def test_bag_player_republishes_at_rate(tmp_path):
 @pytest.mark.slow
 def test_bag_player_delivers_every_message_as_fast_as_possible(tmp_path):
     """--rate inf: every message reaches a reliable subscriber (it used to get about a third)."""
-    env, bag_path, count = ros_env(), tmp_path / "source.mcap", 400
-    recorder = start_recorder(bag_path, env)
-    try:
-        wait_for_file(bag_path, recorder)
-        run_publisher(env, count, 0.001).communicate(timeout=60)
-    finally:
-        stop(recorder)
-    source = read_bag(bag_path)
+    count = 400
+    source, copy, player = record_and_play(tmp_path, count, 0.001, "inf")
     assert sum(source.topic_counts().values()) == 3 * count + 2
-
-    env = ros_env()
-    copy_path = tmp_path / "copy.mcap"
-    recorder = start_recorder(copy_path, env)
-    try:
-        wait_for_file(copy_path, recorder)
-        player = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
-                                 "--rate", "inf", "--wait-for-subscribers", "30", "--delay", "1.0"], env=env,
-                                capture_output=True, text=True, timeout=120)
-        assert player.returncode == 0, player.stderr
-        assert f"republished {3 * count + 2} messages" in player.stderr and "all acknowledged" in player.stderr
-    finally:
-        stop(recorder, signal.SIGTERM)
-    copy = read_bag(copy_path)
+    assert player.returncode == 0, player.stderr
+    assert f"republished {3 * count + 2} messages" in player.stderr and "all acknowledged" in player.stderr
     assert copy.topic_counts() == source.topic_counts()
     assert [m.data for m in copy.messages(OBSERVATION_TYPE)] == [m.data for m in source.messages(OBSERVATION_TYPE)]
 

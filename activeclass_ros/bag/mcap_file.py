@@ -245,6 +245,16 @@ def _chunk_records(data, pos: int) -> bytes:
     return records
 
 
+def _add_definition(file: McapFile, opcode: int, body) -> None:
+    """A schema or channel record (inside a chunk or not); the first definition of an id stays."""
+    if opcode == OP_SCHEMA:
+        schema = _schema(body)
+        file.schemas.setdefault(schema.id, schema)
+    else:
+        channel = _channel(body)
+        file.channels.setdefault(channel.id, channel)
+
+
 def _parse_records(records: bytes, file: McapFile) -> list[tuple[int, int, int, bytes]]:
     out = []
     pos, n = 0, len(records)
@@ -258,12 +268,8 @@ def _parse_records(records: bytes, file: McapFile) -> list[tuple[int, int, int, 
             if opcode == OP_MESSAGE:
                 channel_id, _, log_time, publish_time = message_head.unpack_from(records, start)
                 append((log_time, channel_id, publish_time, records[start + 22:end]))
-            elif opcode == OP_SCHEMA:
-                schema = _schema(records[start:end])
-                file.schemas.setdefault(schema.id, schema)
-            elif opcode == OP_CHANNEL:
-                channel = _channel(records[start:end])
-                file.channels.setdefault(channel.id, channel)
+            elif opcode in (OP_SCHEMA, OP_CHANNEL):
+                _add_definition(file, opcode, records[start:end])
             pos = end
     except (struct.error, UnicodeDecodeError):
         raise SegmentError("a record inside a chunk does not parse") from None
@@ -377,12 +383,8 @@ def _scan(file: McapFile, pos: int, size: int) -> None:
                     channel_id, n = _message_index_counts(data[start:end])
                     lost.counts = lost.counts or {}
                     lost.counts[channel_id] = lost.counts.get(channel_id, 0) + n
-            elif opcode == OP_SCHEMA:
-                schema = _schema(data[start:end])
-                file.schemas.setdefault(schema.id, schema)
-            elif opcode == OP_CHANNEL:
-                channel = _channel(data[start:end])
-                file.channels.setdefault(channel.id, channel)
+            elif opcode in (OP_SCHEMA, OP_CHANNEL):
+                _add_definition(file, opcode, data[start:end])
             elif opcode == OP_METADATA:
                 file.metadata.append(_metadata(data[start:end]))
             elif opcode in (OP_DATA_END, OP_FOOTER):
