@@ -2,7 +2,8 @@
 
 * ``Cluster()`` (``--jobs 1``): in this process, no Dask at all;
 * ``Cluster(jobs=N)``: a ``distributed.LocalCluster`` of ``N`` worker processes with one
-  thread each, on the loopback interface, without dashboards, started on first use;
+  thread each, listening on the loopback interface only, without dashboards, started on
+  first use;
 * ``Cluster(scheduler="tcp://HOST:PORT")``: a running scheduler (``dask scheduler`` with
   ``dask worker`` processes, or one that dask-jobqueue / dask-kubernetes started).
 
@@ -53,8 +54,10 @@ class Cluster:
                 except (OSError, TimeoutError) as err:
                     raise ValueError(f"--scheduler {self.scheduler}: cannot connect ({err})") from None
             else:
+                # no dashboard; the scheduler's small HTTP server (health routes) on a free loopback port
                 self._local = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                           host="127.0.0.1", dashboard_address=None, silence_logs=quiet)
+                                           host="127.0.0.1", dashboard_address=None, silence_logs=quiet,
+                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
                 self._client = Client(self._local, set_as_default=False)
         return self._client
 

@@ -118,10 +118,12 @@ class ResultsFile:
             try:
                 record = json.loads(text)
             except json.JSONDecodeError as err:
-                raise ValueError(f"{where}: not a JSON line ({err})") from None
+                record = err
             if number == 1:
                 if record != {"format": FORMAT, "version": VERSION}:
                     raise ValueError(f"{where}: not an {FORMAT} file (version {VERSION})")
+            elif isinstance(record, json.JSONDecodeError):
+                raise ValueError(f"{where}: not a JSON line ({record})")
             elif "describe" in record:
                 self._jobs[record["job"]] = record["describe"]
             elif record.get("job") not in self._jobs:
