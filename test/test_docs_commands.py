@@ -49,9 +49,10 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
     "activeclass demo": ("--episodes", "1"),
     "activeclass evaluate": ("--episodes", "4", "--samples", "50", "--jobs", "1"),
     "activeclass solve": ("--samples", "50"),
-    "activeclass experiment": ("--quick", "--out", "{tmp}/results"),  # not over docs/results
+    "activeclass experiment": ("--quick", "--out", "{tmp}/results", "--force"),  # not over docs/results
     "benchmarks/bench_exact.py": ("--repeat", "1", "--horizons", "2"),
     "benchmarks/bench_domains.py": ("--quick",),
+    "benchmarks/bench_scaleout.py": ("--sizes", "10", "--horizons", "3", "--seeds", "2", "--samples", "20"),
     "activeclass_ros.nodes.bag_player_node": ("--wait-for-subscribers", "0", "--delay", "0"),
 }
 
@@ -63,6 +64,8 @@ NOT_RUN: dict[str, str] = {
     "classifier": "a node: it spins until interrupted (test_nodes.py runs it)",
     "activeclass_ros.nodes.recorder_node": "a node: it spins until interrupted (test_recorder.py runs it)",
     "activeclass view --screenshot": "renders through a Vulkan driver (a GPU or Mesa lavapipe; test_view.py)",
+    "activeclass evaluate --scheduler": "needs a running Dask scheduler (test_scaleout.py starts one)",
+    "dask": "a Dask scheduler or worker: it serves until stopped (test_scaleout.py runs them)",
     "benchmarks/bench_planners.py": "POMCP's closed loop takes minutes even with --quick",
     "benchmarks/bench_recording.py": "demo rounds with and without a recorder, and large bags: minutes",
 }
@@ -148,7 +151,10 @@ def command_key(argv: tuple[str, ...]) -> str:
     program = Path(argv[0]).name
     if program == "activeclass":
         sub = argv[1] if len(argv) > 1 else ""
-        return f"activeclass view --screenshot" if sub == "view" and "--screenshot" in argv else f"activeclass {sub}"
+        for flag in ("--screenshot", "--scheduler"):  # commands whose flag needs more than this test has
+            if flag in argv and f"activeclass {sub} {flag}" in NOT_RUN:
+                return f"activeclass {sub} {flag}"
+        return f"activeclass {sub}"
     if program.startswith("python"):
         return argv[2] if argv[1] == "-m" else argv[1]
     return program
@@ -209,6 +215,8 @@ def _program_length(argv: tuple[str, ...]) -> int:
     """How many leading words name the program: ``activeclass bag info``, ``python -m module``..."""
     if Path(argv[0]).name == "activeclass":
         return 3 if argv[1] == "bag" else 2
+    if Path(argv[0]).name == "dask":  # dask scheduler, dask worker
+        return 2
     if Path(argv[0]).name.startswith("python"):
         return 3 if argv[1] == "-m" else 2
     return 1

@@ -14,7 +14,9 @@ tasks finish in.  (A planner stopped by a wall-clock ``time_limit`` rather than 
 Everything a task needs travels with it, pickled: the jobs (each its problem, or a
 :class:`ScenarioRef` that the worker loads, and its :class:`PlannerSpec`) and the blocks.  A
 worker loads a referenced problem once (:func:`problem_of`, keyed by the job's ``token``) and
-compiles the kernels once per process, so start-up is paid once per worker, not per episode.
+warms a planner up once per kind of problem and planner (:func:`fresh_planner`: the compiled
+kernels' first call happens outside any timed decision), so start-up is paid once per worker,
+not per episode.
 """
 
 from __future__ import annotations
@@ -171,12 +173,26 @@ def problem_of(job: EpisodeJob) -> ClassificationProblem:
     return _problems[job.token]
 
 
+_warmed: set[tuple[str, str]] = set()
+
+
+def fresh_planner(job: EpisodeJob, problem: ClassificationProblem) -> Planner:
+    """A new planner for a block; the first of its kind in this process is preceded by a
+    throw-away decision at the root, which compiles the kernels (so a wall-clock
+    ``time_limit`` never counts compilation, and results do not depend on the worker)."""
+    kind = (type(problem).__qualname__, job.planner.solver)
+    if kind not in _warmed:
+        job.planner.build(problem).plan(problem.root())
+        _warmed.add(kind)
+    return job.planner.build(problem)
+
+
 def run_task(task: Task) -> TaskResult:
     """Run one task (on a worker, or in this process): each block with a fresh planner, in order."""
     start = time.perf_counter()
     out = []
     for job, block in task.blocks:
         problem = problem_of(job)
-        planner = job.planner.build(problem)
+        planner = fresh_planner(job, problem)
         out += [(job.name, k, seeded_episode(problem, planner, job.seed, k, job.true_model)) for k in block]
     return TaskResult(tuple(out), time.perf_counter() - start)
