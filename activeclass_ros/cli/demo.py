@@ -2,7 +2,7 @@
 
 Starts ``simulator`` and ``classifier`` (the same executables as ``ros2 run``) with the params
 files of ``config/params`` (``--set`` overrides go to both as their ``overrides`` parameter) on
-a random ROS domain limited to this host, starts each episode through the
+a free ROS domain limited to this host (see :func:`claim_domain`), starts each episode through the
 ``/activeclass/reset_episode`` service, waits for every target's decision and prints the
 success rate (decision equals the ground truth), mean cost and steps, and the
 decision latency: observation header stamp (set by the simulator when it publishes) to
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import fcntl
 import json
 import os
 import random
@@ -49,7 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the simulator and the planners")
     add_planner_option_arguments(p)
     p.add_argument("--episode-timeout", type=float, default=60.0, help="seconds to wait for an episode's decisions")
-    p.add_argument("--domain-id", type=int, default=None, help="ROS domain id (default: random in 1..101)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS domain id, checked free (default: a free one drawn from 1..101)")
     p.add_argument("--json", action="store_true", help="end with one JSON line of the summary")
     p.add_argument("--record", metavar="BAG.mcap", help="record every topic to this MCAP bag (recorder node); "
                                                          "a name without .mcap records a rosbag2 directory")
@@ -65,6 +67,45 @@ def isolated_environment(domain_id: int) -> dict[str, str]:
     env = {"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}  # no shared-memory files left behind by a killed node
     return env
+
+
+#: Seconds a candidate ROS domain is watched for other nodes before the demo takes it.
+DOMAIN_PROBE_SECONDS = 1.5
+#: The domain ids the demo draws from (those every DDS port mapping allows on one host).
+DOMAIN_IDS = range(1, 102)
+
+
+def _lock_domain(domain_id: int):
+    """An exclusive, non-blocking lock of ``domain_id`` among the demos of this host (the open
+    lock file, held while it stays open), or ``None`` when another demo holds it."""
+    lock = open(Path(tempfile.gettempdir()) / f"activeclass-ros-domain-{domain_id}.lock", "a")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        return None
+    return lock
+
+
+def claim_domain(requested: int | None):
+    """A ROS domain nobody uses: locked against the other demos of this host and with no node
+    found on it in :data:`DOMAIN_PROBE_SECONDS`.  ``requested`` (``--domain-id``) is checked the
+    same way and refused when busy; otherwise the ids are tried in random order.  Returns the
+    domain and its lock (keep it open while the demo runs)."""
+    from .episode_driver import domain_nodes  # rclpy only for this command
+
+    if requested is not None and requested not in DOMAIN_IDS:
+        raise CommandError(f"--domain-id {requested}: choose one in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1}")
+    for domain_id in [requested] if requested is not None else random.sample(DOMAIN_IDS, len(DOMAIN_IDS)):
+        lock = _lock_domain(domain_id)
+        users = ["another activeclass demo"] if lock is None else domain_nodes(domain_id, DOMAIN_PROBE_SECONDS)
+        if not users:
+            return domain_id, lock
+        if lock is not None:
+            lock.close()
+        if requested is not None:
+            raise CommandError(f"ROS domain {domain_id} is in use ({', '.join(users[:5])}); choose another --domain-id")
+    raise CommandError(f"no free ROS domain in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1}")
 
 
 def _die_with_parent() -> None:
@@ -126,9 +167,6 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1 or args.targets < 1:
         raise CommandError("--episodes and --targets must be at least 1")
     started = time.perf_counter()
-    domain_id = args.domain_id if args.domain_id is not None else random.randint(1, 101)
-    ros_env = isolated_environment(domain_id)
-    os.environ.update(ros_env)  # this process joins the domain as the episode driver
     from .episode_driver import DriverError, EpisodeDriver  # rclpy only for this command
 
     parse_overrides(args.set)  # a malformed --set fails here, not in the nodes
@@ -157,7 +195,11 @@ def run(args: argparse.Namespace) -> int:
                                        overrides=launch_overrides(params / "classifier.yaml", classifier),
                                        planner=args.planner, seed=args.seed, run_parameters=run_parameters,
                                        force=args.force)
-    with tempfile.TemporaryDirectory(prefix="activeclass-demo-") as log_dir:
+    os.environ.update(isolated_environment(0))  # localhost discovery for the probe (its domain is explicit)
+    domain_id, domain_lock = claim_domain(args.domain_id)
+    ros_env = isolated_environment(domain_id)
+    os.environ.update(ros_env)  # this process joins the domain as the episode driver
+    with domain_lock, tempfile.TemporaryDirectory(prefix="activeclass-demo-") as log_dir:
         nodes = [
             NodeProcess("simulator_node", params / "simulator.yaml", simulator, {**os.environ, **ros_env},
                         Path(log_dir)),

@@ -31,6 +31,28 @@ class DriverError(RuntimeError):
     """The nodes did not come up or answer in time."""
 
 
+def domain_nodes(domain_id: int, seconds: float) -> list[str]:
+    """The nodes another process runs on ROS domain ``domain_id``, as discovery finds them within
+    ``seconds`` (sooner when one shows up); empty for a free domain."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node = Node("activeclass_domain_probe", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        end = time.monotonic() + seconds
+        others: list[str] = []
+        while not others and time.monotonic() < end:
+            executor.spin_once(timeout_sec=SPIN_STEP)
+            others = [f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()
+                      if name != node.get_name()]
+        executor.shutdown()
+        node.destroy_node()
+        return others
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 class EpisodeDriver:
     """Context manager: a node on ``domain_id`` that runs and records episodes.
 

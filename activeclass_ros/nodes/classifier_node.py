@@ -19,6 +19,10 @@ mean fewer simulations each, not later actions.  ``PlannedAction.simulations`` s
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # a signal during the imports below is a clean stop too
+    from . import stop_quietly_on_signals
+    stop_quietly_on_signals()
+
 import math
 import sys
 import threading
@@ -265,8 +269,9 @@ class ClassifierNode(Node):
         elif update.status == BeliefStatus.REJECTED:
             self.get_logger().warning(f"rejected observation (target {report.target_id[:64]!r}, episode "
                                       f"{report.episode}, step {report.step}): {update.detail}")
-        if update.status != BeliefStatus.REJECTED:
-            pending.pop(report.target_id, None)  # an older report of the target is moot
+        moot = pending.pop(report.target_id, None) if update.status != BeliefStatus.REJECTED else None
+        if moot is not None:  # a newer report of the target came first: answer the older one unplanned
+            self.answer(moot.arrival, moot.update, None)
         if update.plan_next:
             deadline = None if self.deadline is None else arrival.perf + self.deadline - PUBLISH_MARGIN
             pending[report.target_id] = PendingPlan(arrival, update, deadline)

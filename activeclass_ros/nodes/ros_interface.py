@@ -7,17 +7,20 @@ adds the QoS profiles.
 ==========================  =====================================  ===============================
 name                        type                                   QoS
 ==========================  =====================================  ===============================
-/activeclass/observation    activeclass_msgs/TargetObservation     reliable, volatile, keep last 50
-/activeclass/action         activeclass_msgs/PlannedAction         reliable, volatile, keep last 50
-/activeclass/belief         activeclass_msgs/Belief                reliable, volatile, keep last 50
-/activeclass/decision       activeclass_msgs/ClassificationDecision  reliable, transient local, 50
-/activeclass/ground_truth   activeclass_msgs/GroundTruth           reliable, transient local, 50
+/activeclass/observation    activeclass_msgs/TargetObservation     reliable, volatile, keep last 1000
+/activeclass/action         activeclass_msgs/PlannedAction         reliable, volatile, keep last 1000
+/activeclass/belief         activeclass_msgs/Belief                reliable, volatile, keep last 1000
+/activeclass/decision       activeclass_msgs/ClassificationDecision  reliable, transient local, 1000
+/activeclass/ground_truth   activeclass_msgs/GroundTruth           reliable, transient local, 1000
 /activeclass/reset_episode  activeclass_msgs/ResetEpisode (srv)    services default
 ==========================  =====================================  ===============================
 
-Why: a lost observation or action stalls a lock-step episode, so both are reliable; 50 keeps a
-burst of several targets queued.  Decisions and ground truth are *latched* (transient local):
-an evaluator or recorder that starts late still gets the last 50 of them.
+Why: a lost observation or action stalls a lock-step episode, so both are reliable; 1000 keeps a
+burst of many targets queued (80 targets starting at once, a burst of 2000 reports: the
+classifier's callback only queues, so the middleware queue drains at once; what is lost anyway
+is counted through the ``message_lost`` QoS event and recovered by the re-send protocol,
+``docs/ros.md``).  Decisions and ground truth are *latched* (transient local): an evaluator or
+recorder that starts late still gets the last 1000 of them.
 """
 
 from __future__ import annotations
@@ -30,8 +33,8 @@ from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_
                                 DECISION_TYPE, GROUND_TRUTH_TOPIC, GROUND_TRUTH_TYPE, OBSERVATION_TOPIC,
                                 OBSERVATION_TYPE, RESET_EPISODE_SERVICE)
 
-#: Queue depth of every topic: enough for one step of many targets, or many latched episodes.
-DEPTH = 50
+#: Queue depth of every topic: enough for a burst of many targets, or many latched episodes.
+DEPTH = 1000
 
 
 def _reliable(durability: DurabilityPolicy) -> QoSProfile:

@@ -21,6 +21,10 @@ is :class:`~activeclass_ros.online.simulation.Simulation`; parameters:
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # a signal during the imports below is a clean stop too
+    from . import stop_quietly_on_signals
+    stop_quietly_on_signals()
+
 import sys
 import time
 import uuid

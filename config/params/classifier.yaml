@@ -16,4 +16,6 @@ classifier:
     estimator: max          # CB-AMS: max | paper (docs/planners.md)
     backup: bellman         # MCTS: bellman | mean (docs/planners.md)
     # target_ids: ["t0", "t1"]     # accepted targets; unset: any target announced at step 0
+    max_targets: 100        # targets tracked at once (a planner each); a decided one is evicted for a new one
+    session_timeout: 30.0   # seconds without a report before an open episode ends ABORTED; 0: never
     rerun: ""               # live rerun logging: "" off | spawn | rerun+http://127.0.0.1:9876/proxy | run.rrd

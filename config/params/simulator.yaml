@@ -15,3 +15,4 @@ simulator:
     max_steps: 0            # the world ends an episode after this many steps; 0: the scenario's H
     auto_episodes: 0        # episodes started without the reset service; 0: only by service
     min_subscribers: 1      # observation subscribers to wait for before an episode's first reports
+    resend_timeout: 2.0     # seconds without an answer before a target's last report is sent again; 0: never
