@@ -18,6 +18,9 @@ from activeclass_ros.domains.scenarios import load_problem
 from random_models import random_problem
 from test_ams import RANDOM_CASES
 
+#: The planners that work on any problem ("heuristic" needs the problem's default policy).
+SEARCH_PLANNERS = tuple(name for name in PLANNER_NAMES if name != "heuristic")
+
 
 def test_bellman_backup_converges_to_mu_star(medical, medical_exact):
     """20,000 simulations visit the whole unfolding (1,280 nodes), where the partial Bellman
@@ -122,7 +125,7 @@ def terminal_nodes(problem) -> dict[Outcome, Node]:
     }
 
 
-@pytest.mark.parametrize("name", PLANNER_NAMES)
+@pytest.mark.parametrize("name", SEARCH_PLANNERS)
 @pytest.mark.parametrize("outcome", [Outcome.CLASSIFIED, Outcome.UNSAFE, Outcome.HORIZON_REACHED,
                                      Outcome.COST_EXHAUSTED])
 def test_planner_at_a_terminal_or_action_less_node_answers_clearly(medical, name, outcome):
@@ -133,7 +136,7 @@ def test_planner_at_a_terminal_or_action_less_node_answers_clearly(medical, name
     assert result.value == (1.0 if outcome == Outcome.CLASSIFIED else 0.0)
 
 
-@pytest.mark.parametrize("name", PLANNER_NAMES)
+@pytest.mark.parametrize("name", SEARCH_PLANNERS)
 def test_every_planner_returns_an_available_action_and_a_probability(medical, medical_exact, name):
     result = make_planner(name, medical, samples=300, seed=0).plan(medical.root())
     assert result.action in medical.available_actions(medical.root())
@@ -143,8 +146,8 @@ def test_every_planner_returns_an_available_action_and_a_probability(medical, me
 
 
 # ---------------------------------------------------------------------- the problem's rollout hook
-def wildlife(rollout_hook: bool = True):
-    problem = load_problem("wildlife", {"grid_size": 8, "seed": 3})
+def wildlife(rollout_hook: bool = True, horizon: int = 20):
+    problem = load_problem("wildlife", {"grid_size": 8, "seed": 3, "horizon": horizon})
     if not rollout_hook:
         problem.rollout = None  # hides the hook: rollouts enumerate successors through the graph
     return problem
@@ -169,15 +172,25 @@ def test_rollout_hook_simulates_the_leaves_outside_the_graph():
 @pytest.mark.parametrize("rollout_hook", [True, False])
 def test_first_simulation_estimates_the_random_policy_after_the_first_action(rollout_hook):
     """A one-simulation search values action 0 by one rollout from the child it draws: over
-    many seeds its mean is the value of "action 0, then random moves", estimated directly."""
-    problem = wildlife(rollout_hook)
+    many seeds its mean is the value of "action 0, then the rollout policy" (the hook's default
+    policy, or random moves through the graph), estimated directly."""
+    horizon = 6 if rollout_hook else 20  # the default policy classifies within 20 steps every time
+    problem = wildlife(rollout_hook, horizon)
     planner = MCTSPlanner(problem, samples=1, seed=0)
     returns = []
     for seed in range(400):
         planner.reset(seed=seed)
         returns.append(planner.plan(problem.root()).stats["action_values"][0])
-    rng, rollout = np.random.default_rng(99), wildlife().rollout
-    direct = [rollout(problem.sample_successor(problem.root(), 0, rng), rng) for _ in range(2000)]
+    rng, hooked = np.random.default_rng(99), wildlife(horizon=horizon)
+    direct = []
+    for _ in range(2000):
+        node = problem.sample_successor(problem.root(), 0, rng)
+        if rollout_hook:
+            direct.append(hooked.rollout(node, rng)[0])
+            continue
+        while problem.outcome(node) == Outcome.OPEN:
+            node = problem.sample_successor(node, int(rng.integers(problem.n_actions)), rng)
+        direct.append(float(problem.outcome(node) == Outcome.CLASSIFIED))
     assert 0.2 < np.mean(direct) < 0.8
     error = np.hypot(np.std(returns) / np.sqrt(len(returns)), np.std(direct) / np.sqrt(len(direct)))
     assert abs(np.mean(returns) - np.mean(direct)) < 4 * error

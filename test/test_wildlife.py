@@ -7,12 +7,14 @@ import math
 import numpy as np
 import pytest
 
+from activeclass_ros.core.episode import ModelWorld, play_episode
 from activeclass_ros.core.model import ModelError, Task
 from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import Grid, line_of_sight
 from activeclass_ros.domains.wildlife import DetectionModel, WildlifeLayout, WildlifeProblem
 from activeclass_ros.domains.scenarios import load_problem
+from activeclass_ros.core.solvers import make_planner
 
 JOINT = ("kangaroo+kangaroo", "kangaroo+other", "other+kangaroo", "other+other")
 
@@ -75,18 +77,83 @@ def test_accuracy_table_agrees_with_the_bresenham_line_of_sight():
         assert got == pytest.approx(paper_accuracy(math.dist(cu, ca), line_of_sight(grid, cu, ca)))
 
 
-def test_animals_walk_back_and_forth_and_bounce_off_obstacles():
-    problem = hand_made(obstacles=[(2, 6)], animals=((2, 4), (5, 2)), axes=(1, 0), headings=(0, 1))
+def test_animals_walk_back_and_forth_across_the_grid_over_obstacles():
+    """Section 5.3: "back-and-forth across the gridworld" -- obstacles block the camera, not the animals."""
+    problem = hand_made(obstacles=[(2, 6), (3, 2)], animals=((2, 4), (5, 2)), axes=(1, 0), headings=(0, 1))
     state, trail = problem.initial_state, []
-    for _ in range(12):
+    for _ in range(14):
         state = int(problem.next_states(np.array([state]), 0)[0])
         trail.append(problem.target_cells(state))
     first = [cells[0] for cells in trail]
     second = [cells[1] for cells in trail]
-    # animal 1 heads east, turns before the obstacle at (2, 6), walks to the west wall and back
-    assert first[:7] == [(2, 5), (2, 4), (2, 3), (2, 2), (2, 1), (2, 0), (2, 1)]
-    # animal 2 heads north, bounces off the top border
-    assert second[:7] == [(4, 2), (3, 2), (2, 2), (1, 2), (0, 2), (1, 2), (2, 2)]
+    # animal 1 heads east over the obstacle at (2, 6), turns at the east border, walks to the west one
+    assert first == [(2, 5), (2, 6), (2, 7), (2, 6), (2, 5), (2, 4), (2, 3), (2, 2), (2, 1), (2, 0), (2, 1),
+                     (2, 2), (2, 3), (2, 4)]
+    # animal 2 heads north over the obstacle at (3, 2), turns at the top border
+    assert second[:8] == [(4, 2), (3, 2), (2, 2), (1, 2), (0, 2), (1, 2), (2, 2), (3, 2)]
+
+
+def test_closed_form_animal_cell_agrees_with_the_step_table():
+    from activeclass_ros.domains.wildlife import _animal_cell_after
+
+    problem = load_problem("wildlife", {"grid_size": 13, "obstacle_density": 0.3, "seed": 2})
+    grid = problem.layout.grid
+    for sub in range(0, 2 * problem.n_cells, 7):
+        for j, axis in enumerate(problem.layout.animal_axes):
+            walked = sub
+            for k in range(40):
+                assert _animal_cell_after(sub, axis, grid.n_rows, grid.n_cols, k) == walked // 2, (sub, axis, k)
+                walked = int(problem._animal_next[j][walked])
+
+
+def shadowing(size=30, seed=1, steps=60):
+    """A heuristic episode's UAV and animal cells (``heuristic`` planner, true model 0, no obstacles)."""
+    problem = load_problem("wildlife", {"grid_size": size, "seed": seed, "horizon": steps, "obstacle_density": 0.0})
+    planner = make_planner("heuristic", problem, seed=0)
+    world = ModelWorld(problem, np.random.default_rng(seed), true_model=0)
+    trail = []
+    play_episode(problem, planner, world, 0, on_step=lambda s: trail.append(
+        (s.next_node, problem.sensor_cell(s.next_node.state), problem.target_cells(s.next_node.state))))
+    return problem, trail
+
+
+def test_default_policy_intercepts_an_animal_and_shadows_it():
+    problem, trail = shadowing()
+    gaps = [min(abs(uav[0] - a[0]) + abs(uav[1] - a[1]) for a in animals) for _, uav, animals in trail]
+    start = problem.sensor_cell(problem.initial_state), problem.target_cells(problem.initial_state)
+    assert min(abs(start[0][0] - a[0]) + abs(start[0][1] - a[1]) for a in start[1]) > 5  # starts out of range
+    first = [abs(uav[0] - a[0]) + abs(uav[1] - a[1]) for _, uav, (a, _) in trail]
+    second = [abs(uav[0] - b[0]) + abs(uav[1] - b[1]) for _, uav, (_, b) in trail]
+    met = next(i for i, g in enumerate(gaps) if g <= 1)  # next to an animal, as early as possible:
+    shadowed, j = (first, 0) if first[met] <= 1 else (second, 1)
+    earliest = next(k for k, (_, _, cells) in enumerate(trail)
+                    if abs(start[0][0] - cells[j][0]) + abs(start[0][1] - cells[j][1]) <= k + 2)
+    assert met <= earliest + 1
+    # it stays on or next to that animal until the animal is settled, and the episode classifies
+    settled = next(i for i, (node, _, _) in enumerate(trail)
+                   if max(node.belief[0] + node.belief[1], node.belief[0] + node.belief[2]) > 0.9)
+    assert met <= settled and all(g <= 1 for g in shadowed[met:settled + 1])
+    assert problem.outcome(trail[-1][0]) == Outcome.CLASSIFIED
+
+
+
+def test_default_policy_moves_are_open_and_take_the_shorter_way_round_a_wall():
+    wall = [(r, 4) for r in range(0, 7)]  # a wall with a gap at the bottom row
+    problem = hand_made(obstacles=wall, uav=(1, 2), animals=((1, 6), (1, 6)), axes=(0, 0), headings=(0, 0))
+    rng = np.random.default_rng(0)
+    node, cells = problem.root(), []
+    for _ in range(12):
+        action = problem.default_action(node, rng)
+        node = problem.sample_successor(node, action, rng)
+        cells.append(problem.sensor_cell(node.state))
+    assert all(a != b for a, b in zip([(1, 2)] + cells, cells))  # never a blocked move
+    through = cells.index((7, 4))  # the gap: the only way east
+    assert through <= 8 and all(c[1] < 4 for c in cells[:through]) and all(c[1] >= 4 for c in cells[through:])
+
+
+def test_heuristic_planner_needs_a_default_policy(medical):
+    with pytest.raises(ValueError, match="no default policy"):
+        make_planner("heuristic", medical)
 
 
 def test_uav_moves_and_blocked_moves_stay():
@@ -127,22 +194,27 @@ def test_merged_outcomes_when_an_animal_is_out_of_sight():
 
 
 def test_compiled_rollout_matches_sampling_the_belief_mdp():
-    """The rollout kernel (random moves until G or H) has the success rate of the same loop
-    written with :meth:`sample_successor` and the status test of the base class."""
-    problem = hand_made(animals=((2, 4), (4, 2)))
-    problem = WildlifeProblem(problem.layout, problem.detection, problem.task.replace(horizon=8))
+    """The rollout kernel (the default policy until G or H) has the success rate and mean
+    length of the same loop written with :meth:`default_action`, :meth:`sample_successor` and
+    the outcome rule of the base class."""
+    problem = hand_made(animals=((2, 5), (6, 1)), axes=(0, 1))
+    problem = WildlifeProblem(problem.layout, problem.detection, problem.task.replace(horizon=5))
     rng = np.random.default_rng(4)
     n = 2000
-    compiled = sum(problem.rollout(problem.root(), rng) for _ in range(n)) / n
-    wins = 0
+    compiled = [problem.rollout(problem.root(), rng) for _ in range(n)]
+    wins, lengths = 0, []
     for _ in range(n):
         node = problem.root()
-        while problem.outcome(node) == Outcome.OPEN and node.step < problem.horizon:
-            node = problem.sample_successor(node, int(rng.integers(4)), rng)
+        while problem.outcome(node) == Outcome.OPEN:
+            node = problem.sample_successor(node, problem.default_action(node, rng), rng)
         wins += problem.outcome(node) == Outcome.CLASSIFIED
+        lengths.append(node.step)
     reference = wins / n
     assert 0.05 < reference < 0.95
-    assert abs(compiled - reference) <= 4.5 * math.sqrt(2 * reference * (1 - reference) / n)
+    rate = sum(r for r, _ in compiled) / n
+    assert abs(rate - reference) <= 4.5 * math.sqrt(2 * reference * (1 - reference) / n)
+    assert abs(np.mean([k for _, k in compiled]) - np.mean(lengths)) <= 4.5 * np.std(lengths) * math.sqrt(2 / n)
+    assert all((r == 0.0 and k == 5) or (r == 1.0 and 1 <= k <= 5) for r, k in compiled)  # failing: the horizon
 
 
 @pytest.mark.parametrize("true_model", [0, 2])
@@ -191,13 +263,13 @@ def test_layouts_are_seeded_and_large_grids_work():
     assert a.initial_state == b.initial_state != c.initial_state
     grid = a.layout.grid
     for cell in (a.sensor_cell(a.initial_state),) + a.target_cells(a.initial_state):
-        assert grid.is_free(cell)
+        assert grid.is_free(cell)  # every start is free
     node = a.root()
     rng = np.random.default_rng(0)
     for step in range(200):
         node = a.sample_successor(node, step % 4, rng)
-        for cell in (a.sensor_cell(node.state),) + a.target_cells(node.state):
-            assert grid.is_free(cell)
+        assert grid.is_free(a.sensor_cell(node.state))  # the UAV never enters an obstacle
+        assert all(grid.contains(cell) for cell in a.target_cells(node.state))  # animals may walk over one
 
 
 @pytest.mark.parametrize("overrides, message", [

@@ -27,7 +27,9 @@ the value of the extracted policy's action, the quantity the DP of Section 4.1 p
 -- which is biased slightly *upwards* (a maximum over noisy means) and returns about 0.77
 at ``N_i = 300``.  Both sample by UCB1 over the stored child values; only what a node stores
 differs.  The
-policy is the argmax of the per-action means ``Q(q,a)/N(q,a)`` (ties: lowest index).
+policy is the argmax of the per-action means ``Q(q,a)/N(q,a)``; equal means go to the
+problem's ``default_action`` when it is among them, else to a random one (the planner's
+seeded stream).
 
 Departures, all documented: only affordable actions are sampled (the paper also samples
 actions with ``e' > D`` whose estimate is 0: the maximum is the same, and ``P~`` loses a
@@ -123,7 +125,10 @@ class CBAMSPlanner(Planner):
         self.graph = BeliefGraph(problem)
         self._stack = np.zeros(problem.horizon + 2, dtype=np.int64)
         self._request = np.zeros(2, dtype=np.int64)
+        policy = getattr(problem, "default_action", None)
+        self._default_policy = policy if callable(policy) else None
         self.uniforms = UniformStream(seed)
+        self._tie_rng = self._derived_rng()
         self.reset()
         self._run_kernel(np.array([-1, 0], dtype=np.int64), 0)  # compile (or load) the kernel now
 
@@ -131,6 +136,7 @@ class CBAMSPlanner(Planner):
         """New episode: forget the memoised estimates (keep the graph); reseed when ``seed`` is given."""
         if seed is not None:
             self.uniforms = UniformStream(seed)
+            self._tie_rng = self._derived_rng()
         self.graph.trim()
         n, a = self.graph.capacity, self.problem.n_actions
         self.drawn = np.zeros(n, dtype=np.int64)
@@ -139,6 +145,10 @@ class CBAMSPlanner(Planner):
         self.value = np.full(n, np.nan)
         self.pending_action = np.zeros(n, dtype=np.int64)
         self.pending_child = np.full(n, -1, dtype=np.int64)
+
+    def _derived_rng(self) -> np.random.Generator:
+        """The tie-breaker's Generator: a child of the seed sequence of the planner's uniform stream."""
+        return np.random.default_rng(self.uniforms.rng.bit_generator.seed_seq.spawn(1)[0])
 
     def _plan(self, node: Node, deadline: float | None) -> PlanResult:
         if deadline is None and self.time_limit is not None:
@@ -158,7 +168,7 @@ class CBAMSPlanner(Planner):
                 self.uniforms.refill()
             if deadline is not None and time.perf_counter() >= deadline and self.count[root].any():
                 break
-        return self._answer(root, int(sim[_DRAWS]))
+        return self._answer(node, root, int(sim[_DRAWS]))
 
     def _run_kernel(self, sim: np.ndarray, draw_limit: int) -> int:
         return _cbams(*self.graph.kernel_arrays(), self.drawn, self.count, self.total, self.value, self.pending_action,
@@ -172,11 +182,16 @@ class CBAMSPlanner(Planner):
             resized(x, n, 0) for x in (self.drawn, self.count, self.total, self.pending_action))
         self.value, self.pending_child = resized(self.value, n, np.nan), resized(self.pending_child, n, -1)
 
-    def _answer(self, root: int, draws: int) -> PlanResult:
-        """Policy extraction: the argmax of the per-action means at ``root`` (ties: lowest index)."""
+    def _answer(self, node: Node, root: int, draws: int) -> PlanResult:
+        """Policy extraction: the argmax of the per-action means at ``root`` (ties: the default
+        policy's action when among them, else a seeded random one)."""
         count, total = self.count[root], self.total[root]
         means = np.where(count > 0, total / np.maximum(count, 1), -np.inf)
-        best = int(np.argmax(means))
+        tied = np.flatnonzero(means == means.max())
+        fallback = -1
+        if len(tied) > 1 and self._default_policy is not None:
+            fallback = int(self._default_policy(node, self._tie_rng))
+        best = fallback if fallback in tied else int(tied[0] if len(tied) == 1 else self._tie_rng.choice(tied))
         complete = not np.isnan(self.value[root])
         if complete:
             value = float(self.value[root])

@@ -52,7 +52,15 @@ Beyond the pseudocode (measured in ``docs/planners.md``):
 
 Anytime: a decision stops after ``samples`` simulations or at the deadline, whichever comes
 first (at least one simulation runs), and returns the best action found so far -- the
-argmax of ``Q(q0, a)`` (Alg. 3 line 18), ties to the most visited, then the lowest index.
+argmax of ``Q(q0, a)`` (Alg. 3 line 18).  Ties go, in turn, to the problem's
+``default_action`` when it is among them (the fallback when the search has no signal), to
+the action whose successful hooked rollouts reached ``G`` in fewer steps on average (classify
+sooner: the slack is kept), and to a random one drawn from the planner's seeded stream.  Without the rollout
+hook values tie when they are equal (e.g. all 0 when no rollout reaches ``G``); with it the
+returns are 0/1, so an action ties with the best when their difference is within
+:data:`TIE_SIGMAS` binomial standard errors ``sqrt(Q (1 - Q) / N)`` of the two -- at 50 ms a
+decision on a 100 x 100 grid runs about 140 rollouts, whose noise (a few points) would
+otherwise pick among nearly equal actions at random and waste the slack.
 """
 
 from __future__ import annotations
@@ -75,6 +83,10 @@ _SELECT, _ROLLOUT, _HOOKED = 0, 1, 2
 #: ``request[0]`` needs the problem's ``rollout`` hook; its return goes into ``rollout[_RETURN]``.
 NEED_ROLLOUT = 3
 _RETURN, _WEIGHT = 0, 1
+
+#: With 0/1 rollout returns, root actions whose values differ by at most this many standard
+#: errors of the difference tie (and go to the sooner goal, then the default policy).
+TIE_SIGMAS = 1.0
 
 #: Longest stretch of simulations between two looks at the clock, in seconds.
 _CLOCK_INTERVAL = 0.002
@@ -238,8 +250,12 @@ class MCTSPlanner(Planner):
         self._request = np.zeros(2, dtype=np.int64)
         hook = getattr(problem, "rollout", None)
         self._rollout_hook = hook if callable(hook) else None
+        policy = getattr(problem, "default_action", None)
+        self._default_policy = policy if callable(policy) else None
         self.uniforms = UniformStream(seed)
-        self._rollout_rng = self._derived_rng()
+        self._rollout_rng, self._tie_rng = self._derived_rng(), self._derived_rng()
+        self._goal_steps = np.zeros(problem.n_actions)  # per root action, this decision: steps to G of
+        self._goal_rollouts = np.zeros(problem.n_actions, dtype=np.int64)  # the hooked rollouts that reached it
         self.reset()
         self._run_kernel(np.zeros(5, dtype=np.int64), 0)  # compile (or load) the kernel now, not in a timed decision
 
@@ -247,7 +263,7 @@ class MCTSPlanner(Planner):
         """New episode: drop the statistics (keep the graph); reseed when ``seed`` is given."""
         if seed is not None:
             self.uniforms = UniformStream(seed)
-            self._rollout_rng = self._derived_rng()
+            self._rollout_rng, self._tie_rng = self._derived_rng(), self._derived_rng()
         self.graph.trim()
         n, a = self.graph.capacity, self.problem.n_actions
         self.visits = np.zeros(n, dtype=np.int64)  # n(q): passes through q, its expansion included
@@ -256,15 +272,17 @@ class MCTSPlanner(Planner):
         self.value = np.zeros(n)  # V(q): rollout return of a leaf, max_a Q(q, a) once expanded (bellman)
 
     def _derived_rng(self) -> np.random.Generator:
-        """The rollout hook's Generator: a child of the seed sequence of the planner's uniform stream."""
+        """A Generator (the rollout hook's, the tie-breaker's): the next child of the seed
+        sequence of the planner's uniform stream."""
         return np.random.default_rng(self.uniforms.rng.bit_generator.seed_seq.spawn(1)[0])
 
     def _plan(self, node: Node, deadline: float | None) -> PlanResult:
         if deadline is None and self.time_limit is not None:
             deadline = time.perf_counter() + self.time_limit
         root = self.graph.node_id(node)
+        self._goal_steps[:], self._goal_rollouts[:] = 0.0, 0
         finished = self._simulate(root, deadline)
-        return self._answer(root, finished)
+        return self._answer(node, root, finished)
 
     def _simulate(self, root: int, deadline: float | None) -> int:
         """Run up to ``samples`` simulations from ``root`` before ``deadline``; returns how many."""
@@ -280,8 +298,13 @@ class MCTSPlanner(Planner):
             elif code == NEED_RANDOM:
                 self.uniforms.refill()
             elif code == NEED_ROLLOUT:
-                self._rollout[_RETURN] = float(self._rollout_hook(self._leaf_node(int(self._request[0])),
-                                                                  self._rollout_rng))
+                leaf = self._leaf_node(int(self._request[0]))
+                reward, steps = self._rollout_hook(leaf, self._rollout_rng)
+                self._rollout[_RETURN] = float(reward)
+                if reward > 0.0:  # the goal after this many steps from the root, under its first action
+                    first = self._path_action[0]
+                    self._goal_steps[first] += leaf.step + steps - self.graph.step[root]
+                    self._goal_rollouts[first] += 1
             if deadline is not None:
                 now = time.perf_counter()
                 if now >= deadline and sim[_FINISHED] > 0:
@@ -315,12 +338,17 @@ class MCTSPlanner(Planner):
                        self._request, target, self.exploration, self.backup == "bellman",
                        self._rollout_hook is not None)
 
-    def _answer(self, root: int, finished: int) -> PlanResult:
-        """The best action so far: argmax of ``Q(q0, a)``, ties to the most visited, then the lowest index."""
+    def _answer(self, node: Node, root: int, finished: int) -> PlanResult:
+        """The best action so far: argmax of ``Q(q0, a)``, ties broken by :meth:`_break_tie`."""
         count, total = self.count[root], self.total[root]
         tried = np.flatnonzero(count > 0)
         means = total[tried] / count[tried]
-        best = int(tried[np.lexsort((tried, -count[tried], -means))[0]])  # lexsort: last key first
+        top = int(np.argmax(means))
+        tolerance = 0.0
+        if self._rollout_hook is not None:  # 0/1 returns: binomial noise of each mean
+            noise = means * (1.0 - means) / count[tried]
+            tolerance = TIE_SIGMAS * np.sqrt(noise[top] + noise)
+        best = self._break_tie(node, tried[means >= means[top] - tolerance])
         available = self.graph.first_edge[root] != UNAVAILABLE
         stats = {
             "backup": self.backup,
@@ -330,3 +358,17 @@ class MCTSPlanner(Planner):
             "graph_nodes": self.graph.n_nodes,
         }
         return PlanResult(best, float(total[best] / count[best]), finished, stats=stats)
+
+    def _break_tie(self, node: Node, tied: np.ndarray) -> int:
+        """One of the equally valued root actions ``tied``: ``default_action`` if among them,
+        else the fewest mean steps to ``G`` over this decision's successful hooked rollouts,
+        else a random one."""
+        if len(tied) > 1 and self._default_policy is not None:
+            fallback = int(self._default_policy(node, self._tie_rng))
+            if fallback in tied:
+                return fallback
+        if len(tied) > 1 and self._goal_rollouts[tied].any():
+            reached = self._goal_rollouts[tied]
+            steps = np.where(reached > 0, self._goal_steps[tied] / np.maximum(reached, 1), np.inf)
+            tied = tied[steps == steps.min()]
+        return int(tied[0]) if len(tied) == 1 else int(self._tie_rng.choice(tied))

@@ -64,13 +64,20 @@ class Expansion:
 class ClassificationProblem(ABC):
     """Belief-MDP view of an active classification problem: dynamics + :class:`Task`.
 
-    Optional hook ``rollout(node, rng) -> float`` (no default; looked up with ``getattr``):
-    the Simulate phase of Algorithm 3 from the open ``node`` -- uniformly random available
-    actions, successors drawn from eq. (1) with ``rng`` (a ``numpy.random.Generator``), until
-    a terminal node -- returning 1.0 if it reaches ``G`` and 0.0 otherwise (unsafe, cost bound,
-    horizon).  When a problem has it, :class:`~activeclass_ros.core.mcts.MCTSPlanner` calls it
-    at each new leaf instead of enumerating rollout nodes into its belief graph, which pays off
-    where a compiled simulator is much cheaper than enumerating successors (wildlife).
+    Optional hook ``rollout(node, rng) -> (reward, steps)`` (no default; looked up with
+    ``getattr``): the Simulate phase of Algorithm 3 from the open ``node`` -- the problem's
+    default policy (or uniformly random available actions), successors drawn from eq. (1) with
+    ``rng`` (a ``numpy.random.Generator``), until a terminal node -- returning ``reward`` 1.0
+    if it reaches ``G`` and 0.0 otherwise (unsafe, cost bound, horizon), and the ``steps``
+    taken.  When a problem has it, :class:`~activeclass_ros.core.mcts.MCTSPlanner` calls it at
+    each new leaf instead of enumerating rollout nodes into its belief graph, which pays off
+    where a compiled simulator is much cheaper than enumerating successors (wildlife), and
+    prefers, among equally valued actions, the one whose rollouts classify in fewer steps.
+
+    Optional hook ``default_action(node, rng) -> int``: an informed policy that needs no
+    search (``rng`` breaks its ties).  MCTS and CB-AMS take it among equally valued actions
+    (e.g. when no rollout reached ``G``), and the ``heuristic`` planner
+    (:mod:`~activeclass_ros.core.heuristic`) follows it alone.
     """
 
     name: str

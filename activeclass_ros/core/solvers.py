@@ -8,7 +8,7 @@ from .planner import ExactPlanner, Planner
 from .problem import ClassificationProblem
 
 #: Names accepted by ``--solver`` / ``--planner`` and the classifier node's ``planner`` parameter.
-PLANNER_NAMES = ("exact", "ams", "mcts")
+PLANNER_NAMES = ("exact", "ams", "mcts", "heuristic")
 
 #: Sampling planners: name -> (module under ``core``, class, default ``samples``).  They are
 #: imported on first use, so that the exact solver's users never import numba.
@@ -17,7 +17,8 @@ _SAMPLING = {"ams": ("ams", "CBAMSPlanner", 300), "mcts": ("mcts", "MCTSPlanner"
 #: The options each sampling planner takes beside ``samples``, ``seed`` and ``time_limit``:
 #: UCB1's ``exploration`` constant (both), CB-AMS's ``estimator`` (``max`` or ``paper``) and
 #: MCTS's ``backup`` (``bellman`` or ``mean``); see ``docs/planners.md``.
-PLANNER_OPTIONS = {"exact": (), "ams": ("exploration", "estimator"), "mcts": ("exploration", "backup")}
+PLANNER_OPTIONS = {"exact": (), "ams": ("exploration", "estimator"), "mcts": ("exploration", "backup"),
+                   "heuristic": ()}
 
 #: CB-AMS estimators: the largest per-action mean at a finished node (default), or as printed.
 ESTIMATORS = ("max", "paper")
@@ -31,7 +32,8 @@ def make_planner(name: str, problem: ClassificationProblem, *, samples: int | No
 
     ``samples`` is CB-AMS's ``N_i`` (default 300) or MCTS's simulations per decision (default
     1000); ``time_limit`` is the per-decision wall-clock limit used when ``plan`` gets no
-    deadline.  ``exact`` ignores all three.  ``options`` are those of
+    deadline.  ``exact`` ignores all three; ``heuristic`` (the problem's ``default_action``,
+    :mod:`~activeclass_ros.core.heuristic`) takes only ``seed``.  ``options`` are those of
     :data:`PLANNER_OPTIONS` (``None`` values mean the planner's default); another option is a
     ``ValueError``.
     """
@@ -44,6 +46,10 @@ def make_planner(name: str, problem: ClassificationProblem, *, samples: int | No
         raise ValueError(f"planner {name!r} has no option {unknown[0]!r} (options: {allowed})")
     if name == "exact":
         return ExactPlanner(problem)
+    if name == "heuristic":
+        from .heuristic import HeuristicPlanner
+
+        return HeuristicPlanner(problem, seed=seed)
     module, cls, default_samples = _SAMPLING[name]
     planner = getattr(importlib.import_module(f"{__package__}.{module}"), cls)
     return planner(problem, samples=default_samples if samples is None else samples, seed=seed,

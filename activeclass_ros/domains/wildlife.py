@@ -8,9 +8,12 @@ World (deterministic given the layout, identical in the four models):
   north, east, south or west (the actions); a move into the border or an obstacle is
   a no-op.  Every move costs 1 (there is no cost bound by default);
 * each animal starts in a random free cell with a random axis (vertical or horizontal) and
-  heading, and walks back and forth along its axis: when the cell ahead is the border or
-  an obstacle it turns around and steps the other way in the same step (it stays only
-  when both sides are blocked).
+  heading, and walks back and forth *across the gridworld* along its axis (the paper: "move
+  either vertically or horizontally back-and-forth across the gridworld"): at the border it
+  turns around and steps the other way in the same step.  Obstacles block the camera's line
+  of sight, not the animals' paths (an animal passes rocks and trees; a UAV cannot fly
+  through them), so an animal's cell after ``k`` steps has a closed form (period
+  ``2 (N - 1)``, :func:`_animal_cell_after`), which the default policy uses to intercept it.
 
 Models: each animal is a ``kangaroo`` or ``other`` (prior ``kangaroo_prior``), so there are
 four joint models ``t1+t2``.  They differ only in the observation ``z = (o_1, o_2)``
@@ -31,8 +34,18 @@ State encoding (an ``int64``): with ``C = N^2`` cells and an animal's sub-state
     s = uav + C * (animal_1 + 2 C * animal_2).
 
 The joint state is never enumerated: :meth:`WildlifeProblem.expand` computes the at most
-four successors of many nodes at once and :meth:`WildlifeProblem.rollout` runs the random
-rollouts of MCTS, both in compiled kernels (numba; plain Python where it is missing).
+four successors of many nodes at once and :meth:`WildlifeProblem.rollout` runs the rollouts
+of MCTS, both in compiled kernels (numba; plain Python where it is missing).
+
+Default policy (:meth:`WildlifeProblem.default_action`, also the policy of the rollouts and
+of the ``heuristic`` planner): the motion of the animals is known, so the UAV flies to
+*intercept* the nearest animal it still needs to classify -- the first cell of that
+animal's path it can reach in time (Manhattan distance, ignoring obstacles) -- and then
+shadows it, staying on its cell (accuracy 0.95, never blocked).  An animal needs observing
+while its type's marginal belief is below ``sqrt(lambda)`` (joint attribute: the belief
+factorises, so both marginals at ``sqrt(lambda)`` reach ``lambda``) or ``lambda`` (the
+animal's own attribute; the other animal is ignored).  A move that shortens the distance
+is taken (random among two, seeded); when obstacles block both, a random open move.
 """
 
 from __future__ import annotations
@@ -131,6 +144,7 @@ class WildlifeProblem(ClassificationProblem):
         self._world = (self.n_cells, self._uav_next, self._animal_next)  # arguments of the kernels
         self._sight = self._sight_table()
         super().__init__(task)
+        self._policy = self._policy_arguments()
 
     # ------------------------------------------------------------------ state encoding
     def encode(self, uav: int | np.ndarray, animal_1: int | np.ndarray, animal_2: int | np.ndarray) -> int | np.ndarray:
@@ -146,10 +160,10 @@ class WildlifeProblem(ClassificationProblem):
         return uav, animal_1, animal_2
 
     def _bounce_table(self, axis: int) -> np.ndarray:
-        """``(2C,)`` next sub-state of a back-and-forth walker along ``axis`` (0: vertical)."""
-        grid = self.layout.grid
+        """``(2C,)`` next sub-state of a back-and-forth walker along ``axis`` (0: vertical) that
+        turns at the border only (obstacles do not stop animals)."""
         forward, backward = (2, 0) if axis == 0 else (1, 3)  # MOVES: north, east, south, west
-        moves = grid.move_table
+        moves = Grid(np.zeros_like(self.layout.grid.blocked)).move_table
         cells = np.arange(self.n_cells)
         out = np.empty(2 * self.n_cells, dtype=np.int64)
         for heading, (ahead, behind) in enumerate(((forward, backward), (backward, forward))):
@@ -229,18 +243,40 @@ class WildlifeProblem(ClassificationProblem):
             z = 2 * z + (true_type if correct else 1 - true_type)
         return nxt, z
 
-    def rollout(self, node: Node, rng: np.random.Generator) -> float:
-        """Simulate of Algorithm 3 from ``node``: uniformly random moves until a terminal node.
+    def rollout(self, node: Node, rng: np.random.Generator) -> tuple[float, int]:
+        """Simulate of Algorithm 3 from ``node``: the default policy until a terminal node.
 
-        Returns 1 if the belief reaches ``G`` within the horizon (and the cost bound), else 0.
-        Each step draws ``s'`` and ``z`` from eq. (1) -- the model from the belief, then its
-        observation -- and applies eq. (2), in a compiled loop (about 0.5 us per step).
+        Returns ``(1.0, steps)`` if the belief reaches ``G`` within the horizon (and the cost
+        bound) after ``steps`` moves, else ``(0.0, steps)``.  Each step takes
+        :meth:`default_action`, draws ``s'`` and ``z`` from eq. (1) -- the model from the
+        belief, then its observation -- and applies eq. (2), in a compiled loop.
         """
         uniforms = rng.random(4 * max(self.horizon - node.step, 0))
         limit = self.cost_bound + _cost_slack(self.cost_bound)
-        return _rollout(node.state, np.asarray(node.belief, dtype=float), node.cost, node.step, uniforms,
-                        self.horizon, limit, self.goal_matrix, self.goal_thresholds - THRESHOLD_TOLERANCE,
-                        *self._world, *self._sight)
+        reward, steps = _rollout(node.state, np.asarray(node.belief, dtype=float), node.cost, node.step, uniforms,
+                                 self.horizon, limit, self.goal_matrix, self.goal_thresholds - THRESHOLD_TOLERANCE,
+                                 *self._world, *self._sight, *self._policy)
+        return float(reward), int(steps)
+
+    def default_action(self, node: Node, rng: np.random.Generator) -> int:
+        """The informed default policy (module docstring): intercept, then shadow, the nearest
+        animal whose type is not settled yet; ``rng`` breaks ties between equally short moves."""
+        return int(_default_action(int(node.state), np.asarray(node.belief, dtype=float), rng.random(),
+                                   self.n_cells, self._uav_next, *self._policy))
+
+    def _policy_arguments(self) -> tuple:
+        """The default policy's kernel arguments: the grid shape, the animals' axes, which
+        animals the attribute asks about, the marginal confidence that settles one, and the
+        navigation's scratch (a distance field, its queue, and whose field it holds)."""
+        attribute, level = self.task.attribute, float(max(self.goal_thresholds))
+        if attribute == "joint":
+            relevant, level = np.array([True, True]), math.sqrt(level)
+        else:
+            relevant = np.array([name == attribute for name in ANIMALS])
+        grid = self.layout.grid
+        field = np.full(self.n_cells, -1, dtype=np.int64)  # scratch: the distance field of one target
+        return (grid.n_rows, grid.n_cols, np.array(self.layout.animal_axes, dtype=np.int64), relevant, level,
+                field, np.zeros(self.n_cells, dtype=np.int64), np.array([-1], dtype=np.int64))
 
     # ------------------------------------------------------------------ names and grid view
     def state_name(self, state: int) -> str:
@@ -266,9 +302,11 @@ class WildlifeProblem(ClassificationProblem):
             if head not in axis_heads:
                 raise ValueError(f"wildlife state {name!r}: animal {j + 1} walks {'NS' if axis_heads == 'SN' else 'EW'}")
             subs.append((int(row), int(col), axis_heads.index(head)))
-        for row, col in [(int(r), int(c))] + [(row, col) for row, col, _ in subs]:
-            if not grid.is_free((row, col)):
-                raise ValueError(f"wildlife state {name!r}: cell ({row}, {col}) is outside the grid or an obstacle")
+        if not grid.is_free((int(r), int(c))):
+            raise ValueError(f"wildlife state {name!r}: UAV cell ({r}, {c}) is outside the grid or an obstacle")
+        for row, col, _ in subs:  # animals walk over obstacles
+            if not grid.contains((row, col)):
+                raise ValueError(f"wildlife state {name!r}: animal cell ({row}, {col}) is outside the grid")
         return self.encode(grid.index((int(r), int(c))), *(grid.index((row, col)) * 2 + h for row, col, h in subs))
 
     def observation_from_name(self, name: str) -> int:
@@ -401,21 +439,162 @@ def _expand(states, beliefs, action, n_cells, uav_next, animal_next, n_cols, rea
 
 
 @njit(cache=True)
+def _animal_cell_after(sub, axis, n_rows, n_cols, k):
+    """The cell of an animal in sub-state ``sub`` walking along ``axis`` after ``k`` more steps.
+
+    On a line of ``n`` cells a walker that turns at the ends has phase ``u = x`` heading
+    forward, ``2 (n - 1) - x`` heading back, and advances ``u`` by one per step mod ``2 (n - 1)``.
+    """
+    cell, heading = sub // 2, sub % 2
+    row, col = cell // n_cols, cell % n_cols
+    n, x = (n_rows, row) if axis == 0 else (n_cols, col)
+    if n > 1:
+        period = 2 * (n - 1)
+        u = (x if heading == 0 else period - x) + k
+        u %= period
+        x = u if u <= n - 1 else period - u
+    return x * n_cols + col if axis == 0 else row * n_cols + x
+
+
+@njit(cache=True)
+def _intercept(uav, sub, axis, n_rows, n_cols, delay):
+    """``(k, cell)``: the first ``k >= 1`` such that the animal's cell ``delay + k`` steps on lies
+    within ``k`` moves (Manhattan) of ``uav``."""
+    ur, uc = uav // n_cols, uav % n_cols
+    limit = n_rows + n_cols  # every cell is within n_rows + n_cols - 2 moves
+    k = 1
+    while True:
+        cell = _animal_cell_after(sub, axis, n_rows, n_cols, delay + k)
+        gap = abs(cell // n_cols - ur) + abs(cell % n_cols - uc) - k
+        if gap <= 0 or k >= limit:
+            return k, cell
+        k += (gap + 1) // 2  # distance minus k falls by at most 2 per step: no earlier k can meet it
+
+
+@njit(cache=True)
+def _distance_field(target, uav_next, field, queue):
+    """``field[c]``: the UAV's moves from ``c`` to ``target`` over free cells (-1: unreachable),
+    by breadth-first search; ``target`` may be an obstacle (an animal over a rock): it is then
+    the neighbours that get 1."""
+    field[:] = -1
+    field[target] = 0
+    queue[0] = target
+    head, tail = 0, 1
+    while head < tail:
+        here = queue[head]
+        head += 1
+        for a in range(4):
+            there = uav_next[here, a]  # a free neighbour (a blocked cell's table points out of it too)
+            if field[there] < 0:
+                field[there] = field[here] + 1
+                queue[tail] = there
+                tail += 1
+
+
+@njit(cache=True)
+def _navigate(uav, target, u, uav_next, n_cols, field, queue, field_target):
+    """The move towards ``target``: near it (Manhattan <= 2) or out of its reach, :func:`_move_towards`;
+    else down the breadth-first distance field of ``target`` (kept in ``field`` for the next
+    call, ``field_target[0]`` says whose), random among equally short moves."""
+    gap = abs(target // n_cols - uav // n_cols) + abs(target % n_cols - uav % n_cols)
+    if gap > 2:
+        if field_target[0] != target:
+            _distance_field(target, uav_next, field, queue)
+            field_target[0] = target
+        if field[uav] > 0:
+            best, ties, pick = field[uav], 0, -1
+            for a in range(4):
+                there = uav_next[uav, a]
+                if there != uav and 0 <= field[there] < best:
+                    best, ties, pick = field[there], 1, a
+                elif there != uav and field[there] == best and pick >= 0:
+                    ties += 1
+                    if u * ties < 1.0:  # each of the equally short moves with probability 1 / ties
+                        pick = a
+            if pick >= 0:
+                return pick
+    return _move_towards(uav, target, u, uav_next, n_cols)
+
+
+@njit(cache=True)
+def _move_towards(uav, target, u, uav_next, n_cols):
+    """A move of :data:`~activeclass_ros.domains.grid.MOVES` that shortens the Manhattan distance
+    from ``uav`` to ``target`` and is open (``u`` picks among two); else a random open move."""
+    dr, dc = target // n_cols - uav // n_cols, target % n_cols - uav % n_cols
+    first, second = -1, -1  # the open shortening moves
+    for a in range(4):  # north, east, south, west
+        shortens = dr < 0 if a == 0 else (dc > 0 if a == 1 else (dr > 0 if a == 2 else dc < 0))
+        if shortens and uav_next[uav, a] != uav:
+            if first < 0:
+                first = a
+            else:
+                second = a
+    if first >= 0:
+        return second if second >= 0 and u < 0.5 else first
+    n_open = 0
+    for a in range(4):
+        n_open += uav_next[uav, a] != uav
+    pick = int(u * n_open)
+    for a in range(4):
+        if uav_next[uav, a] != uav:
+            if pick == 0:
+                return a
+            pick -= 1
+    return 0  # boxed in: every move stays
+
+
+@njit(cache=True)
+def _default_action(state, belief, u, n_cells, uav_next, n_rows, n_cols, axes, relevant, settled, field, queue,
+                    field_target):
+    """:meth:`WildlifeProblem.default_action`: intercept the unsettled relevant animal (marginal
+    confidence below ``settled``) that comes first in the quicker visiting order (both
+    unsettled: ``k_1 + k_2`` of either order), or the least certain relevant one if none is."""
+    uav, rest = state % n_cells, state // n_cells
+    subs = (rest % (2 * n_cells), rest // (2 * n_cells))
+    unsettled, least, least_j = 0, 2.0, 0
+    open_j = -1
+    for j in range(2):
+        if not relevant[j]:
+            continue
+        kangaroo = belief[0] + belief[1] if j == 0 else belief[0] + belief[2]  # models m = 2 t_1 + t_2
+        confidence = max(kangaroo, 1.0 - kangaroo)
+        if confidence < least:
+            least, least_j = confidence, j
+        if confidence < settled:
+            unsettled += 1
+            open_j = j
+    if unsettled == 2:  # the order that meets both sooner
+        k1, cell1 = _intercept(uav, subs[0], axes[0], n_rows, n_cols, 0)
+        k2, cell2 = _intercept(uav, subs[1], axes[1], n_rows, n_cols, 0)
+        then2, _ = _intercept(cell1, subs[1], axes[1], n_rows, n_cols, k1)
+        then1, _ = _intercept(cell2, subs[0], axes[0], n_rows, n_cols, k2)
+        target = cell1 if k1 + then2 <= k2 + then1 else cell2
+    else:
+        j = open_j if unsettled == 1 else least_j
+        target = _intercept(uav, subs[j], axes[j], n_rows, n_cols, 0)[1]
+    return _navigate(uav, target, u, uav_next, n_cols, field, queue, field_target)
+
+
+@njit(cache=True)
 def _rollout(state, belief, cost, step, uniforms, horizon, cost_limit, goal_matrix, goal_floor, n_cells, uav_next,
-             animal_next, n_cols, reach, offset_accuracy, between, between_valid, blocked):
-    """:meth:`WildlifeProblem.rollout`: four uniforms per step (action, model, o_1, o_2)."""
+             animal_next, n_cols, reach, offset_accuracy, between, between_valid, blocked, n_rows, policy_cols, axes,
+             relevant, settled, field, queue, field_target):
+    """:meth:`WildlifeProblem.rollout`: four uniforms per step (tie-break, model, o_1, o_2);
+    returns ``(1 or 0, steps taken)``."""
     b = belief.copy()
-    u = 0
+    u, taken = 0, 0
     while True:
         for g in range(goal_matrix.shape[0]):
             mass = 0.0
             for m in range(4):
                 mass += goal_matrix[g, m] * b[m]
             if mass >= goal_floor[g]:
-                return 1.0
+                return 1.0, taken
         if step >= horizon or cost + 1.0 > cost_limit:
-            return 0.0
-        state, uav, c1, c2 = _step(state, min(int(uniforms[u] * 4), 3), n_cells, uav_next, animal_next)
+            return 0.0, taken
+        action = _default_action(state, b, uniforms[u], n_cells, uav_next, n_rows, policy_cols, axes, relevant,
+                                 settled, field, queue, field_target)
+        state, uav, c1, c2 = _step(state, action, n_cells, uav_next, animal_next)
         p1 = _pair_accuracy(uav, c1, n_cols, reach, offset_accuracy, between, between_valid, blocked)
         p2 = _pair_accuracy(uav, c2, n_cols, reach, offset_accuracy, between, between_valid, blocked)
         model, mass = 3, 0.0  # the model from b, then its observation: a draw from eq. (1)
@@ -428,6 +607,7 @@ def _rollout(state, belief, cost, step, uniforms, horizon, cost_limit, goal_matr
         o2 = (model & 1) if uniforms[u + 3] < p2 else 1 - (model & 1)
         b /= _weights(b, p1, p2, 2 * o1 + o2, b)  # eq. (2)
         step += 1
+        taken += 1
         cost += 1.0
         u += 4
 
