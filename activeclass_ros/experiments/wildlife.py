@@ -1,63 +1,83 @@
 """Wildlife experiment (paper Section 5.3, the two plots of Fig. 8): MCTS online on N x N grids.
 
 For every grid size N, horizon H and seed, the layout (obstacles, UAV and animal starts)
-and the true types come from the seed; one closed-loop episode runs MCTS at every step
-(receding horizon) until a joint model reaches 0.9 or the horizon ends.  A decision runs
-``SAMPLES`` simulations or stops at ``TIME_LIMIT`` seconds, whichever comes first (the
-online budget; the simulations actually run are reported).  Reported per (N, H): the mean
-wall-clock time and simulations per decision, and the classified rate (90% Wilson interval)
-over the seeds.  Writes ``wildlife.json``, ``wildlife_time.png`` and ``wildlife_classified.png``.
+and the true types come from the seed; one closed-loop episode per planner replans at every
+step (receding horizon) until a joint model reaches 0.9 or the horizon ends.  The planners
+(:data:`PLANNERS`): MCTS with the paper's ``N = 100`` simulations per decision and with
+1000, each stopped at ``TIME_LIMIT`` seconds (the online budget; the simulations actually run
+are reported), and the ``heuristic`` baseline (the domain's default policy, no search).  The
+settings are the paper's sizes x horizons plus the large grids :data:`LARGE` (N = 100 up to
+H = 200).  Reported per (planner, N, H): the classified rate (90% Wilson interval), the
+wrong-classification rate, mean steps, and the mean, p95 wall-clock time and simulations per
+decision.  Writes ``wildlife.json``, ``wildlife_time.png`` and ``wildlife_classified.png``
+(the plots show MCTS with 1000 simulations).
 
-Every (N, H, seed) is one job of one episode (:func:`episode_jobs`); all of them go to the
-scale-out engine at once, so ``--jobs`` / ``--scheduler`` spread the sweep and ``--resume``
-continues it.  The workers load each layout themselves from its scenario reference.
+Every (planner, N, H, seed) is one job of one episode (:func:`episode_jobs`); all of them go
+to the scale-out engine at once, so ``--jobs`` / ``--scheduler`` spread the sweep and
+``--resume`` continues it.  The workers load each layout themselves from its scenario reference.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..core.summary import summarise
 from ..scaleout.jobs import EpisodeJob, PlannerSpec, ScenarioRef
 from .common import ExperimentOptions, binomial90, machine, write_json
 from .plots import plt, save
 
 SIZES = (10, 25, 50, 100)
 HORIZONS = (5, 10, 20, 30)
+#: Large grids beyond the paper's horizons: (N, H).
+LARGE = ((50, 100), (100, 100), (100, 150), (100, 200))
 SEEDS = 100
-#: MCTS simulations per decision, and the wall-clock budget of one decision (seconds).
-SAMPLES, TIME_LIMIT = 1000, 0.1
+#: The wall-clock budget of one decision (seconds): 50 ms, the issue's online target.
+TIME_LIMIT = 0.05
+#: Planners by label: MCTS with the paper's N = 100 and with 1000 simulations, and the baseline.
+PLANNERS = {"mcts-100": PlannerSpec("mcts", 100, TIME_LIMIT), "mcts-1000": PlannerSpec("mcts", 1000, TIME_LIMIT),
+            "heuristic": PlannerSpec("heuristic")}
+#: The planner the plots show.
+PLOTTED = "mcts-1000"
 #: What the experiment writes under the output folder.
 FILES = ("wildlife.json", "wildlife_time.png", "wildlife_classified.png")
 
 
-def episode_jobs(size: int, horizon: int, seeds: range, samples: int) -> list[EpisodeJob]:
-    """One job per seed on the N x N grid with horizon H: the layout of ``seed`` and its episode 0 (MCTS)."""
-    return [EpisodeJob(f"N={size} H={horizon} seed={seed}",
+def episode_jobs(label: str, planner: PlannerSpec, size: int, horizon: int, seeds: range) -> list[EpisodeJob]:
+    """One job per seed on the N x N grid with horizon H: the layout of ``seed`` and its episode 0."""
+    return [EpisodeJob(f"{label} N={size} H={horizon} seed={seed}",
                        ScenarioRef("wildlife", (("grid_size", size), ("horizon", horizon), ("seed", seed))),
-                       PlannerSpec("mcts", samples, TIME_LIMIT), seed, 1)
+                       planner, seed, 1)
             for seed in seeds]
 
 
 def run(options: ExperimentOptions) -> dict:
-    sizes, horizons, seeds, samples = ((10, 25), (3, 5), 2, 50) if options.quick else (SIZES, HORIZONS, SEEDS, SAMPLES)
-    jobs = {(n, h): episode_jobs(n, h, range(options.seed, options.seed + seeds), samples)
-            for n in sizes for h in horizons}
+    if options.quick:
+        cases, seeds = [(10, 3), (10, 5), (25, 10)], 2
+        planners = {"mcts-50": PlannerSpec("mcts", 50, TIME_LIMIT), "heuristic": PlannerSpec("heuristic")}
+        plotted = "mcts-50"
+    else:
+        cases, seeds, planners, plotted = [(n, h) for n in SIZES for h in HORIZONS] + list(LARGE), SEEDS, PLANNERS, PLOTTED
+    jobs = {(label, n, h): episode_jobs(label, spec, n, h, range(options.seed, options.seed + seeds))
+            for label, spec in planners.items() for n, h in cases}
     done = options.episodes().run([j for case in jobs.values() for j in case], desc="wildlife episodes").results
     rows = []
-    for (size, horizon), case in jobs.items():
+    for (label, size, horizon), case in jobs.items():
         episodes = [done[job.name][0] for job in case]
-        classified = sum(e.classified for e in episodes)
+        summary = summarise(episodes)
         latencies = [t for e in episodes for t in e.latencies]
-        simulations = sum(e.simulations for e in episodes)
-        rows.append({"grid_size": size, "horizon": horizon, "seeds": seeds, "classified": binomial90(classified, seeds),
-                     "decisions": len(latencies), "seconds_per_decision_mean": float(np.mean(latencies)),
+        rows.append({"planner": label, "grid_size": size, "horizon": horizon, "seeds": seeds,
+                     "classified": binomial90(summary["classified"], seeds), "wrong_rate": summary["wrong_rate"],
+                     "mean_steps": summary["mean_steps"], "decisions": len(latencies),
+                     "seconds_per_decision_mean": float(np.mean(latencies)),
                      "seconds_per_decision_p95": float(np.percentile(latencies, 95)),
-                     "simulations_per_decision": simulations / max(len(latencies), 1)})
-    record = {"experiment": "wildlife", "machine": machine(), "quick": options.quick, "samples": samples,
-              "time_limit": TIME_LIMIT, "rows": rows}
+                     "simulations_per_decision": summary["mean_simulations"]})
+    record = {"experiment": "wildlife", "machine": machine(), "quick": options.quick,
+              "planners": {label: spec.describe() for label, spec in planners.items()}, "time_limit": TIME_LIMIT,
+              "rows": rows}
     json_file, time_png, classified_png = (options.out_dir / f for f in FILES)
-    record["files"] = [p.name for p in (plot(rows, "seconds_per_decision_mean", time_png),
-                                        plot(rows, "classified", classified_png), write_json(json_file, record))]
+    shown = [r for r in rows if r["planner"] == plotted]
+    record["files"] = [p.name for p in (plot(shown, "seconds_per_decision_mean", time_png),
+                                        plot(shown, "classified", classified_png), write_json(json_file, record))]
     return record
 
 
@@ -82,5 +102,5 @@ def plot(rows, key, path):
         ax.set_ylabel(labels[k])
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-        ax.set_title(f"MCTS, {rows[0]['seeds']} seeds per point", fontsize=9)
+        ax.set_title(f"{rows[0]['planner']}, {rows[0]['seeds']} seeds per point", fontsize=9)
     return save(fig, path)
