@@ -10,6 +10,7 @@ import pytest
 from activeclass_ros.core.episode import ModelWorld, play_episode
 from activeclass_ros.core.model import ModelError, Task
 from activeclass_ros.core.outcome import Outcome
+from activeclass_ros.core.problem import Node
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import Grid, line_of_sight
 from activeclass_ros.domains.wildlife import DetectionModel, WildlifeLayout, WildlifeProblem
@@ -299,3 +300,36 @@ def test_state_and_observation_names_round_trip():
         problem.state_from_name("uav=r1c1")
     with pytest.raises(ValueError, match="outside the grid"):
         problem.state_from_name("uav=r99c1 " + problem.state_name(node.state).split(" ", 1)[1])
+
+
+def test_mcts_without_signal_follows_the_default_policy_and_else_breaks_ties_at_random():
+    """Issue 12: on a 100 x 100 grid with a short horizon no rollout reaches G, every root value
+    is 0, and the answer is the default policy's move (not the lowest index every time);
+    without a default policy the tie goes to a seeded random action."""
+    from activeclass_ros.core.mcts import MCTSPlanner
+
+    problem = load_problem("wildlife", {"grid_size": 100, "horizon": 8, "seed": 0})
+    root = problem.root()
+    moves = {problem.default_action(root, np.random.default_rng(k)) for k in range(20)}
+    answers = []
+    for seed in range(6):
+        result = MCTSPlanner(problem, samples=40, seed=seed).plan(root)
+        assert result.value == 0.0 and set(result.stats["action_values"]) == {0.0}
+        answers.append(result.action)
+    assert set(answers) <= moves
+    problem.default_action = None  # hides the default policy
+    blind = [MCTSPlanner(problem, samples=40, seed=seed).plan(root).action for seed in range(12)]
+    assert len(set(blind)) > 1
+    assert blind == [MCTSPlanner(problem, samples=40, seed=seed).plan(root).action for seed in range(12)]
+
+
+@pytest.mark.parametrize("outcome", [Outcome.CLASSIFIED, Outcome.HORIZON_REACHED])
+def test_heuristic_planner_answers_terminal_nodes_and_is_seeded(outcome):
+    problem = load_problem("wildlife", {"grid_size": 20, "seed": 2})
+    root = problem.root()
+    belief = np.array([0.95, 0.05, 0.0, 0.0]) if outcome == Outcome.CLASSIFIED else root.belief
+    terminal = Node(root.state, belief, 0.0, 0 if outcome == Outcome.CLASSIFIED else problem.horizon)
+    planner = make_planner("heuristic", problem, seed=3)
+    assert planner.plan(terminal).action is None and planner.plan(terminal).outcome == outcome
+    first = [make_planner("heuristic", problem, seed=3).plan(root).action for _ in range(3)]
+    assert len(set(first)) == 1 and first[0] == problem.default_action(root, np.random.default_rng(3))
