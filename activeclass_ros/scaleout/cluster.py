@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 
 #: Seconds to wait for a scheduler to answer.
 CONNECT_TIMEOUT = 10
@@ -57,7 +58,8 @@ class Cluster:
                 # no dashboard; the scheduler's small HTTP server (health routes) on a free loopback port
                 self._local = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                            host="127.0.0.1", dashboard_address=None, silence_logs=quiet,
-                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                           preload=[__name__])  # dask_setup below
                 self._client = Client(self._local, set_as_default=False)
         return self._client
 
@@ -79,3 +81,13 @@ class Cluster:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def dask_setup(worker) -> None:
+    """Run by Dask in each local worker process as it starts (``preload``): ignore Ctrl-C.
+
+    A terminal's Ctrl-C reaches the whole process group; the client handles it (prints the
+    completed part, then closes the cluster, which stops the workers), so the workers need
+    not die of it, each with a traceback.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
