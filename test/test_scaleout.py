@@ -295,12 +295,12 @@ def test_local_cluster_experiment_resumes(tmp_path):
     assert main(["experiment", "wildlife", "--quick", "--no-progress", "--jobs", "2", "--out", str(first)]) == 0
     log = first / "wildlife.episodes.jsonl"
     lines = log.read_text().splitlines()
-    assert len(episodes_in(log)) == 8
+    assert len(episodes_in(log)) == 12  # 2 planners x 3 (N, H) x 2 seeds
     again = tmp_path / "again"
     again.mkdir()
     (again / log.name).write_text("\n".join(lines[:-3]) + "\n")  # the last three episodes are missing
     assert main(["experiment", "wildlife", "--quick", "--no-progress", "--resume", "--out", str(again)]) == 0
-    assert episodes_in(again / log.name) == [0] * 8  # one episode (index 0) per layout job
+    assert episodes_in(again / log.name) == [0] * 12  # one episode (index 0) per layout job
     rows = [json.loads((d / "wildlife.json").read_text())["rows"] for d in (first, again)]
-    assert [(r["grid_size"], r["horizon"], r["classified"]) for r in rows[0]] == \
-           [(r["grid_size"], r["horizon"], r["classified"]) for r in rows[1]]
+    assert [(r["planner"], r["grid_size"], r["horizon"], r["classified"]) for r in rows[0]] == \
+           [(r["planner"], r["grid_size"], r["horizon"], r["classified"]) for r in rows[1]]
