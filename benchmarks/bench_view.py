@@ -2,7 +2,9 @@
 
 For each size a bag of that many messages (the episodes of bags/intruder.mcap repeated,
 :mod:`large_bags`) is converted by `activeclass view BAG --rrd OUT` in a child process; its
-wall time and peak resident set size (``wait4``'s ``ru_maxrss``) are recorded.  Targets
+wall time, CPU time (user + system, all its threads) and peak resident set size (``wait4``'s
+``ru_maxrss``) are recorded, with the load average: on a shared machine the wall time
+measures the other jobs too, the CPU time much less.  Targets
 (issue 13): at 1,000,000 messages at least 50,000 messages/s and a peak RSS under 500 MB, and
 memory that does not grow with the bag (streaming).
 
@@ -40,7 +42,7 @@ def convert(bag: Path, rrd: Path) -> dict:
         if child.returncode != 0:
             err.seek(0)
             raise SystemExit(f"view failed: {err.read().decode().strip()}")
-    return {"seconds": seconds, "peak_rss_mb": usage.ru_maxrss / 1024}
+    return {"seconds": seconds, "cpu_seconds": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024}
 
 
 def main() -> None:
@@ -60,7 +62,8 @@ def main() -> None:
             run = convert(bag, rrd)
             cases.append({"messages": size, "bag_mb": bag.stat().st_size / 2**20, "rrd_mb": rrd.stat().st_size / 2**20,
                           "seconds": run["seconds"], "messages_per_second": size / run["seconds"],
-                          "peak_rss_mb": run["peak_rss_mb"]})
+                          "cpu_seconds": run["cpu_seconds"], "messages_per_cpu_second": size / run["cpu_seconds"],
+                          "peak_rss_mb": run["peak_rss_mb"], "load_average": os.getloadavg()[0]})
             rrd.unlink()
     largest = max(cases, key=lambda c: c["messages"])
     targets = {"messages": largest["messages"],

@@ -61,10 +61,8 @@ def blueprint_of(path: Path) -> dict:
     """The last blueprint of the file as a tree of containers and views (ids replaced by their
     place in the tree, absolute times by ``"<time>"``): two recordings with the same layout give
     equal trees."""
-    reader = RrdReader(path)
-    store = reader.blueprints()[-1]
     parts: dict[str, dict[str, object]] = defaultdict(dict)
-    for chunk in reader.stream(store=store).to_chunks():
+    for chunk in last_blueprint(path):
         batch = chunk.to_record_batch()
         for name in batch.schema.names:
             if ":" in name:
@@ -90,6 +88,18 @@ def blueprint_of(path: Path) -> dict:
     root = parts["viewport"]["ViewportBlueprint:root_container"]
     return {"root": node(f"container/{uuid.UUID(bytes=bytes(root[0]))}"),
             "time_panel": {k: timeless(k, v) for k, v in parts["time_panel"].items()}}
+
+
+def last_blueprint(path: Path) -> list:
+    """The chunks of the blueprint sent last (a live logger sends several; the viewer shows the
+    newest): the blueprint store with the latest ``log_time``."""
+    reader = RrdReader(path)
+    stores = [list(reader.stream(store=store).to_chunks()) for store in reader.blueprints()]
+
+    def sent(chunks: list) -> int:
+        return max(max(c.to_record_batch().column("log_time").cast("int64").to_pylist()) for c in chunks)
+
+    return max(stores, key=sent)
 
 
 def decoded(bag, type_name: str) -> list:
@@ -222,8 +232,7 @@ def test_blueprint_opens_on_the_last_or_the_chosen_episode(tmp_path, intruder_rr
 
 
 def _time_selection(path: Path) -> dict:
-    reader = RrdReader(path)
-    for chunk in reader.stream(store=reader.blueprints()[-1]).to_chunks():
+    for chunk in last_blueprint(path):
         batch = chunk.to_record_batch()
         if "TimePanelBlueprint:time_selection" in batch.schema.names:
             return batch.column("TimePanelBlueprint:time_selection").to_pylist()[-1][0]
@@ -266,6 +275,64 @@ def test_each_target_has_its_subtree_and_its_tab(tmp_path):
     assert map_view["ViewContents"]["ViewContents:query"] == ["+ /map/**", "+ /targets/t0/map/**", "+ /targets/t1/map/**"]
     colours = {e: rrd[e]["Points2D:colors"][0][0] for e in ("/targets/t0/map/target", "/targets/t1/map/target")}
     assert len(set(colours.values())) == 2  # each target its own colour
+
+
+FIELDS = {  # what RerunLog reads of each message type
+    OBSERVATION_TYPE: ("target_id", "episode", "step", "state", "row", "col", "position.x", "position.y",
+                       "sensor_position.x", "sensor_position.y", "detections"),
+    BELIEF_TYPE: ("target_id", "episode", "step", "status", "status_detail", "values", "marginals", "thresholds"),
+    ACTION_TYPE: ("target_id", "episode", "step", "action", "planner", "value_estimate", "planning_time"),
+    DECISION_TYPE: ("target_id", "episode", "attribute", "value", "confidence", "steps", "cost", "outcome_name"),
+    GROUND_TRUTH_TYPE: ("target_id", "episode", "model_name", "attribute_names", "attribute_values"),
+}
+
+
+def _field(message, dotted: str):
+    value = message
+    for name in dotted.split("."):
+        value = getattr(value, name)
+    if dotted == "detections":
+        return [(d.animal_id, d.observed_type, d.position.x, d.position.y, d.line_of_sight) for d in value]
+    return list(value) if hasattr(value, "__len__") and not isinstance(value, str) else value
+
+
+@pytest.mark.parametrize("name", ["intruder", "medical", "wildlife"])
+def test_rerun_decoder_agrees_with_rosbags(name):
+    """A finished bag is decoded by rerun's MCAP reader: the same messages, fields and times as rosbags."""
+    from activeclass_ros.viz.convert import decoded_messages
+    bag = read_bag(BAGS / f"{name}.mcap")
+    assert bag.complete
+    fast = list(decoded_messages(bag, FIELDS))
+    assert [t for t, _, _ in fast][:1] == [OBSERVATION_TYPE]  # observations first
+    slow = sorted(((m.channel.type_name, bag.decode(m), m.log_time) for m in bag.messages(*FIELDS)),
+                  key=lambda row: (row[0] != OBSERVATION_TYPE, list(FIELDS).index(row[0]), row[2]))
+    fast.sort(key=lambda row: (row[0] != OBSERVATION_TYPE, list(FIELDS).index(row[0]), row[2]))
+    assert [(t, time) for t, _, time in fast] == [(t, time) for t, _, time in slow]
+    for (type_name, ours, _), (_, reference, _) in zip(fast, slow):
+        for field in FIELDS[type_name]:
+            assert _field(ours, field) == _field(reference, field), (type_name, field)  # the same CDR bytes
+
+
+def test_truncated_bag_is_viewed_up_to_the_damage(tmp_path):
+    """A bag the recorder did not finish is read through the reader that skips damage."""
+    from activeclass_ros.viz.convert import decoded_messages
+    source, path = read_bag(BAGS / "intruder.mcap"), tmp_path / "cut.mcap"
+    with BagWriter(path, metadata=source.metadata, chunk_size=1024) as writer:  # many small chunks
+        ids = {c.id: writer.add_topic(c.topic, c.type_name, definition=c.definition, channel_metadata=c.metadata)
+               for c in source.channels.values()}
+        for m in source.messages():
+            writer.write(ids[m.channel.id], m.data, m.log_time, m.publish_time)
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # the recorder was killed half way
+    bag = read_bag(path)
+    assert not bag.complete
+    readable = sum(1 for _ in bag.messages(*FIELDS))
+    assert 0 < readable < 114
+    assert len(list(decoded_messages(bag, FIELDS))) == readable
+    result = bag_to_rrd(read_bag(path), tmp_path / "cut.rrd")
+    assert result.messages == readable
+    observations = [bag.decode(m) for m in read_bag(path).messages(OBSERVATION_TYPE)]
+    rrd = read_rrd(tmp_path / "cut.rrd")
+    assert len(rrd["/targets/t0/map/target"]["Points2D:positions"]) == len(observations)
 
 
 def test_cli_view_writes_rrd(tmp_path, capsys):

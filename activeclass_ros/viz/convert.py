@@ -1,17 +1,29 @@
 """Convert a bag to a rerun recording: ``activeclass view``.
 
-The bag is streamed (:meth:`~activeclass_ros.bag.reader.Bag.messages`, log-time order): each
-activeclass message is decoded, logged at its recorded log time through :class:`~.rerun_log.RerunLog`
-and dropped, and the rows are sent every :data:`SEND_ROWS` rows, so memory does not grow with
-the bag.  The problem (and so the map) is rebuilt from the bag's run metadata.
+The bag is streamed: each activeclass message is decoded, logged at its recorded log time
+through :class:`~.rerun_log.RerunLog` and dropped, and the rows are sent every
+:data:`SEND_ROWS` rows, so memory does not grow with the bag.  The problem (and so the map) is
+rebuilt from the bag's run metadata.
+
+Decoding: a finished, undamaged bag is decoded by rerun's MCAP reader (Rust, ``ros2_reflection``:
+by the bag's own schemas), the observations first and then the other topics, each in log-time
+order -- :class:`RerunLog` needs no other order; any other bag through
+:meth:`~activeclass_ros.bag.reader.Bag.messages` and rosbags, which skips what is damaged.
 """
 
 from __future__ import annotations
 
+import gc
+import re
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any, Iterable, Iterator
 
+import pyarrow as pa
 import rerun as rr
+from rerun.chunk import McapReader
 
 from ..bag.errors import BagError
 from ..bag.reader import Bag
@@ -24,6 +36,8 @@ from .rerun_log import RerunLog, RunLayout
 APPLICATION_ID = "activeclass"
 #: Buffered rows that trigger a send while converting (bounds the memory of a conversion).
 SEND_ROWS = 50_000
+#: rerun's decoder of ``ros2msg``/``cdr`` messages by their schema.
+ROS2_DECODER = "ros2_reflection"
 
 
 @dataclass(frozen=True)
@@ -55,12 +69,13 @@ def log_bag(bag: Bag, recording: rr.RecordingStream, problem: ClassificationProb
     problem = problem or viewable_problem(bag)
     log = RerunLog(problem, recording)
     logged = 0
-    for message in bag.messages(*log.handlers):
-        log.add(message.channel.type_name, bag.decode(message), message.log_time)
-        logged += 1
-        if log.buffered >= SEND_ROWS:
-            log.send()
-    log.send()
+    with _collector_paused():
+        for type_name, message, log_time in decoded_messages(bag, log.handlers):
+            log.add(type_name, message, log_time)
+            logged += 1
+            if log.buffered >= SEND_ROWS:
+                log.send()
+        log.send()
     try:
         blueprint = activeclass_blueprint(problem, log.layout, episode)
     except ValueError as err:
@@ -80,3 +95,53 @@ def bag_to_rrd(bag: Bag, rrd_path: str | Path, episode: int | None = None) -> Co
     finally:
         recording.flush()
         recording.disconnect()
+
+
+def decoded_messages(bag: Bag, type_names: Iterable[str]) -> Iterator[tuple[str, Any, int]]:
+    """``(type name, message, log time)`` of every message of ``type_names``: observations first,
+    each type in log-time order (see the module docstring for which decoder)."""
+    type_names = sorted(type_names, key=lambda name: name != OBSERVATION_TYPE)
+    if not bag.complete:
+        for message in bag.messages(*type_names):
+            yield message.channel.type_name, bag.decode(message), message.log_time
+        return
+    topics = {name: [c.topic for c in bag.channels.values() if c.type_name == name] for name in type_names}
+    passes = [[OBSERVATION_TYPE], [name for name in type_names if name != OBSERVATION_TYPE]]
+    for file in bag.files:
+        for names in passes:
+            wanted = [f"^{re.escape(topic)}$" for name in names for topic in topics.get(name, [])]
+            if not wanted:
+                continue
+            columns = {f"{name.replace('/', '.')}:message": name for name in names}
+            reader = McapReader(file.path, decoders=[ROS2_DECODER], include_topic_regex=wanted)
+            for chunk in reader.stream():  # lazily, one chunk at a time
+                batch = chunk.to_record_batch()
+                for column in set(columns) & set(batch.schema.names):
+                    times = batch.column("message_log_time").cast(pa.int64()).to_pylist()
+                    for log_time, row in zip(times, batch.column(column).to_pylist()):
+                        yield columns[column], as_message(row[0]), log_time
+
+
+def as_message(fields: dict[str, Any]) -> SimpleNamespace:
+    """A message decoded by rerun's reader (nested dicts and lists) with attribute access, as a
+    rosbags or rclpy message has (``msg.position.x``); without its ``header``, which no
+    :class:`RerunLog` handler reads (the log time is the row's time)."""
+    return SimpleNamespace(**{
+        name: as_message(value) if type(value) is dict
+        else [as_message(v) for v in value] if type(value) is list and value and type(value[0]) is dict
+        else value
+        for name, value in fields.items() if name != "header"})
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector (reference counting still frees every row): a
+    conversion allocates millions of short-lived, acyclic rows, and the collector's passes over
+    them took half the time of converting a large bag."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()

@@ -33,10 +33,12 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from itertools import chain
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from ..online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
@@ -57,6 +59,7 @@ ANIMAL_TRAIL_COLOURS = ((0, 150, 150), (150, 100, 40), (200, 60, 120), (90, 140,
 UNKNOWN_COLOUR = (128, 128, 128)
 UAV_COLOUR = (20, 20, 20)
 GREY = (150, 150, 150)
+MARK_COLOUR = (225, 225, 225)
 #: Bar view geometry, in scene units: one slot per value (an empty one between targets), a
 #: bar ``BAR_WIDTH`` wide in each, a belief of 1 ``BAR_SCALE`` high, its value written below.
 BAR_SLOT = 3.0
@@ -103,6 +106,21 @@ class RunLayout:
     has_uav: bool = False
 
 
+@dataclass(frozen=True)
+class _BeliefLayout:
+    """What every belief of one target with the same values and thresholds draws alike."""
+
+    value_entities: list[str]
+    threshold_entities: list[tuple[str, float]]  # one line per distinct lambda
+    bars_entity: str
+    labels_entity: str
+    marks_entity: str
+    x: list[float]
+    label_positions: list[tuple[float, float]]
+    colours: list[tuple[int, int, int]]
+    marks: tuple  # a ``strips`` payload: a mark at each value's lambda
+
+
 class RerunLog:
     """Buffers the rerun rows of the messages of one run; :meth:`send` writes them."""
 
@@ -118,6 +136,7 @@ class RerunLog:
         self._episodes: dict[str, int] = {}  # the episode of each target's trails
         self._current: dict[str, tuple[int, int]] = {}  # (episode, step) of each target's rows
         self._styled: set[str] = set()
+        self._belief_layouts: dict[tuple, _BeliefLayout] = {}
         self._trails: dict[tuple[str, str], list[tuple[float, float]]] = {}
         self.handlers: dict[str, Callable[[Any, int], None]] = {
             OBSERVATION_TYPE: self.observation, BELIEF_TYPE: self.belief, ACTION_TYPE: self.action,
@@ -182,34 +201,54 @@ class RerunLog:
 
     def belief(self, msg: Any, time_ns: int) -> None:
         target = self._target(msg.target_id)
-        root = target_root(msg.target_id)
         self._at(msg.target_id, msg.episode, msg.step, time_ns)
         if msg.status == "rejected":
             self._text(msg.target_id, time_ns, f"episode {msg.episode} step {msg.step}: rejected: "
                                                f"{msg.status_detail}", "WARN")
-        marginals, thresholds = np.asarray(msg.marginals, float), np.asarray(msg.thresholds, float)
+        marginals, thresholds = [float(m) for m in msg.marginals], [float(t) for t in msg.thresholds]
         if len(marginals) == 0 or len(marginals) != len(msg.values) or len(thresholds) != len(marginals):
             return
+        bars = self._bar_layout(msg.target_id, target, tuple(msg.values), tuple(thresholds))
+        target_id = msg.target_id
+        for entity, mass in zip(bars.value_entities, marginals):
+            self._row(entity, "scalar", time_ns, target_id, mass)
+        for entity, threshold in bars.threshold_entities:
+            self._row(entity, "scalar", time_ns, target_id, threshold)
+        self._row(bars.bars_entity, "boxes", time_ns, target_id, (bars.x, marginals, bars.colours))
+        self._row(bars.labels_entity, "labels", time_ns, target_id, (
+            bars.label_positions, bars.colours, [f"{v}\n{m:.2f}" for v, m in zip(msg.values, marginals)]))
+        self._row(bars.marks_entity, "strips", time_ns, target_id, bars.marks)
+
+    def _bar_layout(self, target_id: str, target: int, values: tuple[str, ...],
+                    thresholds: tuple[float, ...]) -> "_BeliefLayout":
+        """Entity names and geometry of a target's belief rows (the same for all its beliefs
+        with these values and thresholds); logs each threshold line's name the first time."""
+        key = (target_id, values, thresholds)
+        layout = self._belief_layouts.get(key)
+        if layout is not None:
+            return layout
+        root = target_root(target_id)
         by_threshold: dict[float, list[str]] = {}
-        for j, value in enumerate(msg.values):
-            self._row(f"{root}/belief/{value}", "scalar", time_ns, msg.target_id, marginals[j])
-            by_threshold.setdefault(float(thresholds[j]), []).append(value)
-        for threshold, values in by_threshold.items():
+        for value, threshold in zip(values, thresholds):
+            by_threshold.setdefault(threshold, []).append(value)
+        threshold_entities = []
+        for threshold, covered in by_threshold.items():
             entity = f"{root}/belief/lambda_{threshold:g}"
             if entity not in self._styled:
                 self._styled.add(entity)
                 self.recording.log(entity, rr.SeriesLines(colors=GREY, widths=1.0, names=(
-                    f"lambda = {threshold:g} ({', '.join(values)})")), static=True)
-            self._row(entity, "scalar", time_ns, msg.target_id, threshold)
-        x = BAR_SLOT * (target * (len(marginals) + 1) + np.arange(len(marginals), dtype=float))
-        colours = [value_colour(self.value_index.get(v, j)) for j, v in enumerate(msg.values)]
-        self._row(f"{root}/bars", "boxes", time_ns, msg.target_id, (x, marginals, colours))
-        self._row(f"{root}/bars/labels", "labels", time_ns, msg.target_id, (
-            [(xi, BAR_LABEL_Y) for xi in x], colours, [f"{v}\n{m:.2f}" for v, m in zip(msg.values, marginals)]))
-        marks = [np.array([[xi - BAR_WIDTH / 2, -t * BAR_SCALE], [xi + BAR_WIDTH / 2, -t * BAR_SCALE]])
-                 for xi, t in zip(x, thresholds)]
-        self._row(f"{root}/bars/thresholds", "strips", time_ns, msg.target_id,
-                  (marks, [(225, 225, 225)] * len(marks), [0.06] * len(marks), [""] * len(marks)))
+                    f"lambda = {threshold:g} ({', '.join(covered)})")), static=True)
+            threshold_entities.append((entity, threshold))
+        left = target * (len(values) + 1)
+        x = [BAR_SLOT * (left + j) for j in range(len(values))]
+        marks = [((xi - BAR_WIDTH / 2, -t * BAR_SCALE), (xi + BAR_WIDTH / 2, -t * BAR_SCALE)) for xi, t in zip(x, thresholds)]
+        layout = self._belief_layouts[key] = _BeliefLayout(
+            value_entities=[f"{root}/belief/{value}" for value in values], threshold_entities=threshold_entities,
+            bars_entity=f"{root}/bars", labels_entity=f"{root}/bars/labels", marks_entity=f"{root}/bars/thresholds",
+            x=x, label_positions=[(xi, BAR_LABEL_Y) for xi in x],
+            colours=[value_colour(self.value_index.get(v, j)) for j, v in enumerate(values)],
+            marks=(marks, [MARK_COLOUR] * len(marks), [0.06] * len(marks), [""] * len(marks)))
+        return layout
 
     def action(self, msg: Any, time_ns: int) -> None:
         self._at(msg.target_id, msg.episode, msg.step, time_ns)
@@ -236,9 +275,8 @@ class RerunLog:
         self._row(entity, "scalar", time_ns, msg.target_id, msg.confidence if msg.value else 0.0)
 
     def ground_truth(self, msg: Any, time_ns: int) -> None:
-        self._target(msg.target_id)  # (published before the episode's first observation: not in its span)
-        episode, step = self._current.get(msg.target_id, (msg.episode, 0))
-        self._current[msg.target_id] = (int(msg.episode), step if episode == msg.episode else 0)
+        self._target(msg.target_id)  # published as the episode starts: step 0, not in the episode's span
+        self._current[msg.target_id] = (int(msg.episode), 0)
         truth = ", ".join(f"{k}={v}" for k, v in zip(msg.attribute_names, msg.attribute_values))
         self._text(msg.target_id, time_ns, f"episode {msg.episode}: ground truth {msg.model_name} ({truth})", "INFO")
 
@@ -320,8 +358,8 @@ def _labels(payloads: list) -> rr.ComponentColumnList:
 
 
 def _path(points: list, colours: list, radius: float = 0.06) -> tuple:
-    """A ``strips`` payload of unlabeled polylines (trails, lines of sight)."""
-    return [np.array(p, dtype=float).reshape(-1, 2) for p in points], colours, [radius] * len(points), [""] * len(points)
+    """A ``strips`` payload of unlabeled polylines (trails, lines of sight): sequences of ``(x, y)``."""
+    return points, colours, [radius] * len(points), [""] * len(points)
 
 
 def _cross(centre: tuple[float, float]) -> tuple:
@@ -331,19 +369,33 @@ def _cross(centre: tuple[float, float]) -> tuple:
                   [(x - UAV_CROSS, y + UAV_CROSS), (x + UAV_CROSS, y - UAV_CROSS)]], [UAV_COLOUR] * 2, 0.08)
 
 
+_STRIP_TYPE = rr.components.LineStrip2DBatch._ARROW_DATATYPE
+
+
+def _strip_array(strips: list) -> pa.ListArray:
+    """The polylines as one Arrow array of rerun's ``LineStrip2D`` type, built in bulk (rerun's own
+    conversion handles one polyline at a time, which dominated converting a large bag)."""
+    offsets = np.zeros(len(strips) + 1, dtype=np.int32)
+    np.cumsum([len(strip) for strip in strips], out=offsets[1:])
+    flat = np.fromiter(chain.from_iterable(chain.from_iterable(strips)), dtype=np.float32, count=2 * int(offsets[-1]))
+    points = pa.FixedSizeListArray.from_arrays(pa.array(flat, pa.float32()), type=_STRIP_TYPE.value_type)
+    return pa.ListArray.from_arrays(pa.array(offsets), points, type=_STRIP_TYPE)
+
+
 def _strips(payloads: list) -> rr.ComponentColumnList:
     strips = [s for ss, _, _, _ in payloads for s in ss]
     labels = [label for _, _, _, ls in payloads for label in ls]
-    return rr.LineStrips2D.columns(strips=strips, colors=[c for _, cs, _, _ in payloads for c in cs],
-                                   radii=[r for _, _, rs, _ in payloads for r in rs],
+    return rr.LineStrips2D.columns(strips=_strip_array(strips),
+                                   colors=np.array([c for _, cs, _, _ in payloads for c in cs], dtype=np.uint8).reshape(-1, 3),
+                                   radii=np.array([r for _, _, rs, _ in payloads for r in rs], dtype=np.float32),
                                    labels=labels if any(labels) else None).partition(
         [len(ss) for ss, _, _, _ in payloads])
 
 
 def _boxes(payloads: list) -> rr.ComponentColumnList:
     """Solid bars: a box outline as thick as half the bar fills it (Boxes2D has no fill)."""
-    x = np.concatenate([x for x, _, _ in payloads])
-    height = np.concatenate([m for _, m, _ in payloads]) * BAR_SCALE
+    x = np.array([xi for x, _, _ in payloads for xi in x], dtype=float)
+    height = np.array([m for _, ms, _ in payloads for m in ms], dtype=float) * BAR_SCALE
     stroke = np.clip(height / 2, 0.02, BAR_WIDTH / 4)  # a low bar gets a thin outline, so it stays low
     half = np.column_stack([BAR_WIDTH / 2 - stroke, np.maximum(height / 2 - stroke, 0.0)])
     return rr.Boxes2D.columns(centers=np.column_stack([x, -np.maximum(height / 2, stroke)]), half_sizes=half,
