@@ -419,3 +419,20 @@ def test_constants_match_the_messages():
         assert decision_outcome(msg.ClassificationDecision(outcome=constant)) == outcome
     assert (BeliefStatus.OK, BeliefStatus.REJECTED, BeliefStatus.TERMINAL) == (
         msg.Belief.STATUS_OK, msg.Belief.STATUS_REJECTED, msg.Belief.STATUS_TERMINAL)
+
+
+def test_only_a_few_decided_sessions_keep_their_planner(intruder, monkeypatch):
+    import activeclass_ros.online.tracking as tracking
+    monkeypatch.setattr(tracking, "IDLE_PLANNERS", 2)
+    built = []
+    tracker = Tracker(intruder, lambda target_id: built.append(target_id) or make_planner("exact", intruder))
+    world = SimulatedTarget(intruder, "w", intruder.horizon)
+    start = world.reset(0, seed=5, true_model=0)
+    end = dataclasses.replace(world.step(0), terminal=True)
+    for target in ("a", "b", "c"):
+        tracker.observe(dataclasses.replace(start, target_id=target))
+        assert tracker.observe(dataclasses.replace(end, target_id=target)).decision is not None
+    assert [tracker.sessions[t].planner is not None for t in "abc"] == [False, True, True]
+    tracker.observe(dataclasses.replace(start, target_id="a", episode=1))  # "a" comes back: a new planner
+    tracker.observe(dataclasses.replace(start, target_id="b", episode=1))  # "b" kept its own
+    assert built == ["a", "b", "c", "a"] and tracker.sessions["a"].planner is not None

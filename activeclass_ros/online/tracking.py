@@ -35,10 +35,11 @@ The episode ends when its node is terminal by the one outcome rule
 ``COST_EXHAUSTED``); a report the simulator marks ``terminal`` (the world stopped) at an open
 node ends it ``ABORTED``: the world stopped before the belief could end it.
 
-Memory is bounded: at most ``max_targets`` sessions (each with a planner); a new target
-evicts the least recently heard *decided* session, whose decision is remembered in a table of
-at most :data:`ENDED_MEMORY` entries (so a stale report of it is still recognised), and is
-refused when every session is open.
+Memory is bounded: at most ``max_targets`` sessions, of which the open ones and the
+:data:`IDLE_PLANNERS` most recently heard decided ones hold a planner; a new target evicts the
+least recently heard *decided* session, whose decision is remembered in a table of at most
+:data:`ENDED_MEMORY` entries (so a stale report of it is still recognised), and is refused when
+every session is open.
 """
 
 from __future__ import annotations
@@ -64,6 +65,10 @@ from .reports import Decoded, InvalidReport, ReportDecoder, TargetReport
 DEFAULT_MAX_TARGETS = 100
 #: Decisions of evicted sessions remembered (to reject their stale reports).
 ENDED_MEMORY = 1000
+#: Decided sessions that keep their planner for their target's next episode (the most recently
+#: heard); the others drop it and build a new one when their target comes back (a planner holds
+#: its belief graph: about 1.4 MB for the intruder).
+IDLE_PLANNERS = 16
 
 
 class BeliefStatus(str, Enum):
@@ -147,10 +152,11 @@ class PlanningError(RuntimeError):
 class TargetSession:
     """One target: the run and episode it follows, the belief node, its planner and decision."""
 
-    def __init__(self, target_id: str, problem: ClassificationProblem, planner: Planner):
+    def __init__(self, target_id: str, problem: ClassificationProblem, make_planner: Callable[[], Planner]):
         self.target_id = target_id
         self.problem = problem
-        self.planner = planner
+        self.make_planner = make_planner
+        self.planner: Planner | None = None  # built at the first start, dropped when idle
         self.run_id: str | None = None
         self.episode: int | None = None
         self.node: Node | None = None
@@ -166,7 +172,10 @@ class TargetSession:
 
     def start(self, run_id: str, episode: int, decoded: Decoded) -> None:
         """A new episode from the prior belief at the step-0 state."""
-        self.planner.reset()
+        if self.planner is None:
+            self.planner = self.make_planner()
+        else:
+            self.planner.reset()
         self.run_id, self.episode = run_id, episode
         self.node = Node(decoded.state, self.problem.priors.copy(), 0.0, 0)
         self.decision, self.last_report, self.last_plan = None, decoded, None
@@ -249,6 +258,12 @@ class Tracker:
 
     def observe(self, report: TargetReport) -> Update:
         """Validate ``report`` and update its target's belief; never raises on bad input."""
+        update = self._observe(report)
+        if update.decision is not None or update.superseded is not None:
+            self._release_idle_planners()
+        return update
+
+    def _observe(self, report: TargetReport) -> Update:
         session = self.sessions.get(report.target_id)
         try:
             decoded = self.decoder.decode(report)
@@ -364,7 +379,14 @@ class Tracker:
             if session.is_open and now - session.heard > self.session_timeout:
                 out.append(session.finish(Outcome.ABORTED, f"no report for {self.session_timeout:g} s "
                                                            "(the simulator stopped?)"))
+        self._release_idle_planners()
         return out
+
+    def _release_idle_planners(self) -> None:
+        """Keep the planners of the :data:`IDLE_PLANNERS` most recently heard decided sessions only."""
+        idle = [s for s in reversed(self.sessions.values()) if not s.is_open and s.planner is not None]
+        for session in idle[IDLE_PLANNERS:]:
+            session.planner = None
 
     def plan(self, target_id: str, deadline: float | None = None) -> PlanResult:
         """Plan the next action of an open target (after an update with ``plan_next``)."""
@@ -391,7 +413,7 @@ class Tracker:
             del self.sessions[evicted.target_id]
             if evicted.decision is not None:
                 self._remember(evicted.decision)
-        session = TargetSession(target_id, self.problem, self.make_planner(target_id))
+        session = TargetSession(target_id, self.problem, lambda: self.make_planner(target_id))
         self.sessions[target_id] = session
         self.ended.pop(target_id, None)
         return session
