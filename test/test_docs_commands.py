@@ -53,6 +53,7 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
     "benchmarks/bench_exact.py": ("--repeat", "1", "--horizons", "2"),
     "benchmarks/bench_domains.py": ("--quick",),
     "benchmarks/bench_scaleout.py": ("--sizes", "10", "--horizons", "3", "--seeds", "2", "--samples", "20"),
+    "benchmarks/bench_online.py": ("--targets", "1", "--episodes", "1", "--ids", "200"),
     "activeclass_ros.nodes.bag_player_node": ("--wait-for-subscribers", "0", "--delay", "0"),
 }
 
