@@ -5,7 +5,7 @@ size and horizon; by default a small sweep) run twice in one invocation: in this
 (``--jobs 1``) and on a ``LocalCluster`` of ``--workers`` processes (one thread each).
 Printed per run: wall seconds, tasks, seconds inside the tasks, the per-task overhead
 ``(wall x workers - task seconds) / tasks``, and the classified count (the same in both runs
-unless a decision hit its 0.1 s time limit); for the cluster also its start-up seconds and
+unless a decision hit the experiment's time limit); for the cluster also its start-up seconds and
 the round trip of an empty task (the scheduler's own per-task cost).
 
 Usage: ``.venv/bin/python benchmarks/bench_scaleout.py [--sizes 10 25] [--horizons 5 10]
@@ -20,10 +20,10 @@ import json
 import os
 import time
 
-from activeclass_ros.experiments.wildlife import episode_jobs
+from activeclass_ros.experiments.wildlife import TIME_LIMIT, episode_jobs
 from activeclass_ros.scaleout.cluster import Cluster
 from activeclass_ros.scaleout.engine import EpisodeRunner
-from activeclass_ros.scaleout.jobs import Task, run_task
+from activeclass_ros.scaleout.jobs import PlannerSpec, Task, run_task
 
 
 def measure(cluster: Cluster, jobs) -> dict:
@@ -53,7 +53,8 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=200, help="MCTS simulations per decision")
     parser.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster")
     args = parser.parse_args()
-    jobs = [j for n in args.sizes for h in args.horizons for j in episode_jobs(n, h, range(args.seeds), args.samples)]
+    planner = PlannerSpec("mcts", args.samples, TIME_LIMIT)
+    jobs = [j for n in args.sizes for h in args.horizons for j in episode_jobs("mcts", planner, n, h, range(args.seeds))]
     with Cluster() as here, Cluster(args.workers) as local:
         one, many = measure(here, jobs), measure(local, jobs)
     print(json.dumps({"benchmark": "scaleout", "jobs": len(jobs), "sizes": args.sizes, "horizons": args.horizons,

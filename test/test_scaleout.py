@@ -300,7 +300,13 @@ def test_local_cluster_experiment_resumes(tmp_path):
     again.mkdir()
     (again / log.name).write_text("\n".join(lines[:-3]) + "\n")  # the last three episodes are missing
     assert main(["experiment", "wildlife", "--quick", "--no-progress", "--resume", "--out", str(again)]) == 0
+    resumed = (again / log.name).read_text().splitlines()
+    assert resumed[:len(lines) - 3] == lines[:-3]  # kept as they were, the missing three appended
     assert episodes_in(again / log.name) == [0] * 12  # one episode (index 0) per layout job
+    # the summary counts the kept and the new episodes; the decision budget is wall time, so under
+    # load a new episode may differ from the first run's: check the rows against the file instead
+    steps = sum(json.loads(line)["steps"] for line in resumed if '"episode"' in line)
     rows = [json.loads((d / "wildlife.json").read_text())["rows"] for d in (first, again)]
-    assert [(r["planner"], r["grid_size"], r["horizon"], r["classified"]) for r in rows[0]] == \
-           [(r["planner"], r["grid_size"], r["horizon"], r["classified"]) for r in rows[1]]
+    assert [(r["planner"], r["grid_size"], r["horizon"], r["seeds"]) for r in rows[0]] == \
+           [(r["planner"], r["grid_size"], r["horizon"], r["seeds"]) for r in rows[1]]
+    assert sum(r["decisions"] for r in rows[1]) == steps
