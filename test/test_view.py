@@ -162,7 +162,7 @@ def test_one_decision_row_per_decision_on_the_belief_plot(intruder_rrd):
         column = rows[entity]
         k = column["episode"].index(d.episode)
         assert column["step"][k] == d.steps
-        assert column["Scalars:scalars"][k][0] == pytest.approx(d.confidence if d.value else 0.0)
+        assert column["Scalars:scalars"][k][0] == pytest.approx(d.confidence)
         name = rrd[f"static:{entity}"]["SeriesPoints:names"][0][0]
         assert d.outcome_name in name and (d.value == "" or f"class={d.value}" in name)
 

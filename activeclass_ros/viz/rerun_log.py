@@ -272,7 +272,7 @@ class RerunLog:
             colour = value_colour(self.value_index[msg.value]) if msg.value in self.value_index else GREY
             self.recording.log(entity, rr.SeriesPoints(colors=colour, markers=OUTCOME_MARKERS.get(msg.outcome_name, "Asterisk"),
                                                        marker_sizes=8.0, names=f"decision: {label}"), static=True)
-        self._row(entity, "scalar", time_ns, msg.target_id, msg.confidence if msg.value else 0.0)
+        self._row(entity, "scalar", time_ns, msg.target_id, msg.confidence)
 
     def ground_truth(self, msg: Any, time_ns: int) -> None:
         self._target(msg.target_id)  # published as the episode starts: step 0, not in the episode's span
