@@ -118,19 +118,28 @@ def decoded_messages(bag: Bag, type_names: Iterable[str]) -> Iterator[tuple[str,
                 batch = chunk.to_record_batch()
                 for column in set(columns) & set(batch.schema.names):
                     times = batch.column("message_log_time").cast(pa.int64()).to_pylist()
-                    for log_time, row in zip(times, batch.column(column).to_pylist()):
-                        yield columns[column], as_message(row[0]), log_time
+                    messages = as_messages(batch.column(column).flatten())  # one message per row
+                    for log_time, message in zip(times, messages, strict=True):
+                        yield columns[column], message, log_time
 
 
-def as_message(fields: dict[str, Any]) -> SimpleNamespace:
-    """A message decoded by rerun's reader (nested dicts and lists) with attribute access, as a
-    rosbags or rclpy message has (``msg.position.x``); without its ``header``, which no
-    :class:`RerunLog` handler reads (the log time is the row's time)."""
-    return SimpleNamespace(**{
-        name: as_message(value) if type(value) is dict
-        else [as_message(v) for v in value] if type(value) is list and value and type(value[0]) is dict
-        else value
-        for name, value in fields.items() if name != "header"})
+def as_messages(array: pa.Array) -> list:
+    """The values of a column rerun's reader decoded, as Python values; a message (a struct) as an
+    object with attribute access, as a rosbags or rclpy message has (``msg.position.x``), built
+    field by field; without its ``header``, which no :class:`RerunLog` handler reads (the log time
+    is the row's time)."""
+    kind = array.type
+    if pa.types.is_struct(kind):
+        children = [(kind.field(i).name, child) for i, child in enumerate(array.flatten())]  # (slice-aware)
+        names = [name for name, _ in children if name != "header"]
+        columns = [as_messages(child) for name, child in children if name != "header"]
+        return [SimpleNamespace(**dict(zip(names, values))) for values in zip(*columns)]
+    if pa.types.is_list(kind) and pa.types.is_struct(kind.value_type):
+        items = as_messages(array.flatten())
+        offsets = array.offsets.to_numpy()
+        offsets = (offsets - offsets[0]).tolist()
+        return [items[start:stop] for start, stop in zip(offsets, offsets[1:])]
+    return array.to_pylist()
 
 
 @contextmanager
