@@ -76,6 +76,11 @@ PUBLISHER = textwrap.dedent("""
 """)
 
 
+def at_root(name: str) -> str:
+    """An interface topic (relative) as a node in the root namespace resolves it: what bags hold."""
+    return "/" + name
+
+
 def ros_env() -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(random.randint(1, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -139,8 +144,8 @@ def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
     assert (run.scenario, run.planner, run.seed, run.overrides, run.parameters) == (
         "intruder", "exact", 7, {"gamma": 0.2}, {"episodes": 1})
     assert "gamma: 0.2" in run.scenario_config
-    expected = {ri.OBSERVATION_TOPIC: count, ri.ACTION_TOPIC: count, ri.BELIEF_TOPIC: count,
-                ri.DECISION_TOPIC: 1, ri.GROUND_TRUTH_TOPIC: 1}
+    expected = {at_root(ri.OBSERVATION_TOPIC): count, at_root(ri.ACTION_TOPIC): count, at_root(ri.BELIEF_TOPIC): count,
+                at_root(ri.DECISION_TOPIC): 1, at_root(ri.GROUND_TRUTH_TOPIC): 1}
     assert bag.topic_counts() == expected
 
     with AnyReader([bag_path]) as reader:  # rosbags, from the bag's own schemas
@@ -148,20 +153,20 @@ def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
         assert got == expected
         latched = {c.topic for c in reader.connections
                    if c.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"}
-        assert latched == {ri.DECISION_TOPIC, ri.GROUND_TRUTH_TOPIC}
+        assert latched == {at_root(ri.DECISION_TOPIC), at_root(ri.GROUND_TRUTH_TOPIC)}
         steps = [reader.deserialize(raw, c.msgtype).step
-                 for c, _, raw in reader.messages() if c.topic == ri.OBSERVATION_TOPIC]
+                 for c, _, raw in reader.messages() if c.topic == at_root(ri.OBSERVATION_TOPIC)]
         assert steps == list(range(count))
 
-    types = {t.name: message_class(t.type_name) for t in ri.TOPICS}
+    types = {at_root(t.name): message_class(t.type_name) for t in ri.TOPICS}
     messages = list(bag.messages())
     decoded = [deserialize_message(m.data, types[m.topic]) for m in messages]  # rclpy
-    observations = [m for m, raw in zip(decoded, messages) if raw.topic == ri.OBSERVATION_TOPIC]
+    observations = [m for m, raw in zip(decoded, messages) if raw.topic == at_root(ri.OBSERVATION_TOPIC)]
     assert [(o.step, o.row, o.position.y, o.detections[0].distance) for o in observations] == [
         (i, i, i + 0.5, float(i)) for i in range(count)]
-    beliefs = [m for m, raw in zip(decoded, messages) if raw.topic == ri.BELIEF_TOPIC]
+    beliefs = [m for m, raw in zip(decoded, messages) if raw.topic == at_root(ri.BELIEF_TOPIC)]
     assert [b.probabilities[0] for b in beliefs] == pytest.approx([0.5 + i / (2 * count) for i in range(count)])
-    decision = next(m for m, raw in zip(decoded, messages) if raw.topic == ri.DECISION_TOPIC)
+    decision = next(m for m, raw in zip(decoded, messages) if raw.topic == at_root(ri.DECISION_TOPIC))
     assert (decision.value, decision.outcome_name) == ("human", "CLASSIFIED")
     assert all(m.publish_time <= m.log_time + 10**9 for m in messages)
     assert not partial_path(bag_path).exists()  # renamed into place when the recorder finished
@@ -169,7 +174,7 @@ def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
     # what rosbag2 writes: the rosbag2 record, type hashes as rosidl generates them, log-time order
     assert bag.metadata[ROSBAG2_RECORD]["ROS_DISTRO"] == "kilted"
     assert {c.topic: c.metadata["topic_type_hash"] for c in bag.channels.values()} == {
-        t.name: rosidl_type_hash(t.type_name) for t in ri.TOPICS}
+        at_root(t.name): rosidl_type_hash(t.type_name) for t in ri.TOPICS}
     assert file_order_log_times(bag_path) == sorted(file_order_log_times(bag_path))
 
 
@@ -186,21 +191,21 @@ def test_demo_record_reads_back_with_rosbags_and_rclpy_and_replays(tmp_path):
     bag = read_bag(bag_path)
     assert bag.complete and bag.run.scenario == "medical" and bag.run.parameters["episodes"] == episodes
     counts = bag.topic_counts()
-    assert counts[ri.DECISION_TOPIC] == counts[ri.GROUND_TRUTH_TOPIC] == episodes
-    assert counts[ri.BELIEF_TOPIC] == counts[ri.OBSERVATION_TOPIC] > 0
-    assert counts[ri.ACTION_TOPIC] == counts[ri.OBSERVATION_TOPIC] - episodes  # no action after a decision
+    assert counts[at_root(ri.DECISION_TOPIC)] == counts[at_root(ri.GROUND_TRUTH_TOPIC)] == episodes
+    assert counts[at_root(ri.BELIEF_TOPIC)] == counts[at_root(ri.OBSERVATION_TOPIC)] > 0
+    assert counts[at_root(ri.ACTION_TOPIC)] == counts[at_root(ri.OBSERVATION_TOPIC)] - episodes  # no action after a decision
 
-    types = {t.name: message_class(t.type_name) for t in ri.TOPICS}
+    types = {at_root(t.name): message_class(t.type_name) for t in ri.TOPICS}
     with AnyReader([bag_path]) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == counts
         by_rosbags = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
     by_rclpy = [(m.topic, deserialize_message(m.data, types[m.topic])) for m in bag.messages()]
     assert len(by_rosbags) == len(by_rclpy) == sum(counts.values())
-    key = {ri.OBSERVATION_TOPIC: lambda m: (m.target_id, m.episode, m.step, m.state, m.last_action),
-           ri.ACTION_TOPIC: lambda m: (m.target_id, m.episode, m.step, m.action),
-           ri.BELIEF_TOPIC: lambda m: (m.target_id, m.episode, m.step, tuple(m.probabilities)),
-           ri.DECISION_TOPIC: lambda m: (m.target_id, m.episode, m.value, m.outcome_name),
-           ri.GROUND_TRUTH_TOPIC: lambda m: (m.target_id, m.episode, m.model_name)}
+    key = {at_root(ri.OBSERVATION_TOPIC): lambda m: (m.target_id, m.episode, m.step, m.state, m.last_action),
+           at_root(ri.ACTION_TOPIC): lambda m: (m.target_id, m.episode, m.step, m.action),
+           at_root(ri.BELIEF_TOPIC): lambda m: (m.target_id, m.episode, m.step, tuple(m.probabilities)),
+           at_root(ri.DECISION_TOPIC): lambda m: (m.target_id, m.episode, m.value, m.outcome_name),
+           at_root(ri.GROUND_TRUTH_TOPIC): lambda m: (m.target_id, m.episode, m.model_name)}
     assert sorted((t, key[t](m)) for t, m in by_rosbags) == sorted((t, key[t](m)) for t, m in by_rclpy)
     report = replay_bag(bag)
     assert report.identical, report.differences()
@@ -277,14 +282,14 @@ def test_rosbag2_directory_split_reads_with_rosbags_and_matching_hashes(tmp_path
     assert recorder.returncode == 0, log
     files = sorted(p.name for p in bag_dir.iterdir())
     assert "metadata.yaml" in files and len([f for f in files if f.endswith(".mcap")]) >= 2, files  # split
-    expected = {ri.OBSERVATION_TOPIC: count, ri.ACTION_TOPIC: count, ri.BELIEF_TOPIC: count,
-                ri.DECISION_TOPIC: 1, ri.GROUND_TRUTH_TOPIC: 1}
+    expected = {at_root(ri.OBSERVATION_TOPIC): count, at_root(ri.ACTION_TOPIC): count, at_root(ri.BELIEF_TOPIC): count,
+                at_root(ri.DECISION_TOPIC): 1, at_root(ri.GROUND_TRUTH_TOPIC): 1}
     with AnyReader([bag_dir]) as reader:  # rosbags reads the directory through metadata.yaml
         assert {c.topic: c.msgcount for c in reader.connections} == expected
         assert {c.topic: c.digest for c in reader.connections} == {
-            t.name: rosidl_type_hash(t.type_name) for t in ri.TOPICS}
+            at_root(t.name): rosidl_type_hash(t.type_name) for t in ri.TOPICS}
         steps = [reader.deserialize(raw, c.msgtype).step for c, _, raw in reader.messages()
-                 if c.topic == ri.OBSERVATION_TOPIC]
+                 if c.topic == at_root(ri.OBSERVATION_TOPIC)]
     assert steps == list(range(count))
     bag = read_bag(bag_dir)  # and every command here takes it
     assert bag.complete and len(bag.files) >= 2 and bag.topic_counts() == expected
@@ -368,11 +373,12 @@ def test_bag_player_refuses_missing_topic(tmp_path):
     from activeclass_ros.bag import BagWriter
     path = tmp_path / "empty.mcap"
     with BagWriter(path) as writer:
-        writer.add_topic(ri.OBSERVATION_TOPIC, "activeclass_msgs/msg/TargetObservation")
+        writer.add_topic(at_root(ri.OBSERVATION_TOPIC), "activeclass_msgs/msg/TargetObservation")
     result = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(path),
-                             "--topics", ri.BELIEF_TOPIC], env=ros_env(), capture_output=True, text=True, timeout=60)
+                             "--topics", at_root(ri.BELIEF_TOPIC)], env=ros_env(), capture_output=True, text=True,
+                            timeout=60)
     assert result.returncode == 2
-    assert "has no topic /activeclass/belief" in result.stderr + result.stdout
+    assert "has no activeclass topic /activeclass/belief (it has /activeclass/observation)" in result.stderr
     assert "Traceback" not in result.stderr
 
 

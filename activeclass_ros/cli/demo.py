@@ -3,7 +3,7 @@
 Starts ``simulator`` and ``classifier`` (the same executables as ``ros2 run``) with the params
 files of ``config/params`` (``--set`` overrides go to both as their ``overrides`` parameter) on
 a free ROS domain limited to this host (see :func:`claim_domain`), starts each episode through the
-``/activeclass/reset_episode`` service, waits for every target's decision and prints the
+``activeclass/reset_episode`` service, waits for every target's decision and prints the
 success rate (decision equals the ground truth), mean cost and steps, and the
 decision latency: observation header stamp (set by the simulator when it publishes) to
 action header stamp (set by the classifier when it publishes), in seconds.
@@ -120,15 +120,18 @@ class NodeProcess:
     """One node executable run as ``python -m activeclass_ros.nodes.<module>``, logging to a file.
 
     ``parameters`` become ``-p name:=value``: a list as a YAML (JSON) sequence, left out when
-    empty (an empty array has no type on the command line), anything else as its text.
+    empty (an empty array has no type on the command line), anything else as its text.  A
+    ``namespace`` (``/r1``) moves the node and its (relative) topics.
     """
 
     def __init__(self, module: str, params_file: Path, parameters: dict[str, object], env: dict[str, str],
-                 log_dir: Path):
+                 log_dir: Path, namespace: str = ""):
         self.name = module.removesuffix("_node")
-        self.log_path = log_dir / f"{self.name}.log"
+        self.log_path = log_dir / f"{self.name}{namespace.replace('/', '_')}.log"
         command = [sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--ros-args", "--params-file",
                    str(params_file)]
+        if namespace:
+            command += ["-r", f"__ns:={namespace}"]
         for key, value in parameters.items():
             if isinstance(value, (list, tuple)):
                 if not value:

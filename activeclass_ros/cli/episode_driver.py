@@ -1,6 +1,6 @@
 """Episode driver: the evaluator of ``activeclass demo`` and the node tests.
 
-Starts episodes through ``/activeclass/reset_episode`` and records, in an
+Starts episodes through ``activeclass/reset_episode`` and records, in an
 :class:`~activeclass_ros.online.tracking.EpisodeLog`, the ground truth, every observation and action
 stamp and every decision.  It spins its own context and executor, so it can live inside a
 command-line process or a test.
@@ -56,13 +56,14 @@ def domain_nodes(domain_id: int, seconds: float) -> list[str]:
 class EpisodeDriver:
     """Context manager: a node on ``domain_id`` that runs and records episodes.
 
-    ``check_alive()`` is called while waiting; it raises when a node process has died.
+    ``check_alive()`` is called while waiting; it raises when a node process has died.  The
+    driver's ``namespace`` is that of the nodes it drives (their topics are relative).
     """
 
-    def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None):
+    def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None, namespace: str = ""):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("episode_driver", context=self.context)
+        self.node = Node("episode_driver", namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.check_alive = check_alive
@@ -122,7 +123,8 @@ class EpisodeDriver:
               ) -> ResetEpisode.Response:
         future = self.reset_client.call_async(ResetEpisode.Request(seed=seed, true_model=true_model, episode=episode))
         if not self.spin_until(future.done, timeout):
-            raise DriverError(f"no answer from {ri.RESET_EPISODE_SERVICE} within {timeout:g} s")
+            service = self.node.resolve_service_name(ri.RESET_EPISODE_SERVICE)
+            raise DriverError(f"no answer from {service} within {timeout:g} s")
         return future.result()
 
     def run_episode(self, target_ids: tuple[str, ...], timeout: float, **reset_args) -> int:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import NamedTuple
 
 import rclpy
 from rclpy.duration import Duration
@@ -41,7 +42,8 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="bag_player", description=__doc__.splitlines()[0])
     p.add_argument("bag", help="the .mcap file or rosbag2 directory")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (2: twice as fast; inf: no waiting)")
-    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: every activeclass topic)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC",
+                   help="only these recorded topics (default: every activeclass topic of the bag)")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
                    help="first wait (at most this long) until every republished topic has a subscriber")
     p.add_argument("--delay", type=float, default=0.5, help="then wait this long before the first message")
@@ -50,21 +52,29 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def playable_topics(bag: Bag, wanted: list[str] | None) -> list[ri.Topic]:
-    """The interface topics to republish; :class:`BagError` for an unknown or unreadable one."""
-    known = {t.name: t for t in ri.TOPICS}
-    recorded = {c.topic for c in bag.channels.values()}
-    names = wanted or [t for t in known if t in recorded]
+class PlayedTopic(NamedTuple):
+    """A recorded topic to republish: its name in the bag (published as is) and its interface topic."""
+
+    name: str
+    topic: ri.Topic
+
+
+def playable_topics(bag: Bag, wanted: list[str] | None) -> list[PlayedTopic]:
+    """The recorded activeclass topics to republish, found by type (so a bag recorded in a namespace
+    or with remapped topics plays under its recorded names); :class:`BagError` for an unknown or
+    unreadable one.  ``wanted`` names recorded topics."""
+    by_type = {t.type_name: t for t in ri.TOPICS}
+    recorded = {c.topic: by_type[c.type_name] for c in bag.channels.values() if c.type_name in by_type}
+    present = sorted({c.topic for c in bag.channels.values()})
+    names = wanted or sorted(recorded)
     for name in names:
-        if name not in known:
-            raise BagError(f"--topics {name}: not an activeclass topic ({', '.join(known)})")
         if name not in recorded:
-            raise BagError(f"{bag.path}: has no topic {name} (it has {', '.join(sorted(recorded)) or 'none'})")
+            raise BagError(f"{bag.path}: has no activeclass topic {name} (it has {', '.join(present) or 'none'})")
     if not names:
-        raise BagError(f"{bag.path}: no activeclass topic to play (it has {', '.join(sorted(recorded)) or 'no topics'})")
-    topics = [known[n] for n in names]
-    bag.require_definitions((t.type_name for t in topics), "republishing")
-    return topics
+        raise BagError(f"{bag.path}: no activeclass topic to play (it has {', '.join(present) or 'no topics'})")
+    played = [PlayedTopic(n, recorded[n]) for n in names]
+    bag.require_definitions({p.topic.type_name for p in played}, "republishing")
+    return played
 
 
 class Delivery:
@@ -91,14 +101,14 @@ class Delivery:
 class BagPlayerNode(Node):
     """One raw publisher per topic; :meth:`play` sends the schedule."""
 
-    def __init__(self, bag: Bag, topics: list[ri.Topic], ack_timeout: float = 10.0, **node_options):
+    def __init__(self, bag: Bag, topics: list[PlayedTopic], ack_timeout: float = 10.0, **node_options):
         super().__init__(NODE_NAME, **node_options)
         self.bag = bag
         self.topics = topics
-        self.publishers_by_topic = {t.name: self.create_publisher(message_class(t.type_name), t.name, t.qos)
-                                    for t in topics}
-        self.deliveries = {t.name: Delivery(self.publishers_by_topic[t.name], max(1, t.qos.depth // 2), ack_timeout)
-                           for t in topics}
+        self.publishers_by_topic = {p.name: self.create_publisher(message_class(p.topic.type_name), p.name, p.topic.qos)
+                                    for p in topics}
+        self.deliveries = {p.name: Delivery(self.publishers_by_topic[p.name], max(1, p.topic.qos.depth // 2),
+                                            ack_timeout) for p in topics}
 
     def wait_for_subscribers(self, timeout: float) -> bool:
         """Until every publisher has a subscriber, at most ``timeout`` seconds; whether they all do."""
@@ -111,7 +121,7 @@ class BagPlayerNode(Node):
 
     def play(self, rate: float, delay: float) -> tuple[int, int]:
         """Publish the schedule; ``(messages published, messages not acknowledged)``."""
-        messages = (m for m in self.bag.messages(*{t.type_name for t in self.topics})
+        messages = (m for m in self.bag.messages(*{p.topic.type_name for p in self.topics})
                     if m.topic in self.publishers_by_topic)
         time.sleep(delay)
         start = time.monotonic()

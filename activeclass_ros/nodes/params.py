@@ -59,14 +59,18 @@ def spec_defaults(specs: tuple[Spec, ...]) -> dict[str, Any]:
 
 
 def params_file_values(path: Path, node_name: str) -> dict[str, Any]:
-    """The ``ros__parameters`` a ``--params-file`` gives the node ``node_name`` (no wildcards)."""
+    """The ``ros__parameters`` a ``--params-file`` gives the node ``node_name`` in the root
+    namespace: its entries ``/**``, ``/**/NAME``, ``NAME`` and ``/NAME``, the later ones winning."""
     try:
         content = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as err:
         raise ParameterError(f"params file {path}: {err}") from None
-    node = content.get(node_name) if isinstance(content, dict) else None
-    values = node.get("ros__parameters") if isinstance(node, dict) else None
-    return dict(values) if isinstance(values, dict) else {}
+    merged: dict[str, Any] = {}
+    for key in ("/**", f"/**/{node_name}", node_name, f"/{node_name}"):
+        node = content.get(key) if isinstance(content, dict) else None
+        values = node.get("ros__parameters") if isinstance(node, dict) else None
+        merged.update(values if isinstance(values, dict) else {})
+    return merged
 
 
 def _is_double(spec: Spec) -> bool:

@@ -106,8 +106,10 @@ def recorder_arguments(output: str, **run: Any) -> list[str]:
 
 
 def recorder_subscribed(node: Node) -> bool:
-    """Whether a recorder node (seen from ``node``'s graph) subscribes to every interface topic."""
-    return all(any(info.node_name == NODE_NAME for info in node.get_subscriptions_info_by_topic(topic.name))
+    """Whether a recorder node (seen from ``node``'s graph, in ``node``'s namespace) subscribes to
+    every interface topic."""
+    return all(any(info.node_name == NODE_NAME
+                   for info in node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic.name)))
                for topic in ri.TOPICS)
 
 
@@ -133,8 +135,9 @@ class RecorderNode(Node):
         except ValueError as err:
             raise ParameterError(f"parameter output: {err} (for this node: -p force:=true)") from None
         self._last_log_time = 0
-        for topic in ri.TOPICS:
-            channel = self.writer.add_topic(topic.name, topic.type_name, channel_metadata=channel_metadata(topic.qos))
+        for topic in ri.TOPICS:  # the bag keeps the resolved name (/activeclass/..., /r1/activeclass/...)
+            channel = self.writer.add_topic(self.resolve_topic_name(topic.name), topic.type_name,
+                                            channel_metadata=channel_metadata(topic.qos))
             msg_type = message_class(topic.type_name)
             self.create_subscription(msg_type, topic.name, self._writer_for(channel), topic.qos, raw=True)
         self.create_timer(values["flush_interval"], self.writer.flush_if_due)

@@ -4,16 +4,19 @@ Every node, the recorder and the tests import these.  The names themselves are s
 the ROS-free :mod:`activeclass_ros.online.interface` (the bag tools use it too); this module
 adds the QoS profiles.
 
-==========================  =====================================  ===============================
-name                        type                                   QoS
-==========================  =====================================  ===============================
-/activeclass/observation    activeclass_msgs/TargetObservation     reliable, volatile, keep last 1000
-/activeclass/action         activeclass_msgs/PlannedAction         reliable, volatile, keep last 1000
-/activeclass/belief         activeclass_msgs/Belief                reliable, volatile, keep last 1000
-/activeclass/decision       activeclass_msgs/ClassificationDecision  reliable, transient local, 1000
-/activeclass/ground_truth   activeclass_msgs/GroundTruth           reliable, transient local, 1000
-/activeclass/reset_episode  activeclass_msgs/ResetEpisode (srv)    services default
-==========================  =====================================  ===============================
+=========================  =====================================  ===============================
+name (relative)            type                                   QoS
+=========================  =====================================  ===============================
+activeclass/observation    activeclass_msgs/TargetObservation     reliable, volatile, keep last 1000
+activeclass/action         activeclass_msgs/PlannedAction         reliable, volatile, keep last 1000
+activeclass/belief         activeclass_msgs/Belief                reliable, volatile, keep last 1000
+activeclass/decision       activeclass_msgs/ClassificationDecision  reliable, transient local, 1000
+activeclass/ground_truth   activeclass_msgs/GroundTruth           reliable, transient local, 1000
+activeclass/reset_episode  activeclass_msgs/ResetEpisode (srv)    services default
+=========================  =====================================  ===============================
+
+The names resolve in the node's namespace: ``/activeclass/...`` by default,
+``/r1/activeclass/...`` under ``-r __ns:=/r1`` (or ``namespace:=r1`` in the launch file).
 
 Why: a lost observation or action stalls a lock-step episode, so both are reliable; 1000 keeps a
 burst of many targets queued (80 targets starting at once, a burst of 2000 reports: the

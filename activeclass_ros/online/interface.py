@@ -1,18 +1,21 @@
 """The names of the activeclass ROS 2 interface: topics, the service and message types (no ROS).
 
 The one place these names are spelled: the nodes (``nodes/ros_interface.py`` adds the QoS
-profiles) and the bag tools import them.  The bag tools find topics by *type*, not by name,
-so a bag recorded with remapped topics still replays and converts.
+profiles) and the bag tools import them.  The names are *relative*: in the root namespace they
+resolve to ``/activeclass/...``, a node started with ``-r __ns:=/r1`` uses ``/r1/activeclass/...``,
+and any one of them can be remapped.  The recorder writes the resolved names; the bag tools find
+topics by *type*, not by name, so a bag recorded in a namespace or with remapped topics still
+replays and converts.
 """
 
 from __future__ import annotations
 
-OBSERVATION_TOPIC = "/activeclass/observation"
-ACTION_TOPIC = "/activeclass/action"
-BELIEF_TOPIC = "/activeclass/belief"
-DECISION_TOPIC = "/activeclass/decision"
-GROUND_TRUTH_TOPIC = "/activeclass/ground_truth"
-RESET_EPISODE_SERVICE = "/activeclass/reset_episode"
+OBSERVATION_TOPIC = "activeclass/observation"
+ACTION_TOPIC = "activeclass/action"
+BELIEF_TOPIC = "activeclass/belief"
+DECISION_TOPIC = "activeclass/decision"
+GROUND_TRUTH_TOPIC = "activeclass/ground_truth"
+RESET_EPISODE_SERVICE = "activeclass/reset_episode"
 
 # The ROS type names of the activeclass messages, as bags store them (``pkg/msg/Type``).
 OBSERVATION_TYPE = "activeclass_msgs/msg/TargetObservation"

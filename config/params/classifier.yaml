@@ -1,6 +1,6 @@
 # Parameters of the classifier node (docs/ros.md). Every parameter is read-only after start;
 # override one with --ros-args -p name:=value (doubles need a decimal point: 0.2, not 1).
-classifier:
+/**/classifier:  # any namespace (-r __ns:=/r1, the launch file's namespace:=r1)
   ros__parameters:
     scenario: intruder      # medical | intruder | wildlife (ignored when model_path is set)
     model_path: ""          # a YAML model file (docs/model_format.md); empty: the scenario
