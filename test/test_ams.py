@@ -78,8 +78,8 @@ def test_same_seed_same_estimate_whatever_the_cache_holds(medical):
 def test_compiled_and_plain_python_kernels_agree(medical, monkeypatch):
     short = medical.with_task(horizon=4)
     compiled = CBAMSPlanner(short, samples=12, seed=4).plan(short.root())
-    assert hasattr(ams._cbams, "py_func"), "the kernel is not compiled: numba (requirements.txt) is missing"
-    monkeypatch.setattr(ams, "_cbams", ams._cbams.py_func)
+    assert hasattr(ams.cbams_kernel, "py_func"), "the kernel is not compiled: numba (requirements.txt) is missing"
+    monkeypatch.setattr(ams, "cbams_kernel", ams.cbams_kernel.py_func)
     plain = CBAMSPlanner(short, samples=12, seed=4).plan(short.root())
     assert (plain.value, plain.action, plain.simulations) == (compiled.value, compiled.action, compiled.simulations)
 

@@ -99,8 +99,8 @@ def test_same_seed_same_answer_whatever_the_cache_holds(medical):
 
 def test_compiled_and_plain_python_kernels_agree(medical, monkeypatch):
     compiled = MCTSPlanner(medical, samples=150, seed=8).plan(medical.root())
-    assert hasattr(mcts._search, "py_func"), "the kernel is not compiled: numba (requirements.txt) is missing"
-    monkeypatch.setattr(mcts, "_search", mcts._search.py_func)
+    assert hasattr(mcts.search_kernel, "py_func"), "the kernel is not compiled: numba (requirements.txt) is missing"
+    monkeypatch.setattr(mcts, "search_kernel", mcts.search_kernel.py_func)
     plain = MCTSPlanner(medical, samples=150, seed=8).plan(medical.root())
     assert plain.stats["action_values"] == compiled.stats["action_values"]
     assert plain.stats["action_visits"] == compiled.stats["action_visits"]

@@ -49,57 +49,17 @@ import time
 
 import numpy as np
 
-from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED, OPEN, UNAVAILABLE, BeliefGraph,
-                           UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
+from .ams_kernel import DEPTH, DRAWS, AMSSettings, AMSWalk, cbams_kernel
+from .belief_graph import UNAVAILABLE, BeliefGraph, resized
+from .kernels import NEED_EXPANSION, NEED_RANDOM, UniformStream, plain
 from .planner import Planner, PlanResult
 from .problem import ClassificationProblem, Node
 from .solvers import ESTIMATORS
 
-_DEPTH, _DRAWS = 0, 1  # indices into the kernel's resumable state
-
 #: Samples drawn between two looks at the clock when a deadline is set.
 _DRAWS_PER_CLOCK = 20_000
-
-
-@njit(cache=True)
-def _cbams(first_edge, edge_count, child, cumprob, outcome, drawn, count, total, value, pending_action,
-           pending_child, stack, sim, uniforms, cursor, request, samples, exploration, paper_average, draw_limit):
-    """Run Algorithm 2 on the node stack until it is empty, ``sim[_DRAWS] == draw_limit`` or a pause."""
-    while sim[_DEPTH] >= 0 and sim[_DRAWS] < draw_limit:
-        depth = sim[_DEPTH]
-        g = stack[depth]
-        c = pending_child[g]
-        if c >= 0:  # the last sample of g waits for the estimate of its child c
-            if np.isnan(value[c]):
-                if outcome[c] != OPEN:  # lines 3-8
-                    value[c] = 1.0 if outcome[c] == GOAL else 0.0
-                else:  # recurse: CB-AMS(q', N, i + 1)
-                    stack[depth + 1] = c
-                    sim[_DEPTH] = depth + 1
-                    continue
-            a = pending_action[g]
-            count[g, a] += 1
-            total[g, a] += value[c]
-            drawn[g] += 1
-            pending_child[g] = -1
-        a = ucb1_action(first_edge, count, total, g, drawn[g], exploration)  # untried actions first
-        if count[g, a] > 0 and drawn[g] >= samples:  # lines 21-22
-            if paper_average:
-                value[g] = total[g].sum() / drawn[g]
-            else:
-                value[g] = best_mean(count, total, g)
-            sim[_DEPTH] = depth - 1
-            continue
-        if first_edge[g, a] == NOT_EXPANDED:
-            request[0], request[1] = g, a
-            return NEED_EXPANSION
-        if cursor[0] == len(uniforms):
-            return NEED_RANDOM
-        pending_child[g] = sample_child(first_edge, edge_count, child, cumprob, g, a, uniforms[cursor[0]])
-        pending_action[g] = a
-        cursor[0] += 1
-        sim[_DRAWS] += 1
-    return DONE
+#: The draw limit of a kernel call without a deadline: none.
+_NO_DRAW_LIMIT = np.iinfo(np.int64).max
 
 
 class CBAMSPlanner(Planner):
@@ -130,7 +90,7 @@ class CBAMSPlanner(Planner):
         self.uniforms = UniformStream(seed)
         self._tie_rng = self._derived_rng()
         self.reset()
-        self._run_kernel(np.array([-1, 0], dtype=np.int64), 0)  # compile (or load) the kernel now
+        self._run_kernel(*self._decision_records(self._progress()), 0)  # compile (or load) the kernel now
 
     def reset(self, seed: int | None = None) -> None:
         """New episode: forget the memoised estimates (keep the graph); reseed when ``seed`` is given."""
@@ -155,12 +115,13 @@ class CBAMSPlanner(Planner):
             deadline = time.perf_counter() + self.time_limit
         root = self.graph.node_id(node)
         self._grow()
-        sim = np.array([-1, 0], dtype=np.int64)
+        progress = self._progress()
+        walk, settings = self._decision_records(progress)
         if np.isnan(self.value[root]):
-            sim[_DEPTH], self._stack[0] = 0, root
-        while sim[_DEPTH] >= 0:
-            limit = np.iinfo(np.int64).max if deadline is None else sim[_DRAWS] + _DRAWS_PER_CLOCK
-            code = self._run_kernel(sim, limit)
+            progress[DEPTH], self._stack[0] = 0, root
+        while progress[DEPTH] >= 0:
+            limit = _NO_DRAW_LIMIT if deadline is None else progress[DRAWS] + _DRAWS_PER_CLOCK
+            code = self._run_kernel(walk, settings, limit)
             if code == NEED_EXPANSION:
                 self.graph.expand(int(self._request[0]), int(self._request[1]))
                 self._grow()
@@ -168,12 +129,22 @@ class CBAMSPlanner(Planner):
                 self.uniforms.refill()
             if deadline is not None and time.perf_counter() >= deadline and self.count[root].any():
                 break
-        return self._answer(node, root, int(sim[_DRAWS]))
+        return self._answer(node, root, int(progress[DRAWS]))
 
-    def _run_kernel(self, sim: np.ndarray, draw_limit: int) -> int:
-        return _cbams(*self.graph.kernel_arrays(), self.drawn, self.count, self.total, self.value, self.pending_action,
-                      self.pending_child, self._stack, sim, self.uniforms.buffer, self.uniforms.cursor, self._request,
-                      self.samples, self.exploration, self.estimator == "paper", draw_limit)
+    @staticmethod
+    def _progress() -> np.ndarray:
+        """A fresh ``[DEPTH, DRAWS]``: nothing on the stack, no sample drawn."""
+        return np.array([-1, 0], dtype=np.int64)
+
+    def _decision_records(self, progress: np.ndarray) -> tuple[tuple, tuple]:
+        """The kernel's :class:`AMSWalk` and :class:`AMSSettings` for one decision (plain tuples)."""
+        settings = AMSSettings(int(self.samples), float(self.exploration), self.estimator == "paper")
+        return plain(AMSWalk(self._stack, progress, self._request)), plain(settings)
+
+    def _run_kernel(self, walk: tuple, settings: tuple, draw_limit: int) -> int:
+        memo = (self.drawn, self.count, self.total, self.value, self.pending_action,  # AMSMemo (a plain tuple:
+                self.pending_child)  # the arrays grow with the graph, so it is built every call)
+        return cbams_kernel(self.graph.kernel_arrays(), memo, walk, self.uniforms.arrays, settings, draw_limit)
 
     def _grow(self) -> None:
         """Grow the per-node memo with the graph."""

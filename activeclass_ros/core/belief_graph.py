@@ -8,39 +8,20 @@ cumulative probabilities.  Equal nodes reached
 along different paths are merged by the exact solver's rule (state and step exactly, cost and
 belief on the offset grids of :mod:`~activeclass_ros.core.node_merge`), so the graph of the
 medical example never exceeds the 1,280 nodes of its unfolding however many simulations
-run.  The compiled kernels of :mod:`~activeclass_ros.core.ams` and
-:mod:`~activeclass_ros.core.mcts` walk these arrays; they never call the problem.
-
-Kernel protocol.  A kernel runs until it is done or needs something only Python can give,
-and then returns one of
-
-* :data:`NEED_EXPANSION`: ``(g, a)`` (in ``request``) is not enumerated yet -- call
-  :meth:`BeliefGraph.expand` and call the kernel again;
-* :data:`NEED_RANDOM`: its buffer of uniform numbers is used up -- call
-  :meth:`UniformStream.refill`.
-
-The kernels keep their whole state in arrays, pause *before* drawing a random number and
-resume exactly where they stopped, so the numbers drawn, and therefore every result, do not
-depend on what the graph already held: a cold and a warm cache give the same answer.
-
-The kernels are compiled with numba when it is installed; without it they run as plain
-Python (same results, far slower).
+run.  The compiled kernels of :mod:`~activeclass_ros.core.ams_kernel` and
+:mod:`~activeclass_ros.core.mcts_kernel` walk these arrays (one :class:`GraphArrays` record;
+their pause protocol is in :mod:`~activeclass_ros.core.kernels`); they never call the problem.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from .node_merge import MergeIndex, grid_cells
 from .outcome import COST_CODE, GOAL_CODE, HORIZON_CODE, OPEN_CODE, UNSAFE_CODE
 from .problem import ClassificationProblem, Node, _cost_slack
-
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    def njit(*_args, **_kwargs):
-        """Stand-in for ``numba.njit``: the kernels run as plain Python."""
-        return lambda function: function
 
 #: ``first_edge`` value of an affordable action whose successors are not enumerated yet.
 NOT_EXPANDED = -1
@@ -59,38 +40,30 @@ PREFETCH, PREFETCH_WINDOW = 64, 4096
 #: nodes enumerated ahead would mostly never be asked for.
 PREFETCH_GRAPH_LIMIT = 20_000
 
-#: Kernel return codes.
-DONE, NEED_EXPANSION, NEED_RANDOM = 0, 1, 2
+#: Node rows of a new graph, and edge slots per node row (both arrays double when full).
+INITIAL_CAPACITY, EDGES_PER_NODE = 1024, 4
 
 
-class UniformStream:
-    """Uniform numbers on ``[0, 1)`` for the kernels, drawn from a seeded numpy Generator.
+class GraphArrays(NamedTuple):
+    """The arrays every kernel walks (one record, so that kernels take one argument for the graph)."""
 
-    The kernel reads ``buffer[cursor[0]]`` and advances ``cursor``; a refill draws the next
-    block, so the numbers consumed are the Generator's stream in order, however the calls
-    are split.
-    """
-
-    def __init__(self, seed: int | None, size: int = 4096):
-        self.rng = np.random.default_rng(seed)
-        self.buffer = np.zeros(size)
-        self.cursor = np.array([size], dtype=np.int64)  # empty: the first use refills
-
-    def refill(self) -> None:
-        self.buffer[:] = self.rng.random(len(self.buffer))
-        self.cursor[0] = 0
+    first_edge: np.ndarray  # (nodes, actions): start of the edge block of (g, a), or NOT_EXPANDED / UNAVAILABLE
+    edge_count: np.ndarray  # (nodes, actions): length of that block
+    child: np.ndarray  # (edges,): the child node of each edge
+    cumprob: np.ndarray  # (edges,): cumulative probability within its block (eq. (1)), ending at 1
+    outcome: np.ndarray  # (nodes,): the node's outcome code (OPEN while open)
 
 
 class BeliefGraph:
     """Lazily enumerated belief nodes and successor distributions of one problem."""
 
-    def __init__(self, problem: ClassificationProblem, capacity: int = 1024):
+    def __init__(self, problem: ClassificationProblem, capacity: int = INITIAL_CAPACITY):
         self.problem = problem
         self.n_actions = problem.n_actions
         self._cost_limit = problem.cost_bound + _cost_slack(problem.cost_bound)
         self.clear(capacity)
 
-    def clear(self, capacity: int = 1024) -> None:
+    def clear(self, capacity: int = INITIAL_CAPACITY) -> None:
         """Forget every node (the results of later searches do not change)."""
         m, a = self.problem.n_models, self.n_actions
         self.state = np.zeros(capacity, dtype=np.int64)
@@ -100,8 +73,8 @@ class BeliefGraph:
         self.outcome = np.zeros(capacity, dtype=np.int8)
         self.first_edge = np.full((capacity, a), UNAVAILABLE, dtype=np.int64)
         self.edge_count = np.zeros((capacity, a), dtype=np.int64)
-        self.child = np.zeros(4 * capacity, dtype=np.int64)
-        self.cumprob = np.zeros(4 * capacity)
+        self.child = np.zeros(EDGES_PER_NODE * capacity, dtype=np.int64)
+        self.cumprob = np.zeros(EDGES_PER_NODE * capacity)
         self.n_nodes = 0
         self.n_edges = 0
         self._index = MergeIndex()
@@ -197,8 +170,26 @@ class BeliefGraph:
         return np.concatenate([[g], others[max(0, len(others) - PREFETCH + 1):]]).astype(np.int64)
 
     def kernel_arrays(self) -> tuple[np.ndarray, ...]:
-        """The arrays every kernel walks: ``(first_edge, edge_count, child, cumprob, outcome)``."""
+        """The arrays every kernel walks, a plain tuple in the order of :class:`GraphArrays` (the
+        kernel names them; see :func:`~activeclass_ros.core.kernels.plain`).  Built at every call:
+        the arrays are replaced when the graph grows."""
         return self.first_edge, self.edge_count, self.child, self.cumprob, self.outcome
+
+    def chance_node(self, g: int, action: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(children, cumulative probabilities)`` of ``(g, action)`` (eq. (1)), enumerated if needed.
+
+        The plain Python references read the graph through this; the kernels read the same
+        block from :class:`GraphArrays`.
+        """
+        self.expand(g, action)
+        block = slice(self.first_edge[g, action], self.first_edge[g, action] + self.edge_count[g, action])
+        return self.child[block], self.cumprob[block]
+
+    def draw_child(self, g: int, action: int, u: float) -> int:
+        """The child of ``(g, action)`` that the uniform number ``u`` selects: eq. (1) by inversion."""
+        children, cumulative = self.chance_node(g, action)
+        k = int(np.searchsorted(cumulative, u, side="right"))
+        return int(children[min(k, len(children) - 1)])  # min: a guard, as in the kernels
 
     # ------------------------------------------------------------------ storage
     def _grow_nodes(self, needed: int) -> None:
@@ -227,39 +218,3 @@ def resized(array: np.ndarray, rows: int, fill) -> np.ndarray:
     out = np.full((rows,) + array.shape[1:], fill, dtype=array.dtype)
     out[: len(array)] = array
     return out
-
-
-# ---------------------------------------------------------------------- kernel helpers
-@njit(cache=True)
-def sample_child(first_edge, edge_count, child, cumprob, g, action, u):
-    """The child of ``(g, action)`` that the uniform number ``u`` selects (eq. (1))."""
-    start = first_edge[g, action]
-    k = np.searchsorted(cumprob[start:start + edge_count[g, action]], u, side="right")
-    return child[start + min(k, edge_count[g, action] - 1)]
-
-
-@njit(cache=True)
-def ucb1_action(first_edge, count, total, g, visits, exploration):
-    """UCB1 at node ``g``: an untried available action first (lowest index), else the argmax of
-    ``total / count + exploration * sqrt(2 ln(visits) / count)`` (Alg. 2 line 12, Alg. 3 Select)."""
-    best, best_score = -1, -np.inf
-    log_visits = np.log(max(visits, 1))
-    for a in range(first_edge.shape[1]):
-        if first_edge[g, a] == UNAVAILABLE:
-            continue
-        if count[g, a] == 0:
-            return a
-        score = total[g, a] / count[g, a] + exploration * np.sqrt(2.0 * log_visits / count[g, a])
-        if score > best_score:
-            best, best_score = a, score
-    return best
-
-
-@njit(cache=True)
-def best_mean(count, total, g):
-    """``max_a total[g, a] / count[g, a]`` over the tried actions of node ``g`` (0 if none)."""
-    best = 0.0
-    for a in range(count.shape[1]):
-        if count[g, a] > 0:
-            best = max(best, total[g, a] / count[g, a])
-    return best

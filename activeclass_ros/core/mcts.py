@@ -69,20 +69,12 @@ import time
 
 import numpy as np
 
-from .belief_graph import (DONE, GOAL, NEED_EXPANSION, NEED_RANDOM, NOT_EXPANDED, OPEN, PREFETCH_WINDOW, UNAVAILABLE,
-                           BeliefGraph, UniformStream, best_mean, njit, resized, sample_child, ucb1_action)
+from .belief_graph import PREFETCH_WINDOW, UNAVAILABLE, BeliefGraph, resized
+from .kernels import DONE, NEED_EXPANSION, NEED_RANDOM, UniformStream, plain
+from .mcts_kernel import FINISHED, NEED_ROLLOUT, RETURN, SELECT, SearchSettings, SearchState, search_kernel
 from .planner import Planner, PlanResult
 from .problem import ClassificationProblem, Node
 from .solvers import BACKUPS
-
-#: Indices into the kernel's resumable simulation state (integers, and the rollout's floats).
-_PHASE, _DEPTH, _ROLLOUT_NODE, _ROLLOUT_ACTION, _FINISHED = range(5)
-_SELECT, _ROLLOUT, _HOOKED = 0, 1, 2
-
-#: Kernel return code (beside those of :mod:`~activeclass_ros.core.belief_graph`): the leaf
-#: ``request[0]`` needs the problem's ``rollout`` hook; its return goes into ``rollout[_RETURN]``.
-NEED_ROLLOUT = 3
-_RETURN, _WEIGHT = 0, 1
 
 #: With 0/1 rollout returns, root actions whose values differ by at most this many standard
 #: errors of the difference tie (and go to the sooner goal, then the default policy).
@@ -90,137 +82,11 @@ TIE_SIGMAS = 1.0
 
 #: Longest stretch of simulations between two looks at the clock, in seconds.
 _CLOCK_INTERVAL = 0.002
-
-
-@njit(cache=True)
-def _search(first_edge, edge_count, child, cumprob, outcome, visits, count, total, value, path_node, path_action,
-            sim, rollout, uniforms, cursor, request, target, exploration, bellman, hooked):
-    """Run simulations from ``path_node[0]`` until ``sim[_FINISHED] == target`` (or a pause)."""
-    while sim[_FINISHED] < target:
-        depth = sim[_DEPTH]
-        if sim[_PHASE] == _SELECT:
-            g = path_node[depth]
-            if outcome[g] != OPEN:  # a terminal node ends the simulation with its value
-                reward = 1.0 if outcome[g] == GOAL else 0.0
-            elif depth > 0 and visits[g] == 0:  # Expand: g joins the tree; Simulate from it
-                if hooked:  # the problem's rollout hook simulates from g
-                    request[0], sim[_PHASE] = g, _HOOKED
-                    return NEED_ROLLOUT
-                sim[_PHASE], sim[_ROLLOUT_NODE], sim[_ROLLOUT_ACTION] = _ROLLOUT, g, -1
-                rollout[_RETURN], rollout[_WEIGHT] = 0.0, 1.0
-                continue
-            else:  # Select
-                a = ucb1_action(first_edge, count, total, g, visits[g], exploration)
-                if first_edge[g, a] == NOT_EXPANDED:
-                    request[0], request[1] = g, a
-                    return NEED_EXPANSION
-                if cursor[0] == len(uniforms):
-                    return NEED_RANDOM
-                path_action[depth] = a
-                path_node[depth + 1] = sample_child(first_edge, edge_count, child, cumprob, g, a, uniforms[cursor[0]])
-                cursor[0] += 1
-                sim[_DEPTH] = depth + 1
-                continue
-        elif sim[_PHASE] == _HOOKED:  # the hook's return, written by the caller
-            reward = rollout[_RETURN]
-        else:  # Simulate: one step of the random rollout from the open node r
-            r = sim[_ROLLOUT_NODE]
-            if sim[_ROLLOUT_ACTION] < 0:
-                if cursor[0] == len(uniforms):
-                    return NEED_RANDOM
-                sim[_ROLLOUT_ACTION] = _random_action(first_edge, r, uniforms[cursor[0]])
-                cursor[0] += 1
-            a = sim[_ROLLOUT_ACTION]
-            if first_edge[r, a] == NOT_EXPANDED:
-                request[0], request[1] = r, a
-                return NEED_EXPANSION
-            if cursor[0] == len(uniforms):
-                return NEED_RANDOM
-            goal_mass, open_mass = _outcome_mass(first_edge, edge_count, child, cumprob, outcome, r, a)
-            rollout[_RETURN] += rollout[_WEIGHT] * goal_mass
-            rollout[_WEIGHT] *= open_mass
-            if open_mass > 0.0:
-                sim[_ROLLOUT_NODE] = _open_child(first_edge, edge_count, child, cumprob, outcome, r, a,
-                                                 uniforms[cursor[0]] * open_mass)
-                sim[_ROLLOUT_ACTION] = -1
-                cursor[0] += 1
-                continue
-            reward = rollout[_RETURN]
-        # Backpropagate from the leaf (now in the tree) to the root.
-        leaf = path_node[depth]
-        visits[leaf] += 1
-        value[leaf] = reward
-        for d in range(depth - 1, -1, -1):
-            g, a = path_node[d], path_action[d]
-            count[g, a] += 1
-            visits[g] += 1
-            if bellman:
-                q = _partial_bellman(first_edge, edge_count, child, cumprob, outcome, visits, value, g, a)
-                total[g, a] = q * count[g, a]
-                value[g] = best_mean(count, total, g)
-            else:
-                total[g, a] += reward
-        sim[_PHASE], sim[_DEPTH] = _SELECT, 0
-        sim[_FINISHED] += 1
-    return DONE
-
-
-@njit(cache=True)
-def _random_action(first_edge, g, u):
-    """The available action of node ``g`` that the uniform number ``u`` picks (uniformly)."""
-    available = 0
-    for a in range(first_edge.shape[1]):
-        available += first_edge[g, a] != UNAVAILABLE
-    pick = int(u * available)
-    for a in range(first_edge.shape[1]):
-        if first_edge[g, a] != UNAVAILABLE:
-            if pick == 0:
-                return a
-            pick -= 1
-    return -1
-
-
-@njit(cache=True)
-def _outcome_mass(first_edge, edge_count, child, cumprob, outcome, g, a):
-    """``(P(goal child), P(open child))`` of the chance node ``(g, a)``."""
-    goal, open_, previous = 0.0, 0.0, 0.0
-    for k in range(first_edge[g, a], first_edge[g, a] + edge_count[g, a]):
-        p, previous = cumprob[k] - previous, cumprob[k]
-        if outcome[child[k]] == GOAL:
-            goal += p
-        elif outcome[child[k]] == OPEN:
-            open_ += p
-    return goal, open_
-
-
-@njit(cache=True)
-def _open_child(first_edge, edge_count, child, cumprob, outcome, g, a, u):
-    """The open child of ``(g, a)`` drawn with probability ``p_k / P(open)``, ``u`` uniform on ``[0, P(open))``."""
-    picked, previous = -1, 0.0
-    for k in range(first_edge[g, a], first_edge[g, a] + edge_count[g, a]):
-        p, previous = cumprob[k] - previous, cumprob[k]
-        if outcome[child[k]] == OPEN:
-            picked = child[k]
-            if u < p:
-                break
-            u -= p
-    return picked
-
-
-@njit(cache=True)
-def _partial_bellman(first_edge, edge_count, child, cumprob, outcome, visits, value, g, a):
-    """``Q(g, a) = sum_k p_k V(c_k) / sum_k p_k`` over the children already valued (terminal or visited)."""
-    mass, weighted, previous = 0.0, 0.0, 0.0
-    for k in range(first_edge[g, a], first_edge[g, a] + edge_count[g, a]):
-        p, previous = cumprob[k] - previous, cumprob[k]
-        c = child[k]
-        if outcome[c] != OPEN:
-            mass += p
-            weighted += p if outcome[c] == GOAL else 0.0
-        elif visits[c] > 0:
-            mass += p
-            weighted += p * value[c]
-    return weighted / mass
+#: Under a deadline: simulations of the first kernel call of a decision, and the most the
+#: next call's count may grow over the last one's while it is aimed at the clock interval.
+_FIRST_CHUNK, _CHUNK_GROWTH = 16, 4
+#: Shortest kernel call time credited when estimating the simulation rate (seconds).
+_MIN_TIMED = 1e-6
 
 
 class MCTSPlanner(Planner):
@@ -257,7 +123,7 @@ class MCTSPlanner(Planner):
         self._goal_steps = np.zeros(problem.n_actions)  # per root action, this decision: steps to G of
         self._goal_rollouts = np.zeros(problem.n_actions, dtype=np.int64)  # the hooked rollouts that reached it
         self.reset()
-        self._run_kernel(np.zeros(5, dtype=np.int64), 0)  # compile (or load) the kernel now, not in a timed decision
+        self._run_kernel(*self._decision_records(self._progress()), 0)  # compile (or load) the kernel now, not in a timed decision
 
     def reset(self, seed: int | None = None) -> None:
         """New episode: drop the statistics (keep the graph); reseed when ``seed`` is given."""
@@ -286,13 +152,14 @@ class MCTSPlanner(Planner):
 
     def _simulate(self, root: int, deadline: float | None) -> int:
         """Run up to ``samples`` simulations from ``root`` before ``deadline``; returns how many."""
-        sim = np.array([_SELECT, 0, -1, -1, 0], dtype=np.int64)
+        progress = self._progress()
+        state, settings = self._decision_records(progress)
         self._path_node[0] = root
-        chunk = 16
-        while sim[_FINISHED] < self.samples:
-            target = self.samples if deadline is None else min(self.samples, sim[_FINISHED] + chunk)
-            started, before = time.perf_counter(), sim[_FINISHED]
-            code = self._run_kernel(sim, target)
+        chunk = _FIRST_CHUNK
+        while progress[FINISHED] < self.samples:
+            target = self.samples if deadline is None else min(self.samples, progress[FINISHED] + chunk)
+            started, before = time.perf_counter(), progress[FINISHED]
+            code = self._run_kernel(state, settings, target)
             if code == NEED_EXPANSION:
                 self._expand(int(self._request[0]), int(self._request[1]))
             elif code == NEED_RANDOM:
@@ -300,19 +167,24 @@ class MCTSPlanner(Planner):
             elif code == NEED_ROLLOUT:
                 leaf = self._leaf_node(int(self._request[0]))
                 reward, steps = self._rollout_hook(leaf, self._rollout_rng)
-                self._rollout[_RETURN] = float(reward)
+                self._rollout[RETURN] = float(reward)
                 if reward > 0.0:  # the goal after this many steps from the root, under its first action
                     first = self._path_action[0]
                     self._goal_steps[first] += leaf.step + steps - self.graph.step[root]
                     self._goal_rollouts[first] += 1
             if deadline is not None:
                 now = time.perf_counter()
-                if now >= deadline and sim[_FINISHED] > 0:
+                if now >= deadline and progress[FINISHED] > 0:
                     break
                 if code == DONE:  # aim the next chunk at the clock interval
-                    rate = (sim[_FINISHED] - before) / max(now - started, 1e-6)
-                    chunk = int(max(1, min(rate * min(_CLOCK_INTERVAL, deadline - now), 4 * chunk)))
-        return int(sim[_FINISHED])
+                    rate = (progress[FINISHED] - before) / max(now - started, _MIN_TIMED)
+                    chunk = int(max(1, min(rate * min(_CLOCK_INTERVAL, deadline - now), _CHUNK_GROWTH * chunk)))
+        return int(progress[FINISHED])
+
+    @staticmethod
+    def _progress() -> np.ndarray:
+        """A fresh simulation position: selecting from the root, no simulation finished."""
+        return np.array([SELECT, 0, -1, -1, 0], dtype=np.int64)
 
     def _expand(self, g: int, a: int) -> None:
         """Enumerate ``(g, a)``.  With the rollout hook only tree nodes are ever enumerated, so
@@ -329,14 +201,18 @@ class MCTSPlanner(Planner):
         graph = self.graph
         return Node(int(graph.state[g]), graph.belief[g].copy(), float(graph.cost[g]), int(graph.step[g]))
 
-    def _run_kernel(self, sim: np.ndarray, target: int) -> int:
+    def _decision_records(self, progress: np.ndarray) -> tuple[tuple, tuple]:
+        """The kernel's :class:`SearchState` and :class:`SearchSettings` for one decision (plain tuples)."""
+        state = SearchState(self._path_node, self._path_action, progress, self._rollout, self._request)
+        settings = SearchSettings(float(self.exploration), self.backup == "bellman", self._rollout_hook is not None)
+        return plain(state), plain(settings)
+
+    def _run_kernel(self, state: tuple, settings: tuple, target: int) -> int:
         n = self.graph.capacity  # the graph may have grown: grow the statistics with it
         self.visits, self.count, self.total, self.value = (
             resized(x, n, 0) for x in (self.visits, self.count, self.total, self.value))
-        return _search(*self.graph.kernel_arrays(), self.visits, self.count, self.total, self.value, self._path_node,
-                       self._path_action, sim, self._rollout, self.uniforms.buffer, self.uniforms.cursor,
-                       self._request, target, self.exploration, self.backup == "bellman",
-                       self._rollout_hook is not None)
+        stats = (self.visits, self.count, self.total, self.value)  # TreeStats (a plain tuple: built every call)
+        return search_kernel(self.graph.kernel_arrays(), stats, state, self.uniforms.arrays, settings, target)
 
     def _answer(self, node: Node, root: int, finished: int) -> PlanResult:
         """The best action so far: argmax of ``Q(q0, a)``, ties broken by :meth:`_break_tie`."""

@@ -58,7 +58,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.belief_graph import njit
+from ..core.kernels import njit
 from ..core.model import THRESHOLD_TOLERANCE, Task
 from ..core.problem import ClassificationProblem, Expansion, Node, _cost_slack
 from .config import ConfigReader, apply_overrides, read_scenario_file
