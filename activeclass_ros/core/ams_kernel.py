@@ -54,12 +54,8 @@ class AMSSettings(NamedTuple):
 
 @njit(cache=True)
 def cbams_kernel(graph_fields, memo_fields, walk_fields, uniforms_fields, settings_fields, draw_limit):
-    """Run Algorithm 2 on the node stack until it is empty, ``draw_limit`` samples were drawn or a pause.
-
-    The records arrive as plain tuples (:func:`~activeclass_ros.core.kernels.plain`) of
-    :class:`~activeclass_ros.core.belief_graph.GraphArrays`, :class:`AMSMemo`, :class:`AMSWalk`,
-    :class:`~activeclass_ros.core.kernels.Uniforms` and :class:`AMSSettings`, and are named again here.
-    """
+    """Run Algorithm 2 on the node stack until it is empty, ``draw_limit`` samples were drawn or a pause
+    (the records arrive as plain tuples, :func:`~activeclass_ros.core.kernels.plain`, and are named here)."""
     graph, memo, walk = GraphArrays(*graph_fields), AMSMemo(*memo_fields), AMSWalk(*walk_fields)
     uniforms, settings = Uniforms(*uniforms_fields), AMSSettings(*settings_fields)
     stack, progress, request = walk.stack, walk.progress, walk.request

@@ -64,12 +64,8 @@ class SearchSettings(NamedTuple):
 
 @njit(cache=True)
 def search_kernel(graph_fields, stats_fields, state_fields, uniforms_fields, settings_fields, target):
-    """Run simulations from ``path_node[0]`` until ``progress[FINISHED] == target`` (or a pause).
-
-    The records arrive as plain tuples (:func:`~activeclass_ros.core.kernels.plain`) of
-    :class:`~activeclass_ros.core.belief_graph.GraphArrays`, :class:`TreeStats`, :class:`SearchState`,
-    :class:`~activeclass_ros.core.kernels.Uniforms` and :class:`SearchSettings`, and are named again here.
-    """
+    """Run simulations from ``path_node[0]`` until ``progress[FINISHED] == target`` or a pause; the
+    records come as plain tuples (:func:`~activeclass_ros.core.kernels.plain`) and get their names back here."""
     graph, stats, uniforms = GraphArrays(*graph_fields), TreeStats(*stats_fields), Uniforms(*uniforms_fields)
     settings = SearchSettings(*settings_fields)
     path_node, path_action, progress, rollout, request = SearchState(*state_fields)
