@@ -457,7 +457,8 @@ def test_decoded_columns_become_messages_with_attributes():
     structs become objects with attributes, ``header`` is dropped, slices start where they start."""
     import pyarrow as pa
     from activeclass_ros.viz.convert import as_messages
-    column = pa.array([{"header": {"frame_id": "map"}, "step": 1, "position": {"x": 2.0}, "detections": [{"id": "a"}, {"id": "b"}]},
+    column = pa.array([{"header": {"frame_id": "map"}, "step": 1, "position": {"x": 2.0},
+                        "detections": [{"id": "a"}, {"id": "b"}]},
                        {"header": {"frame_id": "map"}, "step": 3, "position": {"x": 4.0}, "detections": []},
                        {"header": {"frame_id": "map"}, "step": 5, "position": {"x": 6.0}, "detections": [{"id": "c"}]}])
     for start, expected in ((0, [1, 3, 5]), (1, [3, 5]), (2, [5])):

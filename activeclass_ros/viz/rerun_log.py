@@ -69,7 +69,8 @@ BAR_LABEL_Y = 0.8
 #: Half the size of the UAV's cross, in cells.
 UAV_CROSS = 0.45
 #: Marker of each outcome's decisions on the belief plot.
-OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Cross", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down"}
+OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Cross", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down",
+                   "ABORTED": "Asterisk"}
 
 
 def value_colour(index: int) -> tuple[int, int, int]:
@@ -241,7 +242,8 @@ class RerunLog:
             threshold_entities.append((entity, threshold))
         left = target * (len(values) + 1)
         x = [BAR_SLOT * (left + j) for j in range(len(values))]
-        marks = [((xi - BAR_WIDTH / 2, -t * BAR_SCALE), (xi + BAR_WIDTH / 2, -t * BAR_SCALE)) for xi, t in zip(x, thresholds)]
+        marks = [((xi - BAR_WIDTH / 2, -t * BAR_SCALE), (xi + BAR_WIDTH / 2, -t * BAR_SCALE))
+                 for xi, t in zip(x, thresholds)]
         layout = self._belief_layouts[key] = _BeliefLayout(
             value_entities=[f"{root}/belief/{value}" for value in values], threshold_entities=threshold_entities,
             bars_entity=f"{root}/bars", labels_entity=f"{root}/bars/labels", marks_entity=f"{root}/bars/thresholds",
@@ -270,7 +272,8 @@ class RerunLog:
             self._styled.add(entity)
             label = f"{msg.outcome_name} {msg.attribute}={msg.value}" if msg.value else msg.outcome_name
             colour = value_colour(self.value_index[msg.value]) if msg.value in self.value_index else GREY
-            self.recording.log(entity, rr.SeriesPoints(colors=colour, markers=OUTCOME_MARKERS.get(msg.outcome_name, "Asterisk"),
+            marker = OUTCOME_MARKERS.get(msg.outcome_name, "Asterisk")
+            self.recording.log(entity, rr.SeriesPoints(colors=colour, markers=marker,
                                                        marker_sizes=8.0, names=f"decision: {label}"), static=True)
         self._row(entity, "scalar", time_ns, msg.target_id, msg.confidence)
 
@@ -386,7 +389,8 @@ def _strips(payloads: list) -> rr.ComponentColumnList:
     strips = [s for ss, _, _, _ in payloads for s in ss]
     labels = [label for _, _, _, ls in payloads for label in ls]
     return rr.LineStrips2D.columns(strips=_strip_array(strips),
-                                   colors=np.array([c for _, cs, _, _ in payloads for c in cs], dtype=np.uint8).reshape(-1, 3),
+                                   colors=np.array([c for _, cs, _, _ in payloads for c in cs],
+                                                   dtype=np.uint8).reshape(-1, 3),
                                    radii=np.array([r for _, _, rs, _ in payloads for r in rs], dtype=np.float32),
                                    labels=labels if any(labels) else None).partition(
         [len(ss) for ss, _, _, _ in payloads])
@@ -408,5 +412,6 @@ def _texts(payloads: list) -> rr.ComponentColumnList:
 
 
 _COLUMNS: dict[str, Callable[[list], rr.ComponentColumnList]] = {
-    "scalar": _scalars, "state": _states, "points": _points, "labels": _labels, "strips": _strips, "boxes": _boxes, "text": _texts,
+    "scalar": _scalars, "state": _states, "points": _points, "labels": _labels, "strips": _strips, "boxes": _boxes,
+    "text": _texts,
 }
