@@ -50,10 +50,11 @@ import time
 import numpy as np
 
 from .ams_kernel import DEPTH, DRAWS, AMSSettings, AMSWalk, cbams_kernel
-from .belief_graph import UNAVAILABLE, BeliefGraph, resized
-from .kernels import NEED_EXPANSION, NEED_RANDOM, UniformStream, plain
-from .planner import Planner, PlanResult
+from .belief_graph import UNAVAILABLE, resized
+from .kernels import NEED_EXPANSION, NEED_RANDOM, plain
+from .planner import PlanResult
 from .problem import ClassificationProblem, Node
+from .sampling import SamplingPlanner
 from .solvers import ESTIMATORS
 
 #: Samples drawn between two looks at the clock when a deadline is set.
@@ -62,7 +63,7 @@ _DRAWS_PER_CLOCK = 20_000
 _NO_DRAW_LIMIT = np.iinfo(np.int64).max
 
 
-class CBAMSPlanner(Planner):
+class CBAMSPlanner(SamplingPlanner):
     """Algorithm 2 with ``N_i = samples`` at every stage; memoised values; UCB1 exploration.
 
     ``estimator`` is what a finished node stores and returns: ``"max"`` (default) the largest
@@ -70,33 +71,22 @@ class CBAMSPlanner(Planner):
     """
 
     name = "ams"
+    sample_unit = "sample per stage"
 
     def __init__(self, problem: ClassificationProblem, samples: int = 300, seed: int | None = 0,
                  time_limit: float | None = None, exploration: float = 1.0, estimator: str = "max"):
-        super().__init__(problem)
-        if samples < 1:
-            raise ValueError(f"CB-AMS needs at least one sample per stage, got samples={samples}")
         if estimator not in ESTIMATORS:
             raise ValueError(f"unknown CB-AMS estimator {estimator!r} (choose from {', '.join(ESTIMATORS)})")
-        self.samples = samples
-        self.time_limit = time_limit
-        self.exploration = exploration
         self.estimator = estimator
-        self.graph = BeliefGraph(problem)
+        super().__init__(problem, samples, seed, time_limit, exploration)
         self._stack = np.zeros(problem.horizon + 2, dtype=np.int64)
-        self._request = np.zeros(2, dtype=np.int64)
-        policy = getattr(problem, "default_action", None)
-        self._default_policy = policy if callable(policy) else None
-        self.uniforms = UniformStream(seed)
-        self._tie_rng = self._derived_rng()
         self.reset()
         self._run_kernel(*self._decision_records(self._progress()), 0)  # compile (or load) the kernel now
 
     def reset(self, seed: int | None = None) -> None:
         """New episode: forget the memoised estimates (keep the graph); reseed when ``seed`` is given."""
         if seed is not None:
-            self.uniforms = UniformStream(seed)
-            self._tie_rng = self._derived_rng()
+            self._seed(seed)
         self.graph.trim()
         n, a = self.graph.capacity, self.problem.n_actions
         self.drawn = np.zeros(n, dtype=np.int64)
@@ -105,10 +95,6 @@ class CBAMSPlanner(Planner):
         self.value = np.full(n, np.nan)
         self.pending_action = np.zeros(n, dtype=np.int64)
         self.pending_child = np.full(n, -1, dtype=np.int64)
-
-    def _derived_rng(self) -> np.random.Generator:
-        """The tie-breaker's Generator: a child of the seed sequence of the planner's uniform stream."""
-        return np.random.default_rng(self.uniforms.rng.bit_generator.seed_seq.spawn(1)[0])
 
     def _plan(self, node: Node, deadline: float | None) -> PlanResult:
         if deadline is None and self.time_limit is not None:
@@ -159,10 +145,8 @@ class CBAMSPlanner(Planner):
         count, total = self.count[root], self.total[root]
         means = np.where(count > 0, total / np.maximum(count, 1), -np.inf)
         tied = np.flatnonzero(means == means.max())
-        fallback = -1
-        if len(tied) > 1 and self._default_policy is not None:
-            fallback = int(self._default_policy(node, self._tie_rng))
-        best = fallback if fallback in tied else int(tied[0] if len(tied) == 1 else self._tie_rng.choice(tied))
+        best = self._default_or_random(node, tied)
+        best = self._random_among(tied) if best is None else best
         complete = not np.isnan(self.value[root])
         if complete:
             value = float(self.value[root])

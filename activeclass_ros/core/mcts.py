@@ -69,11 +69,12 @@ import time
 
 import numpy as np
 
-from .belief_graph import PREFETCH_WINDOW, UNAVAILABLE, BeliefGraph, resized
-from .kernels import DONE, NEED_EXPANSION, NEED_RANDOM, UniformStream, plain
+from .belief_graph import PREFETCH_WINDOW, UNAVAILABLE, resized
+from .kernels import DONE, NEED_EXPANSION, NEED_RANDOM, plain
 from .mcts_kernel import FINISHED, NEED_ROLLOUT, RETURN, SELECT, SearchSettings, SearchState, search_kernel
-from .planner import Planner, PlanResult
+from .planner import PlanResult
 from .problem import ClassificationProblem, Node
+from .sampling import SamplingPlanner
 from .solvers import BACKUPS
 
 #: With 0/1 rollout returns, root actions whose values differ by at most this many standard
@@ -89,7 +90,7 @@ _FIRST_CHUNK, _CHUNK_GROWTH = 16, 4
 _MIN_TIMED = 1e-6
 
 
-class MCTSPlanner(Planner):
+class MCTSPlanner(SamplingPlanner):
     """Algorithm 3 with the fixes above; ``samples`` simulations per decision.
 
     ``backup="bellman"`` (default) or ``"mean"`` (the running mean of returns), and the UCB1
@@ -97,50 +98,39 @@ class MCTSPlanner(Planner):
     """
 
     name = "mcts"
+    sample_unit = "simulation per decision"
 
     def __init__(self, problem: ClassificationProblem, samples: int = 1000, seed: int | None = 0,
                  time_limit: float | None = None, exploration: float = 1.0, backup: str = "bellman"):
-        super().__init__(problem)
-        if samples < 1:
-            raise ValueError(f"MCTS needs at least one simulation per decision, got samples={samples}")
         if backup not in BACKUPS:
             raise ValueError(f"unknown MCTS backup {backup!r} (choose from {', '.join(BACKUPS)})")
-        self.samples = samples
-        self.time_limit = time_limit
-        self.exploration = exploration
         self.backup = backup
-        self.graph = BeliefGraph(problem)
+        hook = getattr(problem, "rollout", None)
+        self._rollout_hook = hook if callable(hook) else None
+        super().__init__(problem, samples, seed, time_limit, exploration)
         self._path_node = np.zeros(problem.horizon + 1, dtype=np.int64)
         self._path_action = np.zeros(problem.horizon + 1, dtype=np.int64)
         self._rollout = np.zeros(2)
-        self._request = np.zeros(2, dtype=np.int64)
-        hook = getattr(problem, "rollout", None)
-        self._rollout_hook = hook if callable(hook) else None
-        policy = getattr(problem, "default_action", None)
-        self._default_policy = policy if callable(policy) else None
-        self.uniforms = UniformStream(seed)
-        self._rollout_rng, self._tie_rng = self._derived_rng(), self._derived_rng()
         self._goal_steps = np.zeros(problem.n_actions)  # per root action, this decision: steps to G of
         self._goal_rollouts = np.zeros(problem.n_actions, dtype=np.int64)  # the hooked rollouts that reached it
         self.reset()
         self._run_kernel(*self._decision_records(self._progress()), 0)  # compile (or load) the kernel now, not in a timed decision
 
+    def _derive_generators(self) -> None:
+        """The rollout hook's Generator, then the tie-breaker's (children of the uniform stream's seed)."""
+        self._rollout_rng = self._derived_rng()
+        super()._derive_generators()
+
     def reset(self, seed: int | None = None) -> None:
         """New episode: drop the statistics (keep the graph); reseed when ``seed`` is given."""
         if seed is not None:
-            self.uniforms = UniformStream(seed)
-            self._rollout_rng, self._tie_rng = self._derived_rng(), self._derived_rng()
+            self._seed(seed)
         self.graph.trim()
         n, a = self.graph.capacity, self.problem.n_actions
         self.visits = np.zeros(n, dtype=np.int64)  # n(q): passes through q, its expansion included
         self.count = np.zeros((n, a), dtype=np.int64)  # N(q, a)
         self.total = np.zeros((n, a))  # N(q, a) Q(q, a)
         self.value = np.zeros(n)  # V(q): rollout return of a leaf, max_a Q(q, a) once expanded (bellman)
-
-    def _derived_rng(self) -> np.random.Generator:
-        """A Generator (the rollout hook's, the tie-breaker's): the next child of the seed
-        sequence of the planner's uniform stream."""
-        return np.random.default_rng(self.uniforms.rng.bit_generator.seed_seq.spawn(1)[0])
 
     def _plan(self, node: Node, deadline: float | None) -> PlanResult:
         if deadline is None and self.time_limit is not None:
@@ -239,12 +229,11 @@ class MCTSPlanner(Planner):
         """One of the equally valued root actions ``tied``: ``default_action`` if among them,
         else the fewest mean steps to ``G`` over this decision's successful hooked rollouts,
         else a random one."""
-        if len(tied) > 1 and self._default_policy is not None:
-            fallback = int(self._default_policy(node, self._tie_rng))
-            if fallback in tied:
-                return fallback
-        if len(tied) > 1 and self._goal_rollouts[tied].any():
+        chosen = self._default_or_random(node, tied)
+        if chosen is not None:
+            return chosen
+        if self._goal_rollouts[tied].any():
             reached = self._goal_rollouts[tied]
             steps = np.where(reached > 0, self._goal_steps[tied] / np.maximum(reached, 1), np.inf)
             tied = tied[steps == steps.min()]
-        return int(tied[0]) if len(tied) == 1 else int(self._tie_rng.choice(tied))
+        return self._random_among(tied)
