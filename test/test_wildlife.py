@@ -95,7 +95,7 @@ def test_animals_walk_back_and_forth_across_the_grid_over_obstacles():
 
 
 def test_closed_form_animal_cell_agrees_with_the_step_table():
-    from activeclass_ros.domains.wildlife import _animal_cell_after
+    from activeclass_ros.domains.wildlife_kernels import _animal_cell_after
 
     problem = load_problem("wildlife", {"grid_size": 13, "obstacle_density": 0.3, "seed": 2})
     grid = problem.layout.grid
