@@ -20,6 +20,7 @@ from reference_stormpy import OPEN, dense_transitions, export_layers, reference_
 
 from activeclass_ros.core.episode import ModelWorld, Step, play_episode
 from activeclass_ros.core.exact import solve_exact
+from activeclass_ros.core.expansion_kernel import merge_layer
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model import THRESHOLD_TOLERANCE
 from activeclass_ros.core.model_file import parse_model_text
@@ -342,6 +343,52 @@ def test_merge_labels_guarantees():
     assert inverse[0] == inverse[1]  # round-off apart, straddling grid 0: merged by another grid
     assert len(set(inverse.tolist())) == 4  # 2 delta apart / other state / other cost: separate
     np.testing.assert_array_equal(first, [0, 2, 3, 4])
+
+
+def test_hashed_merge_is_merge_labels():
+    """The compiled hash merge gives merge_labels' groups, representatives and numbering, also for
+    chains of nodes each within delta of the next and for pairs that straddle cell boundaries."""
+    rng = np.random.default_rng(7)
+    delta = MERGE_RESOLUTION
+    centres = rng.integers(0, 50, size=(400, 2)) * 3 * delta + 1e-3  # some cells, shared by many nodes
+    coords = centres[rng.integers(0, len(centres), 3000)] + rng.uniform(-1.5, 1.5, size=(3000, 2)) * delta
+    states = rng.integers(0, 3, 3000)
+    beliefs = np.column_stack([coords[:, 1], 1 - coords[:, 1]])
+    expected = merge_labels(states, coords[:, 0], beliefs)
+    assert 100 < len(expected[1]) < 2500, "premise: many groups, many merged"
+    got = merge_layer(states[:, None].astype(np.int64), np.column_stack([coords[:, 0], beliefs[:, :-1]]))
+    for want, have in zip(expected, got):
+        np.testing.assert_array_equal(have, want)
+
+
+LAYER_FIELDS = ("states", "beliefs", "costs", "outcome", "edge_parent", "edge_action", "edge_prob", "edge_child",
+                "value", "q_values", "best_action")
+
+
+def assert_same_layers(problem) -> None:
+    compiled, reference = solve_exact(problem), solve_exact(problem, compiled=False)
+    assert compiled.nodes_per_layer == reference.nodes_per_layer
+    for fast, slow in zip(compiled.layers, reference.layers):
+        for name in LAYER_FIELDS:
+            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+
+
+@pytest.mark.parametrize("safe", [True, False])
+@pytest.mark.parametrize("lam", ["a", "c"])
+def test_compiled_unfolding_is_the_reference_bit_for_bit_medical(lam, safe):
+    problem = medical(horizon=12, lam=lam, safe=safe)
+    assert solve_exact(problem).n_nodes > 5000, "premise: a deep unfolding"
+    assert_same_layers(problem)
+
+
+@pytest.mark.parametrize("seed", list(RANDOM_SEEDS)[:12])
+def test_compiled_unfolding_is_the_reference_bit_for_bit_random(seed):
+    """Random models: with and without observations, one and two attributes, cost bounds."""
+    assert_same_layers(random_case(seed))
+
+
+def test_compiled_unfolding_is_the_reference_bit_for_bit_intruder():
+    assert_same_layers(load_problem("intruder", {"horizon": 5}))
 
 
 def exact_layer_sizes(problem: ExplicitProblem) -> list[int]:

@@ -2,8 +2,9 @@
 
 The unfolding is layered: layer ``k`` holds the distinct nodes ``(s, b, e)`` reached after
 ``k`` actions (equal nodes merged, see :mod:`~activeclass_ros.core.node_merge`), so the DP
-index ``i`` of the paper is ``H - k``.  Each layer is expanded with one vectorised
-:meth:`~activeclass_ros.core.problem.ClassificationProblem.expand` call per action; goal
+index ``i`` of the paper is ``H - k``.  Each layer is expanded with one
+:meth:`~activeclass_ros.core.problem.ClassificationProblem.expand_layer` call (compiled for
+explicit models, :mod:`~activeclass_ros.core.expansion_kernel`) and merged by hashing; goal
 (``Q^yes``) and unsafe (``Q^no``) nodes are terminal and not expanded (Algorithm 1, line 14).
 
 The DP of Section 4.1 then runs backwards over the layers::
@@ -22,9 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .expansion_kernel import merge_layer
 from .node_merge import MERGE_RESOLUTION, merge_labels
 from .outcome import Outcome
-from .problem import ClassificationProblem, Node, _cost_slack
+from .problem import ClassificationProblem, Node
 
 
 @dataclass
@@ -110,36 +112,37 @@ class ExactSolution:
         return int(layer.best_action[where[1]]), float(layer.value[where[1]])
 
 
-def unfold(problem: ClassificationProblem, root: Node | None = None) -> list[Layer]:
-    """Algorithm 1, layered: the reachable nodes within ``H - root.step`` actions and cost ``D``."""
+def unfold(problem: ClassificationProblem, root: Node | None = None, compiled: bool = True) -> list[Layer]:
+    """Algorithm 1, layered: the reachable nodes within ``H - root.step`` actions and cost ``D``.
+
+    Each layer is expanded by :meth:`~activeclass_ros.core.problem.ClassificationProblem.expand_layer`
+    and merged by :func:`~activeclass_ros.core.expansion_kernel.merge_layer` (hash tables);
+    ``compiled=False`` runs the numpy references instead (the problem's per-action
+    :meth:`~activeclass_ros.core.problem.ClassificationProblem.expand` and
+    :func:`~activeclass_ros.core.node_merge.merge_labels`), which give the same layers.
+    """
     root = problem.root() if root is None else root
     states = np.array([root.state], dtype=np.int64)
     beliefs = root.belief[None, :].astype(float)
     costs = np.array([root.cost], dtype=float)
     layers = [Layer(states, beliefs, costs, problem.outcomes(states, beliefs, costs, root.step))]
-    limit = problem.cost_bound + _cost_slack(problem.cost_bound)
     for step in range(root.step + 1, problem.horizon + 1):
         layer = layers[-1]
         open_nodes = np.flatnonzero(layer.outcome == Outcome.OPEN)
         if len(open_nodes) == 0:
             break
-        step_costs = problem.action_costs(layer.states[open_nodes])  # (n_open, A)
-        parts = []
-        for action in range(problem.n_actions):
-            new_costs = layer.costs[open_nodes] + step_costs[:, action]
-            within = new_costs <= limit  # Algorithm 1, line 8
-            avail = open_nodes[within]
-            if len(avail) == 0:
-                continue
-            succ = problem.expand(layer.states[avail], layer.beliefs[avail], action)
-            parts.append((avail[succ.parent], np.full(len(succ.parent), action), succ.prob, succ.next_state,
-                          succ.next_belief, new_costs[within][succ.parent]))
-        if not parts:
+        succ = problem.expand_layer(layer.states[open_nodes], layer.beliefs[open_nodes], layer.costs[open_nodes],
+                                    compiled=compiled)  # Algorithm 1, lines 6-13
+        if len(succ.prob) == 0:
             break
-        parent, action, prob, child_state, child_belief, child_cost = (np.concatenate(x) for x in zip(*parts))
-        inverse, first = merge_labels(child_state, child_cost, child_belief)
-        layer.edge_parent, layer.edge_action, layer.edge_prob, layer.edge_child = parent, action, prob, inverse
-        states, beliefs, costs = child_state[first], child_belief[first], child_cost[first]
+        if compiled:
+            coords = np.column_stack([succ.next_cost, succ.next_belief[:, :-1]])
+            inverse, first = merge_layer(succ.next_state[:, None], coords)
+        else:
+            inverse, first = merge_labels(succ.next_state, succ.next_cost, succ.next_belief)
+        layer.edge_parent, layer.edge_action = open_nodes[succ.parent], succ.action
+        layer.edge_prob, layer.edge_child = succ.prob, inverse
+        states, beliefs, costs = succ.next_state[first], succ.next_belief[first], succ.next_cost[first]
         layers.append(Layer(states, beliefs, costs, problem.outcomes(states, beliefs, costs, step)))
     return layers
 
@@ -166,11 +169,12 @@ def backward_induction(problem: ClassificationProblem, layers: list[Layer]) -> N
         next_value = value
 
 
-def solve_exact(problem: ClassificationProblem, root: Node | None = None) -> ExactSolution:
-    """Unfold from ``root`` (default: the initial node) and solve; returns ``mu*`` and statistics."""
+def solve_exact(problem: ClassificationProblem, root: Node | None = None, compiled: bool = True) -> ExactSolution:
+    """Unfold from ``root`` (default: the initial node) and solve; returns ``mu*`` and statistics
+    (``compiled=False``: the numpy reference unfolding, see :func:`unfold`)."""
     root = problem.root() if root is None else root
     t0 = time.perf_counter()
-    layers = unfold(problem, root)
+    layers = unfold(problem, root, compiled)
     t1 = time.perf_counter()
     backward_induction(problem, layers)
     t2 = time.perf_counter()

@@ -1,16 +1,19 @@
 """Belief MDP of an explicit :class:`~activeclass_ros.core.model.HMMDP` (eqs. (1)-(3)).
 
-Layer expansion is vectorised: the successors of ``n`` nodes under one action come from one
-gather of the zero-padded successor table, so the exact solver touches Python once per
-layer and action instead of once per node.
+:meth:`ExplicitProblem.expand` is vectorised: the successors of ``n`` nodes under one action
+come from one gather of the zero-padded successor table.  :meth:`ExplicitProblem.expand_layer`,
+what the exact solver calls once per layer, runs the compiled kernel
+:func:`~activeclass_ros.core.expansion_kernel.explicit_layer` on the CSR table instead: every
+affordable action in one call, the same entries and floats as the numpy reference.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .expansion_kernel import explicit_layer
 from .model import HMMDP, Task, validate_task
-from .problem import ClassificationProblem, Expansion
+from .problem import ClassificationProblem, Expansion, LayerExpansion, _cost_slack
 
 
 class ExplicitProblem(ClassificationProblem):
@@ -94,6 +97,24 @@ class ExplicitProblem(ClassificationProblem):
             observation=observation[parent, column],
             next_belief=joint[parent, :, column] / p[:, None],  # eq. (2)
         )
+
+    def expand_layer(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray,
+                     compiled: bool = True) -> LayerExpansion:
+        """:meth:`ClassificationProblem.expand_layer` in one compiled call (the numpy reference
+        when ``compiled`` is false)."""
+        if not compiled:
+            return super().expand_layer(states, beliefs, costs)
+        model = self.model
+        table = model.transitions
+        observation_prob = model.observation_prob
+        if observation_prob is None:
+            observation_prob = np.zeros((model.n_models, model.n_states, 0))
+        limit = self.cost_bound + _cost_slack(self.cost_bound)
+        states = np.asarray(states, dtype=np.int64)
+        return LayerExpansion(*explicit_layer(
+            states, np.ascontiguousarray(beliefs, dtype=float), np.asarray(costs, dtype=float),
+            np.ascontiguousarray(model.costs[states], dtype=float), float(limit), table.indptr, table.next_state,
+            table.prob, np.ascontiguousarray(observation_prob, dtype=float), model.n_states))
 
     def likelihood(self, state: int, action: int, next_state: int, observation: int) -> np.ndarray:
         model = self.model

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -59,6 +60,24 @@ class Expansion:
     next_state: np.ndarray
     observation: np.ndarray
     next_belief: np.ndarray
+
+
+class LayerExpansion(NamedTuple):
+    """Successors of several parent nodes under every affordable action (Algorithm 1, lines 6-13).
+
+    Entry ``k`` is reached from parent ``parent[k]`` under ``action[k]`` with probability
+    ``prob[k]`` (eq. (1)); it lands in ``next_state[k]`` with observation ``observation[k]``
+    (-1: none), posterior ``next_belief[k]`` (eq. (2)) and cost ``next_cost[k]`` (eq. (3)).
+    Entries come action by action, and within an action in the order of :meth:`ClassificationProblem.expand`.
+    """
+
+    parent: np.ndarray
+    action: np.ndarray
+    prob: np.ndarray
+    next_state: np.ndarray
+    observation: np.ndarray
+    next_belief: np.ndarray
+    next_cost: np.ndarray
 
 
 class ClassificationProblem(ABC):
@@ -211,6 +230,31 @@ class ClassificationProblem(ABC):
             return np.zeros(0, dtype=np.int64)
         costs = self.action_costs(np.array([node.state]))[0]
         return np.flatnonzero(node.cost + costs <= self.cost_bound + _cost_slack(self.cost_bound))
+
+    def expand_layer(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray,
+                     compiled: bool = True) -> LayerExpansion:
+        """All successors of the nodes ``(states[k], beliefs[k], costs[k])`` under every action
+        ``a`` with ``e + C(s, a) <= D`` (Algorithm 1, line 8): one :meth:`expand` call per action.
+
+        This is the reference; a problem with a compiled expansion overrides it and uses the
+        reference when ``compiled`` is false (the same entries, in the same order).
+        """
+        limit = self.cost_bound + _cost_slack(self.cost_bound)
+        step_costs = self.action_costs(states)
+        parts = []
+        for action in range(self.n_actions):
+            new_costs = costs + step_costs[:, action]
+            avail = np.flatnonzero(new_costs <= limit)
+            if len(avail) == 0:
+                continue
+            succ = self.expand(states[avail], beliefs[avail], action)
+            parts.append(LayerExpansion(avail[succ.parent], np.full(len(succ.parent), action), succ.prob,
+                                        succ.next_state, succ.observation, succ.next_belief,
+                                        new_costs[avail][succ.parent]))
+        if not parts:
+            empty = np.zeros(0, dtype=np.int64)
+            return LayerExpansion(empty, empty, np.zeros(0), empty, empty, np.zeros((0, self.n_models)), np.zeros(0))
+        return LayerExpansion(*(np.concatenate(x) for x in zip(*parts)))
 
     def successors(self, node: Node, action: int) -> Expansion:
         """Successors of one node (convenience wrapper of :meth:`expand`)."""
