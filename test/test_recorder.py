@@ -81,6 +81,16 @@ def at_root(name: str) -> str:
     return "/" + name
 
 
+#: The interface topics as bags recorded in the root namespace hold them (beside /parameter_events, ...).
+INTERFACE_TOPICS = frozenset(at_root(t.name) for t in ri.TOPICS)
+INTERFACE_TYPES = tuple(t.type_name for t in ri.TOPICS)
+
+
+def interface_counts(bag) -> dict[str, int]:
+    """Messages per interface topic (what the fake loop publishes: no parameter events, diagnostics)."""
+    return {topic: n for topic, n in bag.topic_counts().items() if topic in INTERFACE_TOPICS}
+
+
 def ros_env() -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(random.randint(1, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -146,20 +156,20 @@ def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
     assert "gamma: 0.2" in run.scenario_config
     expected = {at_root(ri.OBSERVATION_TOPIC): count, at_root(ri.ACTION_TOPIC): count, at_root(ri.BELIEF_TOPIC): count,
                 at_root(ri.DECISION_TOPIC): 1, at_root(ri.GROUND_TRUTH_TOPIC): 1}
-    assert bag.topic_counts() == expected
+    assert interface_counts(bag) == expected
 
     with AnyReader([bag_path]) as reader:  # rosbags, from the bag's own schemas
-        got = {c.topic: c.msgcount for c in reader.connections}
+        got = {c.topic: c.msgcount for c in reader.connections if c.topic in INTERFACE_TOPICS}
         assert got == expected
-        latched = {c.topic for c in reader.connections
-                   if c.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"}
+        latched = {c.topic for c in reader.connections if c.topic in INTERFACE_TOPICS
+                   and c.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"}
         assert latched == {at_root(ri.DECISION_TOPIC), at_root(ri.GROUND_TRUTH_TOPIC)}
         steps = [reader.deserialize(raw, c.msgtype).step
                  for c, _, raw in reader.messages() if c.topic == at_root(ri.OBSERVATION_TOPIC)]
         assert steps == list(range(count))
 
     types = {at_root(t.name): message_class(t.type_name) for t in ri.TOPICS}
-    messages = list(bag.messages())
+    messages = list(bag.messages(*INTERFACE_TYPES))
     decoded = [deserialize_message(m.data, types[m.topic]) for m in messages]  # rclpy
     observations = [m for m, raw in zip(decoded, messages) if raw.topic == at_root(ri.OBSERVATION_TOPIC)]
     assert [(o.step, o.row, o.position.y, o.detections[0].distance) for o in observations] == [
@@ -174,7 +184,7 @@ def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
     # what rosbag2 writes: the rosbag2 record, type hashes as rosidl generates them, log-time order
     assert bag.metadata[ROSBAG2_RECORD]["ROS_DISTRO"] == "kilted"
     assert {c.topic: c.metadata["topic_type_hash"] for c in bag.channels.values()} == {
-        at_root(t.name): rosidl_type_hash(t.type_name) for t in ri.TOPICS}
+        at_root(t.name) if t in ri.TOPICS else t.name: rosidl_type_hash(t.type_name) for t in ri.RECORDED_TOPICS}
     assert file_order_log_times(bag_path) == sorted(file_order_log_times(bag_path))
 
 
@@ -185,21 +195,22 @@ def test_demo_record_reads_back_with_rosbags_and_rclpy_and_replays(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
     demo = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "demo", "--scenario", "medical",
                            "--planner", "exact", "--episodes", str(episodes), "--deadline", "0",
-                           "--domain-id", str(random.randint(1, 200)), "--record", str(bag_path)],
+                           "--domain-id", str(random.randint(1, 101)), "--record", str(bag_path)],
                           env=env, capture_output=True, text=True, timeout=240)
     assert demo.returncode == 0, demo.stdout + demo.stderr
     bag = read_bag(bag_path)
     assert bag.complete and bag.run.scenario == "medical" and bag.run.parameters["episodes"] == episodes
-    counts = bag.topic_counts()
+    counts = interface_counts(bag)
     assert counts[at_root(ri.DECISION_TOPIC)] == counts[at_root(ri.GROUND_TRUTH_TOPIC)] == episodes
     assert counts[at_root(ri.BELIEF_TOPIC)] == counts[at_root(ri.OBSERVATION_TOPIC)] > 0
     assert counts[at_root(ri.ACTION_TOPIC)] == counts[at_root(ri.OBSERVATION_TOPIC)] - episodes  # no action after a decision
 
     types = {at_root(t.name): message_class(t.type_name) for t in ri.TOPICS}
     with AnyReader([bag_path]) as reader:
-        assert {c.topic: c.msgcount for c in reader.connections} == counts
-        by_rosbags = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
-    by_rclpy = [(m.topic, deserialize_message(m.data, types[m.topic])) for m in bag.messages()]
+        connections = [c for c in reader.connections if c.topic in INTERFACE_TOPICS]
+        assert {c.topic: c.msgcount for c in connections} == counts
+        by_rosbags = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(connections)]
+    by_rclpy = [(m.topic, deserialize_message(m.data, types[m.topic])) for m in bag.messages(*INTERFACE_TYPES)]
     assert len(by_rosbags) == len(by_rclpy) == sum(counts.values())
     key = {at_root(ri.OBSERVATION_TOPIC): lambda m: (m.target_id, m.episode, m.step, m.state, m.last_action),
            at_root(ri.ACTION_TOPIC): lambda m: (m.target_id, m.episode, m.step, m.action),
@@ -285,14 +296,14 @@ def test_rosbag2_directory_split_reads_with_rosbags_and_matching_hashes(tmp_path
     expected = {at_root(ri.OBSERVATION_TOPIC): count, at_root(ri.ACTION_TOPIC): count, at_root(ri.BELIEF_TOPIC): count,
                 at_root(ri.DECISION_TOPIC): 1, at_root(ri.GROUND_TRUTH_TOPIC): 1}
     with AnyReader([bag_dir]) as reader:  # rosbags reads the directory through metadata.yaml
-        assert {c.topic: c.msgcount for c in reader.connections} == expected
-        assert {c.topic: c.digest for c in reader.connections} == {
+        assert {c.topic: c.msgcount for c in reader.connections if c.topic in INTERFACE_TOPICS} == expected
+        assert {c.topic: c.digest for c in reader.connections if c.topic in INTERFACE_TOPICS} == {
             at_root(t.name): rosidl_type_hash(t.type_name) for t in ri.TOPICS}
         steps = [reader.deserialize(raw, c.msgtype).step for c, _, raw in reader.messages()
                  if c.topic == at_root(ri.OBSERVATION_TOPIC)]
     assert steps == list(range(count))
     bag = read_bag(bag_dir)  # and every command here takes it
-    assert bag.complete and len(bag.files) >= 2 and bag.topic_counts() == expected
+    assert bag.complete and len(bag.files) >= 2 and interface_counts(bag) == expected
     assert [bag.decode(m).step for m in bag.messages(OBSERVATION_TYPE)] == list(range(count))
     for file in bag.files:
         assert file_order_log_times(file.path) == sorted(file_order_log_times(file.path))
@@ -339,7 +350,7 @@ def test_bag_player_republishes_at_rate(tmp_path):
     source, copy, player = record_and_play(tmp_path, 20, 0.05, "2")  # about 1 s of messages
     assert player.returncode == 0, player.stderr
     assert copy.complete, copy.damage
-    assert copy.topic_counts() == source.topic_counts()
+    assert interface_counts(copy) == interface_counts(source)
     assert [m.data for m in copy.messages(OBSERVATION_TYPE)] == [m.data for m in source.messages(OBSERVATION_TYPE)]
     span = lambda bag: (lambda t: (max(t) - min(t)) / 1e9)(  # noqa: E731
         [m.log_time for m in bag.messages(OBSERVATION_TYPE)])
@@ -351,10 +362,10 @@ def test_bag_player_delivers_every_message_as_fast_as_possible(tmp_path):
     """--rate inf: every message reaches a reliable subscriber (it used to get about a third)."""
     count = 400
     source, copy, player = record_and_play(tmp_path, count, 0.001, "inf")
-    assert sum(source.topic_counts().values()) == 3 * count + 2
+    assert sum(interface_counts(source).values()) == 3 * count + 2
     assert player.returncode == 0, player.stderr
     assert f"republished {3 * count + 2} messages" in player.stderr and "all acknowledged" in player.stderr
-    assert copy.topic_counts() == source.topic_counts()
+    assert interface_counts(copy) == interface_counts(source)
     assert [m.data for m in copy.messages(OBSERVATION_TYPE)] == [m.data for m in source.messages(OBSERVATION_TYPE)]
 
 

@@ -60,3 +60,82 @@ def test_two_namespaced_pairs_on_one_domain_run_independently(domain, start_in):
         assert log.summary()["outcomes"]["TIMEOUT"] == 0
         assert {t for t, _ in log.truths} == {t for t, _ in log.results} == {target}  # nothing of the other pair
         assert set(log.true_models.values()) == {model}
+
+
+# ------------------------------------------------------------------------------ parameters
+def call(driver: EpisodeDriver, future, timeout: float = 10.0):
+    assert driver.spin_until(future.done, timeout), "no answer from the parameter service"
+    return future.result()
+
+
+def simulations_of(log, episode: int) -> set[int]:
+    return {simulations for (_, ep, _), (_, _, simulations) in log.acted_at.items() if ep == episode}
+
+
+def test_parameters_read_in_one_call_and_samples_set_at_runtime_takes_effect(domain, start_in, tmp_path):  # noqa: F811
+    """Bulk get answers every listed parameter; ``samples`` set over the parameter service applies from
+    the next decision (and is recorded as a parameter event); bad and read-only values are refused
+    with a reason."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from activeclass_ros.bag import read_bag
+    from activeclass_ros.nodes.recorder_node import recorder_subscribed
+
+    bag_path = tmp_path / "params.mcap"
+    nodes = [start_in("", "simulator", scenario="intruder", seed=4, min_subscribers=3),
+             start_in("", "classifier", scenario="intruder", planner="mcts", samples=300, deadline=0.0),
+             start_in("", "recorder", scenario="intruder", output=str(bag_path))]
+    with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
+        driver.wait_until_ready(60.0)
+        assert driver.spin_until(lambda: recorder_subscribed(driver.node), 30.0)
+        client = AsyncParameterClient(driver.node, "classifier")
+        assert client.wait_for_services(10.0)
+        names = call(driver, client.list_parameters()).result.names
+        values = call(driver, client.get_parameters(names)).values
+        assert len(values) == len(names) > 15 and all(v.type != 0 for v in values)  # every one has a value
+        by_name = dict(zip(names, values))
+        assert by_name["overrides"].type == Parameter.Type.STRING_ARRAY.value
+        assert list(by_name["thresholds"].double_array_value) == []
+        descriptors = dict(zip(names, call(driver, client.describe_parameters(names)).descriptors))
+        assert not descriptors["samples"].read_only and descriptors["seed"].read_only
+        assert "read-only" in descriptors["seed"].description
+
+        driver.run_episode(("t0",), 30.0, episode=1)
+        results = call(driver, client.set_parameters([Parameter("samples", value=40)])).results
+        assert results[0].successful, results[0].reason
+        refused = call(driver, client.set_parameters([Parameter("thresholds", value=[0.4])])).results[0]
+        assert not refused.successful and "outside (0.5, 1]" in refused.reason
+        read_only = call(driver, client.set_parameters([Parameter("seed", value=5)])).results[0]
+        assert not read_only.successful and "read-only" in read_only.reason
+        driver.run_episode(("t0",), 30.0, episode=2)
+        assert call(driver, client.get_parameters(["samples"])).values[0].integer_value == 40
+    assert max(simulations_of(driver.log, 1)) == 300 and max(simulations_of(driver.log, 2)) == 40
+    assert simulations_of(driver.log, 2) <= set(range(1, 41))
+    for node in nodes:
+        node.stop()
+    log = nodes[1].log_path.read_text()
+    assert "set samples=40: applies from the next decision" in log and "refused to set thresholds" in log
+    events = [m for m in read_bag(bag_path).messages("rcl_interfaces/msg/ParameterEvent")]
+    from rclpy.serialization import deserialize_message
+    from rcl_interfaces.msg import ParameterEvent
+    changed = [(e.node, p.name, p.value.integer_value) for e in (deserialize_message(m.data, ParameterEvent)
+                                                                  for m in events) for p in e.changed_parameters]
+    assert ("/classifier", "samples", 40) in changed
+
+
+def test_an_unknown_parameter_override_is_an_error_listing_the_valid_names(domain, tmp_path):  # noqa: F811
+    import subprocess
+    import sys
+
+    params_file = tmp_path / "typo.yaml"
+    params_file.write_text("/**/simulator:\n  ros__parameters:\n    n_target: 2\n")
+    for module, args in (("classifier_node", ["-p", "sampels:=10"]), ("simulator_node", ["--params-file",
+                                                                                        str(params_file)])):
+        result = subprocess.run([sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--ros-args", *args],
+                                capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2, result.stderr
+        typo = "sampels" if module == "classifier_node" else "n_target"
+        assert f"unknown parameter {typo} for node" in result.stderr and "valid: " in result.stderr
+        assert ("samples" if module == "classifier_node" else "n_targets") in result.stderr.split("valid: ")[1]
+        assert "Traceback" not in result.stderr

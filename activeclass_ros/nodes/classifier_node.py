@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rcl_interfaces.msg import SetParametersResult
 
 from activeclass_msgs.msg import Belief, ClassificationDecision, PlannedAction, TargetObservation
 
@@ -47,7 +48,7 @@ from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, Plann
 from . import messages
 from .entry import run_node
 from .params import (PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem, params_file_values,
-                     spec_defaults)
+                     spec_defaults, validated)
 
 if TYPE_CHECKING:
     from ..viz.live import LiveRerunLogger
@@ -55,20 +56,21 @@ if TYPE_CHECKING:
 NODE_NAME = "classifier"
 
 CLASSIFIER_SPECS = PROBLEM_SPECS + (
-    Spec("planner", "mcts", "planner: exact policy, CB-AMS or MCTS", choices=PLANNER_NAMES),
-    Spec("samples", 1000, "samples per decision: MCTS simulations, CB-AMS N_i", low=1, high=10**9),
+    Spec("planner", "mcts", "planner: exact policy, CB-AMS or MCTS", choices=PLANNER_NAMES, dynamic=True),
+    Spec("samples", 1000, "samples per decision: MCTS simulations, CB-AMS N_i", low=1, high=10**9, dynamic=True),
     Spec("deadline", 0.1, "seconds per step from observation received to action published; 0: none",
-         low=0.0, high=3600.0),
+         low=0.0, high=3600.0, dynamic=True),
     Spec("thresholds", Parameter.Type.DOUBLE_ARRAY,
-         "lambda per value in (0.5, 1]: empty = the scenario's, one = every value, else one per value"),
+         "lambda per value in (0.5, 1]: empty = the scenario's, one = every value, else one per value", dynamic=True),
     Spec("horizon", -1, "step bound H; -1: the scenario's", low=-1, high=10**6),
     Spec("cost_bound", -1.0, "cost bound D (.inf: none); -1: the scenario's", low=-1.0, high=math.inf),
     Spec("seed", 0, "random seed of the planners (each target's planner derives its own)", low=0, high=2**31 - 1),
     Spec("exploration", 1.0, "UCB1 exploration constant of ams/mcts (1: the paper's sqrt(2 ln n / N))",
-         low=0.0, high=1e6),
-    Spec("estimator", "max", "CB-AMS: value a finished node stores (max, or paper: as printed)", choices=ESTIMATORS),
+         low=0.0, high=1e6, dynamic=True),
+    Spec("estimator", "max", "CB-AMS: value a finished node stores (max, or paper: as printed)", choices=ESTIMATORS,
+         dynamic=True),
     Spec("backup", "bellman", "MCTS: Q backup (bellman: partial Bellman backup, mean: Algorithm 3)",
-         choices=BACKUPS),
+         choices=BACKUPS, dynamic=True),
     Spec("target_ids", Parameter.Type.STRING_ARRAY, "accepted target ids; empty: any target announced at step 0"),
     Spec("max_targets", DEFAULT_MAX_TARGETS, "targets tracked at once, each with a planner: a new one evicts the "
          "least recently heard decided one and is refused when all are open", low=1, high=100_000),
@@ -109,6 +111,17 @@ def launch_overrides(params_file: Path, parameters: dict[str, Any]) -> dict[str,
     ``-p name:=value`` for each of ``parameters`` (plain values; the later ones win)."""
     return effective_overrides({**spec_defaults(CLASSIFIER_SPECS), **params_file_values(params_file, NODE_NAME),
                                 **parameters})
+
+
+def _shown(value: Any) -> str:
+    """A parameter value as ``ros2 param`` writes it (arrays as lists)."""
+    return repr(list(value) if isinstance(value, tuple) else value)
+
+
+def planner_settings(values: dict[str, Any]) -> PlannerSettings:
+    """The :class:`PlannerSettings` of the classifier's parameter values."""
+    return PlannerSettings(values["planner"], values["samples"], values["seed"], values["deadline"],
+                           values["exploration"], values["estimator"], values["backup"])
 
 
 def open_rerun_logger(problem: ClassificationProblem, sink: str) -> LiveRerunLogger | None:
@@ -169,11 +182,11 @@ class ClassifierNode(Node):
         self.rerun_logger: LiveRerunLogger | None = None  # (destroy_node may run on a half-built node)
         self.worker: threading.Thread | None = None
         values = declare(self, CLASSIFIER_SPECS)
+        self.values = values
         self.problem = load_selected_problem(values, effective_overrides(values))
-        self.planner_settings = PlannerSettings(values["planner"], values["samples"], values["seed"],
-                                                values["deadline"], values["exploration"], values["estimator"],
-                                                values["backup"])
+        self.planner_settings = planner_settings(values)
         self.deadline = self.planner_settings.time_limit
+        self.retuned: tuple[dict[str, Any], ClassificationProblem] | None = None  # accepted, not yet applied
         self.tracker = Tracker(self.problem, lambda target_id: self.planner_settings.make(self.problem, target_id),
                                values["target_ids"], values["max_targets"], values["session_timeout"] or None)
         self.warm_up()
@@ -192,6 +205,7 @@ class ClassifierNode(Node):
         self.decision_pub = self.create_publisher(ClassificationDecision, ri.DECISION_TOPIC, ri.DECISION_QOS)
         self.worker = threading.Thread(target=self.work, name="classifier-planning", daemon=True)
         self.worker.start()
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         task = self.problem.task
         self.get_logger().info(
             f"classifying {self.problem.name!r} ({task.attribute}: "
@@ -228,6 +242,42 @@ class ClassifierNode(Node):
         self.get_logger().warning(f"{count} observation(s) dropped ({why}); {self.dropped} in all; the simulator "
                                   "re-sends what goes unanswered", throttle_duration_sec=1.0)
 
+    def on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate a runtime change of the dynamic parameters (the read-only ones rclpy refuses
+        itself) and hand it to the planning thread, which applies it before its next decision; a
+        bad value is refused with the reason."""
+        specs = {spec.name: spec for spec in CLASSIFIER_SPECS}
+        changed = {p.name: p.value for p in parameters if p.name in specs}
+        if not changed:
+            return SetParametersResult(successful=True)  # use_sim_time and the like: rclpy's own
+        with self.wakeup:
+            base, problem = self.retuned or (self.values, self.problem)
+        values = dict(base)
+        try:
+            for name, value in changed.items():
+                values[name] = validated(specs[name], value)
+            if values["thresholds"] != base["thresholds"]:
+                problem = load_selected_problem(values, effective_overrides(values))
+        except ParameterError as err:
+            self.get_logger().warning(f"refused to set {', '.join(changed)}: {err}")
+            return SetParametersResult(successful=False, reason=str(err))
+        with self.wakeup:
+            self.retuned = values, problem
+            self.wakeup.notify()
+        self.get_logger().info("set " + ", ".join(f"{name}={_shown(values[name])}" for name in changed)
+                               + ": applies from the next decision")
+        return SetParametersResult(successful=True)
+
+    def retune(self, values: dict[str, Any], problem: ClassificationProblem) -> None:
+        """Planning thread, between two decisions: plan with the new parameter values from now on."""
+        self.values, self.problem = values, problem
+        self.planner_settings = planner_settings(values)
+        self.deadline = self.planner_settings.time_limit
+        self.tracker.retune(problem)
+        self.get_logger().info(f"planning with {values['planner']}, {values['samples']} samples, deadline "
+                               f"{values['deadline']:g} s" + (f", thresholds {list(values['thresholds'])}"
+                                                             if values["thresholds"] else ""))
+
     # ------------------------------------------------------------------ planning thread
     def work(self) -> None:
         """Take the queued reports, answer them, plan the open targets earliest deadline first."""
@@ -235,13 +285,17 @@ class ClassifierNode(Node):
         next_expiry = time.monotonic() + EXPIRE_PERIOD
         while True:
             with self.wakeup:
-                while not self.inbox and not pending and not self.stopping and time.monotonic() < next_expiry:
+                while (not self.inbox and not pending and not self.stopping and self.retuned is None
+                       and time.monotonic() < next_expiry):
                     self.wakeup.wait(timeout=max(0.0, next_expiry - time.monotonic()))
                 if self.stopping:
                     return
                 arrivals = list(self.inbox)
                 self.inbox.clear()
+                retuned, self.retuned = self.retuned, None
             try:
+                if retuned is not None:
+                    self.retune(*retuned)
                 for arrival in arrivals:
                     self.receive(arrival, pending)
                 if pending:

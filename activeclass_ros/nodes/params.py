@@ -1,19 +1,25 @@
-"""Declared, read-only, validated node parameters, and the problem they select.
+"""Declared, validated node parameters, and the problem they select.
 
-Every parameter has a descriptor (description, range or choices) so ``ros2 param describe``
-documents it; values come from a params file (``config/params/*.yaml``) or
-``--ros-args -p name:=value``.  An invalid value raises :class:`ParameterError` with one line
-naming the parameter; the node's ``main()`` logs it and exits with status 2.
+Every parameter has a descriptor (description, range or choices, read-only or not) so
+``ros2 param describe`` documents it, and every one holds a value (an unset array is an empty
+array of its type), so ``ros2 param get``/``dump`` and a bulk ``GetParameters`` answer for all of
+them.  Values come from a params file (``config/params/*.yaml``) or ``--ros-args -p name:=value``;
+an override naming no declared parameter (a typo: ``sampels``) is refused, listing the valid
+names.  Parameters marked ``dynamic`` can be set at runtime (the node's on-set callback validates
+them with :func:`validated`); the others are read-only.  An invalid value raises
+:class:`ParameterError` with one line naming the parameter; the node's ``main()`` logs it and
+exits with status 2.
 """
 
 from __future__ import annotations
 
+import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterValue
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -36,21 +42,59 @@ class Spec:
     low: float | None = None  # inclusive bounds of an integer or double
     high: float | None = None
     choices: tuple[str, ...] = ()
+    dynamic: bool = False  # settable at runtime (else read-only)
 
 
 def declare(node: Node, specs: tuple[Spec, ...]) -> dict[str, Any]:
-    """Declare ``specs`` on ``node`` (read-only) and return their validated values.
+    """Declare ``specs`` on ``node`` and return their validated values; refuse unknown overrides.
 
-    A double parameter also accepts an integer (``-p deadline:=1``).
+    A double parameter also accepts an integer (``-p deadline:=1``).  An array left unset holds
+    the empty array of its type (``Parameter.Type`` defaults), so that every parameter has a value.
     """
     values = {}
     for spec in specs:
         try:
-            value = node.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
+            if isinstance(spec.default, Parameter.Type):
+                value = _declare_array(node, spec)
+            else:
+                value = node.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
         except ParameterException as err:
             raise ParameterError(f"parameter {spec.name}: {err}") from None
-        values[spec.name] = _validated(spec, value)
+        values[spec.name] = validated(spec, value)
+    refuse_unknown_overrides(node)
     return values
+
+
+def _declare_array(node: Node, spec: Spec) -> Any:
+    """Declare an array parameter holding the empty array of its type when no override sets it.
+
+    rclpy infers no type from ``[]`` (it takes it for a byte array), so the parameter is declared
+    dynamically typed, set to a typed empty array when unset, and then given its real descriptor
+    (static type, read-only or not); an override ``[]`` becomes the typed empty array there too.
+    """
+    descriptor = _descriptor(spec)
+    descriptor.read_only, descriptor.dynamic_typing = False, True
+    value = node.declare_parameter(spec.name, None, descriptor).value
+    if value is None:
+        node.set_parameters([Parameter(spec.name, spec.default, [])])
+    final = _descriptor(spec)
+    final.type = spec.default.value
+    empty = ParameterValue(type=spec.default.value) if not value else None
+    node.set_descriptor(spec.name, final, alternative_value=empty)
+    return node.get_parameter(spec.name).value
+
+
+def refuse_unknown_overrides(node: Node) -> None:
+    """:class:`ParameterError` when a params file or ``-p`` sets a parameter that ``node`` never declared.
+
+    rclpy keeps the overrides of ``--ros-args`` and ``parameter_overrides`` in
+    ``Node._parameter_overrides`` (no public accessor) and otherwise ignores the unknown ones.
+    """
+    unknown = sorted(name for name in node._parameter_overrides if not node.has_parameter(name))
+    if unknown:
+        valid = sorted(node.list_parameters([], 0).names)
+        raise ParameterError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} for node "
+                             f"{node.get_name()!r}; valid: {', '.join(valid)}")
 
 
 def spec_defaults(specs: tuple[Spec, ...]) -> dict[str, Any]:
@@ -77,10 +121,9 @@ def _is_double(spec: Spec) -> bool:
     return isinstance(spec.default, float)
 
 
-def _validated(spec: Spec, value: Any) -> Any:
-    if value is None:  # an array declared by type and not set
-        return ()
-    if isinstance(value, (list, tuple)):
+def validated(spec: Spec, value: Any) -> Any:
+    """``value`` checked against ``spec`` (arrays as tuples, integers as doubles where allowed)."""
+    if isinstance(value, (list, tuple, array.array)):
         return tuple(value)
     if _is_double(spec):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -95,7 +138,10 @@ def _validated(spec: Spec, value: Any) -> Any:
 
 def _descriptor(spec: Spec) -> ParameterDescriptor:
     """Description, read-only, and the range or choices as ``ros2 param describe`` shows them."""
-    descriptor = ParameterDescriptor(description=spec.description, read_only=True, dynamic_typing=_is_double(spec))
+    description = spec.description + (" (dynamic: applies from the next decision)" if spec.dynamic
+                                       else " (read-only: set at start)")
+    descriptor = ParameterDescriptor(description=description, read_only=not spec.dynamic,
+                                     dynamic_typing=_is_double(spec))
     if spec.choices:
         descriptor.additional_constraints = "one of: " + ", ".join(spec.choices)
     elif spec.low is not None and _is_double(spec):

@@ -114,7 +114,7 @@ def recorder_subscribed(node: Node) -> bool:
 
 
 class RecorderNode(Node):
-    """Raw subscriptions to :data:`~activeclass_ros.nodes.ros_interface.TOPICS` -> :class:`BagWriter`."""
+    """Raw subscriptions to :data:`~activeclass_ros.nodes.ros_interface.RECORDED_TOPICS` -> :class:`BagWriter`."""
 
     def __init__(self, **node_options):
         super().__init__(NODE_NAME, **node_options)
@@ -135,13 +135,13 @@ class RecorderNode(Node):
         except ValueError as err:
             raise ParameterError(f"parameter output: {err} (for this node: -p force:=true)") from None
         self._last_log_time = 0
-        for topic in ri.TOPICS:  # the bag keeps the resolved name (/activeclass/..., /r1/activeclass/...)
+        for topic in ri.RECORDED_TOPICS:  # the bag keeps the resolved name (/activeclass/..., /r1/activeclass/...)
             channel = self.writer.add_topic(self.resolve_topic_name(topic.name), topic.type_name,
                                             channel_metadata=channel_metadata(topic.qos))
             msg_type = message_class(topic.type_name)
             self.create_subscription(msg_type, topic.name, self._writer_for(channel), topic.qos, raw=True)
         self.create_timer(values["flush_interval"], self.writer.flush_if_due)
-        self.get_logger().info(f"recording {len(ri.TOPICS)} topics of {run.scenario!r} to {values['output']}")
+        self.get_logger().info(f"recording {len(ri.RECORDED_TOPICS)} topics of {run.scenario!r} to {values['output']}")
 
     def _writer_for(self, channel: int):
         def write(data: bytes, info) -> None:

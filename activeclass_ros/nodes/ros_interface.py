@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
 from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_TYPE, DECISION_TOPIC,  # noqa: F401
                                 DECISION_TYPE, GROUND_TRUTH_TOPIC, GROUND_TRUTH_TYPE, OBSERVATION_TOPIC,
@@ -67,3 +67,10 @@ TOPICS: tuple[Topic, ...] = (
     Topic(DECISION_TOPIC, DECISION_TYPE, DECISION_QOS),
     Topic(GROUND_TRUTH_TOPIC, GROUND_TRUTH_TYPE, GROUND_TRUTH_QOS),
 )
+
+#: rclpy's (absolute) parameter event topic: the recorder keeps it, so a bag shows every runtime
+#: parameter change (``ros2 param set``) at the time it was made.
+PARAMETER_EVENTS = Topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent", qos_profile_parameter_events)
+
+#: What the recorder writes: the interface topics and, beside them, the parameter events.
+RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (PARAMETER_EVENTS,)

@@ -388,6 +388,16 @@ class Tracker:
         for session in idle[IDLE_PLANNERS:]:
             session.planner = None
 
+    def retune(self, problem: ClassificationProblem) -> None:
+        """Plan with new settings from the next decision on (the classifier's live parameters):
+        every session takes ``problem`` (the same models, perhaps other thresholds) and an open one a
+        new planner from ``make_planner`` now, a decided one at its next episode."""
+        self.problem = problem
+        self.decoder = ReportDecoder(problem)
+        for session in self.sessions.values():
+            session.problem = problem
+            session.planner = session.make_planner() if session.is_open else None
+
     def plan(self, target_id: str, deadline: float | None = None) -> PlanResult:
         """Plan the next action of an open target (after an update with ``plan_next``)."""
         return self.sessions[target_id].plan(deadline)

@@ -1,5 +1,8 @@
-# Parameters of the classifier node (docs/ros.md). Every parameter is read-only after start;
-# override one with --ros-args -p name:=value (doubles need a decimal point: 0.2, not 1).
+# Parameters of the classifier node (docs/ros.md). planner, samples, deadline, thresholds and the
+# planner options (exploration, estimator, backup) can be changed at runtime (`ros2 param set
+# classifier samples 500`: from the next decision); the others are read-only after start.
+# Override one with --ros-args -p name:=value (doubles need a decimal point: 0.2, not 1); a name
+# that is not a parameter below is refused.
 /**/classifier:  # any namespace (-r __ns:=/r1, the launch file's namespace:=r1)
   ros__parameters:
     scenario: intruder      # medical | intruder | wildlife (ignored when model_path is set)

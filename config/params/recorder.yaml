@@ -1,5 +1,5 @@
 # Parameters of the recorder node (docs/recording.md). Every parameter is read-only after start;
-# override one with --ros-args -p name:=value. `activeclass demo --record BAG` sets them all.
+# override one with --ros-args -p name:=value (a name not below is refused). `activeclass demo --record BAG` sets them all.
 /**/recorder:  # any namespace (-r __ns:=/r1, the launch file's namespace:=r1)
   ros__parameters:
     output: activeclass.mcap  # the MCAP bag to write (overwritten)

@@ -1,5 +1,5 @@
 # Parameters of the simulator node (docs/ros.md). Every parameter is read-only after start;
-# override one with --ros-args -p name:=value.
+# override one with --ros-args -p name:=value; a name that is not a parameter below is refused.
 /**/simulator:  # any namespace (-r __ns:=/r1, the launch file's namespace:=r1)
   ros__parameters:
     scenario: intruder      # medical | intruder | wildlife (ignored when model_path is set)
