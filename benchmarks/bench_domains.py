@@ -2,6 +2,9 @@
 
 * intruder exact at H=6, D=8 (target < 0.5 s; paper 6.01 s), and the largest H solved
   within 10 s, with D = 8 and without a cost bound;
+* intruder exact without a cost bound at H=23 (3.3 M nodes; target < 1.5 s): the compiled
+  unfolding beside the numpy reference (``compiled=False``, skipped with ``--quick``), the
+  peak RSS growth of the process while solving and the bytes the unfolding's arrays hold;
 * wildlife N=100: an MCTS decision of 1000 simulations (target < 100 ms), and the cost of
   the domain's primitives (batched ``expand``, ``sample_successor``, compiled ``rollout``).
 
@@ -15,6 +18,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import time
 from statistics import median
 
@@ -46,6 +50,27 @@ def intruder(quick: bool) -> dict:
                 break
             horizon += 1 if cost_bound == math.inf else 2
         out[f"largest_H_within_{budget:g}s_{label}"] = reached[-1] if reached else None
+    out["H23_no_cost_bound"] = intruder_h23(problem.with_task(horizon=23, cost_bound=math.inf), quick)
+    return out
+
+
+def intruder_h23(problem, quick: bool) -> dict:
+    """Compiled unfolding + DP at H=23 without a cost bound, and the numpy reference in the same run."""
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    solution = solve_exact(problem)
+    rss_growth = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before
+    array_bytes = sum(a.nbytes for layer in solution.layers for a in vars(layer).values() if isinstance(a, np.ndarray))
+    seconds = [solution.seconds] + [solve_exact(problem).seconds for _ in range(1 if quick else 2)]
+    out = {"seconds_min": min(seconds), "seconds_runs": seconds, "target_seconds": 1.5,
+           "met": min(seconds) < 1.5, "value": solution.value, "nodes": solution.n_nodes,
+           "transitions": solution.n_transitions, "unfold_seconds": solution.seconds_unfold,
+           "dp_seconds": solution.seconds_dp, "peak_rss_growth_mib": rss_growth / 1024,
+           "unfolding_arrays_mib": array_bytes / 2**20}
+    del solution
+    if not quick:
+        reference = solve_exact(problem, compiled=False)
+        out.update({"reference_seconds": reference.seconds, "speedup_over_reference": reference.seconds / min(seconds),
+                    "reference_value_equal": reference.value == out["value"]})
     return out
 
 

@@ -3,7 +3,9 @@
 For lambda_a/b/c = (0.8, 0.7)/(0.9, 0.8)/(0.95, 0.9), with and without B_safe = {s != s3},
 D = 10 and H in 6, 8, 12, 16, 20: seconds of the unfolding (Algorithm 1) and the DP
 (Section 4.1), each the fastest of ``--repeat`` runs; node and transition counts; nodes per
-second (nodes / fastest unfold + DP).
+second (nodes / fastest unfold + DP).  The compiled unfolding (``solve_exact``) is timed beside
+the numpy reference (``solve_exact(..., compiled=False)``: one ``expand`` call per action,
+sort-based ``merge_labels``) in the same run: ``reference_seconds`` and ``speedup_over_reference``.
 
 Each case also exports *our* unfolded MDP to stormpy (``test/reference_stormpy.py``) and
 times stormpy building it and checking ``Pmax=? [ !"unsafe" U<=H "goal" ]`` on it, in the
@@ -32,7 +34,7 @@ from reference_stormpy import export_layers, stormpy_pmax  # noqa: E402
 
 LAMBDAS = {"a": (0.8, 0.7), "b": (0.9, 0.8), "c": (0.95, 0.9)}
 #: Targets of the issue: (lambda, safe, H) -> seconds of unfold + DP.
-TARGETS = {("c", True, 8): 0.020, ("c", True, 20): 0.150}
+TARGETS = {("c", True, 8): 0.020, ("c", True, 20): 0.020}
 
 
 def best_of(repeat: int, function):
@@ -52,14 +54,18 @@ def bench_case(lam: str, safe: bool, horizon: int, repeat: int, with_stormpy: bo
         overrides["unsafe_states"] = []
     problem = load_problem("medical", overrides)
     runs = [solve_exact(problem) for _ in range(repeat)]
+    references = [solve_exact(problem, compiled=False) for _ in range(repeat)]
     solution = runs[-1]
     seconds = min(run.seconds for run in runs)
     seconds_dp = min(run.seconds_dp for run in runs)
+    reference_seconds = min(run.seconds for run in references)
     record = {
         "lambda": lam, "safe": safe, "horizon": horizon, "value": solution.value,
         "seconds": seconds, "seconds_unfold": min(run.seconds_unfold for run in runs), "seconds_dp": seconds_dp,
         "nodes": solution.n_nodes, "transitions": solution.n_transitions,
         "nodes_per_second": solution.n_nodes / seconds,
+        "reference_seconds": reference_seconds, "speedup_over_reference": reference_seconds / seconds,
+        "reference_value_equal": references[-1].value == solution.value,
     }
     if with_stormpy:
         build, mdp = best_of(repeat, lambda: export_layers(solution.layers, problem.n_actions))

@@ -24,8 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .expansion_kernel import merge_layer
+from .kernels import njit
 from .node_merge import MERGE_RESOLUTION, merge_labels
-from .outcome import Outcome
+from .outcome import GOAL_CODE, OPEN_CODE, Outcome
 from .problem import ClassificationProblem, Node
 
 
@@ -147,12 +148,19 @@ def unfold(problem: ClassificationProblem, root: Node | None = None, compiled: b
     return layers
 
 
-def backward_induction(problem: ClassificationProblem, layers: list[Layer]) -> None:
-    """The DP of Section 4.1, filling ``value``, ``q_values`` and ``best_action`` of every layer."""
+def backward_induction(problem: ClassificationProblem, layers: list[Layer], compiled: bool = True) -> None:
+    """The DP of Section 4.1, filling ``value``, ``q_values`` and ``best_action`` of every layer
+    (:func:`_layer_backup` compiled; ``compiled=False``: numpy, the same floats)."""
     n_actions = problem.n_actions
     next_value = None
     for layer in reversed(layers):
         n = len(layer)
+        if compiled:
+            layer.q_values, layer.value, layer.best_action = _layer_backup(
+                layer.edge_parent, layer.edge_action, layer.edge_prob, layer.edge_child,
+                np.zeros(0) if next_value is None else next_value, layer.outcome, n_actions)
+            next_value = layer.value
+            continue
         q = np.full((n, n_actions), -np.inf)
         if next_value is not None and len(layer.edge_prob):
             flat = layer.edge_parent * n_actions + layer.edge_action
@@ -169,13 +177,38 @@ def backward_induction(problem: ClassificationProblem, layers: list[Layer]) -> N
         next_value = value
 
 
+@njit(cache=True)
+def _layer_backup(edge_parent, edge_action, edge_prob, edge_child, next_value, outcome, n_actions):
+    """One step of the DP: ``q(q, a) = sum_q' T(q, a, q') P(q', i - 1)`` summed in edge order (as
+    ``np.bincount``), ``-inf`` for an action without edges; the value and the first maximising
+    action of each open node, 1 / 0 and -1 for the others.  Returns ``(q_values, value, best_action)``."""
+    n = len(outcome)
+    q = np.full((n, n_actions), -np.inf)
+    for e in range(len(edge_prob)):
+        p, a = edge_parent[e], edge_action[e]
+        weight = edge_prob[e] * next_value[edge_child[e]]
+        q[p, a] = weight if q[p, a] == -np.inf else q[p, a] + weight
+    value = np.empty(n)
+    best = np.full(n, -1, dtype=np.int64)
+    for k in range(n):
+        value[k] = 1.0 if outcome[k] == GOAL_CODE else 0.0
+        if outcome[k] != OPEN_CODE:
+            continue
+        for a in range(n_actions):
+            if q[k, a] > -np.inf and (best[k] < 0 or q[k, a] > q[k, best[k]]):
+                best[k] = a
+        if best[k] >= 0:
+            value[k] = q[k, best[k]]
+    return q, value, best
+
+
 def solve_exact(problem: ClassificationProblem, root: Node | None = None, compiled: bool = True) -> ExactSolution:
     """Unfold from ``root`` (default: the initial node) and solve; returns ``mu*`` and statistics
-    (``compiled=False``: the numpy reference unfolding, see :func:`unfold`)."""
+    (``compiled=False``: the numpy reference unfolding and DP, see :func:`unfold`)."""
     root = problem.root() if root is None else root
     t0 = time.perf_counter()
     layers = unfold(problem, root, compiled)
     t1 = time.perf_counter()
-    backward_induction(problem, layers)
+    backward_induction(problem, layers, compiled)
     t2 = time.perf_counter()
     return ExactSolution(problem, root, layers, t1 - t0, t2 - t1)

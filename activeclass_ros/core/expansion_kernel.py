@@ -17,7 +17,8 @@ once per layer instead of one numpy call per action and a sort-based merge:
   tables: on each of the ``d + 1`` offset grids of :func:`~activeclass_ros.core.node_merge.
   grid_cells` a node is united with the first node of its cell (union-find, the smaller index
   is the root), which gives the same connected components, the same representatives (the
-  lowest index) and the same numbering.
+  lowest index) and the same numbering.  Cells are compared in full, so a hash collision
+  costs a probe, never a wrong merge.
 """
 
 from __future__ import annotations
@@ -85,23 +86,6 @@ def explicit_layer(states, beliefs, costs, step_costs, cost_limit, indptr, next_
 
 
 @njit(cache=True)
-def _cell(coords, k, c, offset):
-    """Cell of coordinate ``c`` of node ``k`` on the grid shifted by ``offset`` (as :func:`grid_cells`)."""
-    return np.int64(np.floor(coords[k, c] / MERGE_RESOLUTION + offset))
-
-
-@njit(cache=True)
-def _same_cell(exact, coords, k, r, offset):
-    for c in range(exact.shape[1]):
-        if exact[k, c] != exact[r, c]:
-            return False
-    for c in range(coords.shape[1]):
-        if _cell(coords, k, c, offset) != _cell(coords, r, c, offset):
-            return False
-    return True
-
-
-@njit(cache=True)
 def _root(parent, k):
     while parent[k] != k:
         parent[k] = parent[parent[k]]  # path halving
@@ -110,52 +94,106 @@ def _root(parent, k):
 
 
 @njit(cache=True)
+def _same_row(columns, k, r):
+    for c in range(columns.shape[1]):
+        if columns[k, c] != columns[r, c]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def merge_layer(exact, coords):
     """Group equal nodes: :func:`~activeclass_ros.core.node_merge.merge_labels` by hashing.
 
-    ``exact`` holds the columns compared exactly (``(n, e)`` int64), ``coords`` the cost and the
-    first ``|M| - 1`` belief entries (``(n, d)``).  Returns ``(inverse, first)`` as ``merge_labels``.
+    ``exact`` holds the columns compared exactly (``(n, e)`` int64, the first one a state index),
+    ``coords`` the cost and the first ``|M| - 1`` belief entries (``(n, d)``).  Returns
+    ``(inverse, first)`` as ``merge_labels``.
+
+    Equal nodes have equal states, so the nodes are bucketed by state (a stable counting sort,
+    which keeps the index order within a bucket) and each bucket is merged alone, with a hash
+    table of its own size that stays in cache (2x faster than one table for the layer).
     """
     n, d = coords.shape
-    grids = d + 1
-    parent = np.arange(n)
+    n_exact = exact.shape[1]
+    width = n_exact + d
+    n_buckets = 1
+    for k in range(n):
+        n_buckets = max(n_buckets, exact[k, 0] + 1)
+    starts = np.zeros(n_buckets + 1, dtype=np.int64)
+    for k in range(n):
+        starts[exact[k, 0] + 1] += 1
+    for b in range(n_buckets):
+        starts[b + 1] += starts[b]
+    order = np.empty(n, dtype=np.int64)  # position -> node
+    fill = starts[:-1].copy()
+    for k in range(n):
+        order[fill[exact[k, 0]]] = k
+        fill[exact[k, 0]] += 1
+    scaled = np.empty((n, d))  # by position: coordinates in cells, the exact columns
+    sorted_exact = np.empty((n, n_exact), dtype=np.int64)
+    for p in range(n):
+        k = order[p]
+        for c in range(d):
+            scaled[p, c] = coords[k, c] / MERGE_RESOLUTION
+        for c in range(n_exact):
+            sorted_exact[p, c] = exact[k, c]
+    parent = np.arange(n)  # union-find over positions; the smaller position (= node index) is the root
+    largest = 0
+    for b in range(n_buckets):
+        largest = max(largest, starts[b + 1] - starts[b])
     size = 1
-    while size < 2 * n:
+    while size < 2 * largest:
         size *= 2
-    mask = np.uint64(size - 1)
-    table = np.empty(size, dtype=np.int64)
-    for j in range(grids):
-        offset = j / grids
-        table[:] = -1
-        for k in range(n):
-            h = np.uint64(0)
-            for c in range(exact.shape[1]):
-                h = (h ^ np.uint64(exact[k, c])) * _MIX
-            for c in range(d):
-                h = (h ^ np.uint64(_cell(coords, k, c, offset))) * _MIX
-            slot = (h ^ (h >> np.uint64(31))) & mask
-            while True:
-                r = table[slot]
-                if r < 0:
-                    table[slot] = k
-                    break
-                if _same_cell(exact, coords, k, r, offset):  # same cell: one node (union, the smaller root wins)
-                    a, b = _root(parent, k), _root(parent, r)
-                    if a < b:
-                        parent[b] = a
-                    elif b < a:
-                        parent[a] = b
-                    break
-                slot = (slot + np.uint64(1)) & mask
-    inverse = np.empty(n, dtype=np.int64)
+    table = np.empty(size, dtype=np.int64)  # positions within the bucket, -1: empty slot
+    cells = np.empty((largest, width), dtype=np.int64)  # the bucket's rows of grid_cells(...)[j]
+    for b in range(n_buckets):
+        lo, m = starts[b], starts[b + 1] - starts[b]
+        if m == 0:
+            continue
+        bucket_size = 1
+        while bucket_size < 2 * m:
+            bucket_size *= 2
+        mask = np.uint64(bucket_size - 1)
+        for j in range(d + 1):  # the d + 1 offset grids
+            offset = j / (d + 1)
+            for p in range(m):
+                for c in range(n_exact):
+                    cells[p, c] = sorted_exact[lo + p, c]
+                for c in range(d):
+                    cells[p, n_exact + c] = np.int64(np.floor(scaled[lo + p, c] + offset))
+            table[:bucket_size] = -1
+            for p in range(m):
+                h = np.uint64(0)
+                for c in range(width):
+                    h = (h ^ np.uint64(cells[p, c])) * _MIX
+                slot = (h ^ (h >> np.uint64(31))) & mask
+                while True:
+                    q = table[slot]
+                    if q < 0:
+                        table[slot] = p
+                        break
+                    if _same_row(cells, p, q):  # same cell: one node (union, the smaller root wins)
+                        mine, other = _root(parent, lo + p), _root(parent, lo + q)
+                        if mine < other:
+                            parent[other] = mine
+                        elif other < mine:
+                            parent[mine] = other
+                        break
+                    slot = (slot + np.uint64(1)) & mask
+    root = np.empty(n, dtype=np.int64)
+    is_first = np.zeros(n, dtype=np.bool_)
+    for p in range(n):
+        root[p] = _root(parent, p)
+        if root[p] == p:
+            is_first[order[p]] = True
+    group = np.empty(n, dtype=np.int64)
     first = np.empty(n, dtype=np.int64)
     groups = 0
-    for k in range(n):  # roots are the smallest members: groups numbered in order of their root
-        r = _root(parent, k)
-        if r == k:
-            first[groups] = k
-            inverse[k] = groups
+    for k in range(n):  # groups numbered in order of their representative, the smallest member
+        if is_first[k]:
+            group[k], first[groups] = groups, k
             groups += 1
-        else:
-            inverse[k] = inverse[r]
+    inverse = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        inverse[order[p]] = group[order[root[p]]]
     return inverse, first[:groups]

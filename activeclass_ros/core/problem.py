@@ -185,7 +185,7 @@ class ClassificationProblem(ABC):
 
     def goal_mass(self, beliefs: np.ndarray) -> np.ndarray:
         """``sum_{C_j(i)=v} b(i)`` for each goal value ``v``: shape ``(n, |values|)``."""
-        return np.atleast_2d(beliefs) @ self.goal_matrix.T
+        return _masses(np.atleast_2d(beliefs), self.goal_matrix)
 
     def outcomes(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray | float = 0.0,
                  steps: np.ndarray | int = 0) -> np.ndarray:
@@ -202,7 +202,7 @@ class ClassificationProblem(ABC):
         steps = np.broadcast_to(np.asarray(steps), states.shape)
         unsafe = self.unsafe_states(states)
         if len(self.bound_lower):
-            mass = beliefs @ self.bound_matrix.T
+            mass = _masses(beliefs, self.bound_matrix)
             unsafe = unsafe | np.any(
                 (mass < self.bound_lower - THRESHOLD_TOLERANCE) | (mass > self.bound_upper + THRESHOLD_TOLERANCE),
                 axis=1,
@@ -284,6 +284,12 @@ class ClassificationProblem(ABC):
                 + " has zero likelihood under every model with positive belief"
             )
         return joint / total
+
+
+def _masses(beliefs: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """``beliefs @ members.T``, the belief mass of each row of 0/1 ``members``, without BLAS: on
+    (n, M) x (M, few) a threaded BLAS call took 20-60x longer on the shared 2-core machine."""
+    return np.einsum("nm,gm->ng", beliefs, members)
 
 
 def _cost_slack(cost_bound: float) -> float:
