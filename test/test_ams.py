@@ -8,6 +8,7 @@ import pytest
 from activeclass_ros.core import ams
 from activeclass_ros.core.ams import CBAMSPlanner
 from activeclass_ros.core.exact import solve_exact
+from activeclass_ros.domains.scenarios import load_problem
 from random_models import random_problem
 
 
@@ -95,3 +96,40 @@ def test_bad_arguments_are_rejected(medical):
         CBAMSPlanner(medical, estimator="median")
     with pytest.raises(ValueError, match="at least one sample"):
         CBAMSPlanner(medical, samples=0)
+
+
+def test_backup_estimator_is_near_exact_where_max_is_biased(medical, medical_exact):
+    """Backing up sum_k p_k V(q'_k) over the cached distributions removes the sampling noise of each
+    stage: at N_i = 100 the backup estimates lie within 1e-3 of mu*, the max estimator's 0.02+ above."""
+    backup = root_estimates(medical, 100, range(3), estimator="backup")
+    biased = root_estimates(medical, 100, range(3))
+    assert np.abs(backup - medical_exact.value).max() < 1e-3
+    assert (biased - medical_exact.value).min() > 0.02
+
+
+def test_backup_policy_is_the_argmax_of_the_backed_up_values(medical):
+    result = CBAMSPlanner(medical, samples=60, seed=2, estimator="backup").plan(medical.root())
+    values = [-np.inf if v is None else v for v in result.stats["action_values"]]
+    assert result.action == int(np.argmax(values))
+    assert result.value == max(values)  # the root's stored value is its best backed-up action value
+
+
+def test_closed_graph_gives_the_exact_value(medical, medical_exact):
+    """The medical example's graph is closed after one decision: the interval is mu* itself."""
+    result = CBAMSPlanner(medical, samples=30, seed=1).plan(medical.root())
+    assert result.stats["closed"]
+    assert result.stats["exact_value"] == pytest.approx(medical_exact.value, abs=1e-12)
+    assert result.stats["interval"][0] == result.stats["interval"][1]
+
+
+def test_open_graph_interval_brackets_mu_star():
+    """Intruder (615 nodes) with N_i = 5 leaves actions unenumerated: a proper interval around mu*;
+    with N_i = 50 the graph closes and the interval is mu*."""
+    intruder = load_problem("intruder")
+    mu = solve_exact(intruder).value
+    result = CBAMSPlanner(intruder, samples=5, seed=1).plan(intruder.root())
+    low, high = result.stats["interval"]
+    assert not result.stats["closed"] and result.stats["exact_value"] is None
+    assert low - 1e-12 <= mu <= high + 1e-12 and high - low > 0.01
+    closed = CBAMSPlanner(intruder, samples=50, seed=1).plan(intruder.root())
+    assert closed.stats["closed"] and closed.stats["exact_value"] == pytest.approx(mu, abs=1e-12)

@@ -60,8 +60,9 @@ def play(problem, planner, seed: int, compare) -> int:
 
 # ---------------------------------------------------------------------- CB-AMS (Algorithm 2)
 @pytest.mark.parametrize("name,samples,estimator", [
-    ("medical", 40, "max"), ("medical", 40, "paper"), ("random:1:observations", 30, "max"),
-    ("random:4:multi_attribute", 30, "paper"), ("intruder", 6, "max"), ("wildlife-short", 4, "max")])
+    ("medical", 40, "max"), ("medical", 40, "paper"), ("medical", 40, "backup"), ("random:1:observations", 30, "max"),
+    ("random:4:multi_attribute", 30, "paper"), ("random:1:observations", 30, "backup"), ("intruder", 6, "max"),
+    ("intruder", 6, "backup"), ("wildlife-short", 4, "max")])
 def test_cb_ams_kernel_builds_the_reference_recursions_estimates(name, samples, estimator):
     problem = problem_named(name)
     seed = 7

@@ -16,7 +16,7 @@ estimate.  Nodes are those of a :class:`~activeclass_ros.core.belief_graph.Belie
 (equal ``(s, b, e, i)`` merged), and the recursion runs in a compiled kernel with an
 explicit stack.
 
-**Bias, and the two estimators.** ``P~`` averages *all* samples, including the
+**Bias, and the three estimators.** ``P~`` averages *all* samples, including the
 ``O(ln N_i)`` spent on suboptimal actions, so at every stage it is pulled below
 ``max_a Q(q,a)/N(q,a)`` and the shortfall compounds over the ``H`` stages: it
 underestimates ``P_max`` for finite ``N_i`` (Theorem 1 gives the limit only).  On the
@@ -25,11 +25,24 @@ medical example (``H = 6``, ``mu* = 0.7588``) it returns about 0.67 at ``N_i = 3
 ``estimator="max"``, stores at each finished node the largest per-action mean instead --
 the value of the extracted policy's action, the quantity the DP of Section 4.1 propagates
 -- which is biased slightly *upwards* (a maximum over noisy means) and returns about 0.77
-at ``N_i = 300``.  Both sample by UCB1 over the stored child values; only what a node stores
-differs.  The
-policy is the argmax of the per-action means ``Q(q,a)/N(q,a)``; equal means go to the
+at ``N_i = 300``.  ``estimator="backup"`` stores the Bellman backup of the DP instead,
+``max_a sum_k p_k P~(q'_k) / sum_k p_k`` over the children ``q'_k`` of ``(q, a)`` already
+estimated (or terminal): the chance node's distribution (eq. (1)) is cached in the belief
+graph, so the sampled frequencies of the children are replaced by their probabilities, and a
+node whose children were all estimated gets no sampling noise from its own stage.  All three
+sample by UCB1 over the stored child values; only what a node stores differs.  The policy is
+the argmax of the per-action means ``Q(q,a)/N(q,a)``, with ``"backup"`` the argmax of the
+backed-up values (the paper's ``mu_i(q) = argmax_a sum P P~``); equal values go to the
 problem's ``default_action`` when it is among them, else to a random one (the planner's
-seeded stream).
+seeded stream).  The estimator comparison against ``mu*`` as ``N_i`` grows is
+``activeclass experiment convergence`` (``docs/REPRODUCTION.md``).
+
+**Interval.**  Every answer carries ``stats["interval"]``: bounds on ``P_max`` at the root
+from the DP over the explored graph (terminal nodes at their value, an action whose
+successors are not enumerated yet anywhere in ``[0, 1]``).  When the explored graph is
+closed -- every open node reached has all its affordable actions enumerated -- the bounds
+meet, ``stats["closed"]`` is true and ``stats["exact_value"]`` is ``P_max`` (the medical
+example's 1,280-node graph is closed after the first decision at every ``N_i``).
 
 Departures, all documented: only affordable actions are sampled (the paper also samples
 actions with ``e' > D`` whose estimate is 0: the maximum is the same, and ``P~`` loses a
@@ -50,8 +63,8 @@ import time
 import numpy as np
 
 from .ams_kernel import DEPTH, DRAWS, AMSSettings, AMSWalk, cbams_kernel
-from .belief_graph import UNAVAILABLE, resized
-from .kernels import NEED_EXPANSION, NEED_RANDOM, plain
+from .belief_graph import UNAVAILABLE, GraphArrays, resized
+from .kernels import NEED_EXPANSION, NEED_RANDOM, backup_action_values, explored_bounds, plain
 from .planner import PlanResult
 from .problem import ClassificationProblem, Node
 from .sampling import SamplingPlanner
@@ -67,7 +80,8 @@ class CBAMSPlanner(SamplingPlanner):
     """Algorithm 2 with ``N_i = samples`` at every stage; memoised values; UCB1 exploration.
 
     ``estimator`` is what a finished node stores and returns: ``"max"`` (default) the largest
-    per-action mean, ``"paper"`` the paper's average over all samples (line 21).
+    per-action mean, ``"paper"`` the paper's average over all samples (line 21), ``"backup"``
+    the Bellman backup over the memoised children (the policy is then its argmax).
     """
 
     name = "ams"
@@ -124,7 +138,8 @@ class CBAMSPlanner(SamplingPlanner):
 
     def _decision_records(self, progress: np.ndarray) -> tuple[tuple, tuple]:
         """The kernel's :class:`AMSWalk` and :class:`AMSSettings` for one decision (plain tuples)."""
-        settings = AMSSettings(int(self.samples), float(self.exploration), self.estimator == "paper")
+        settings = AMSSettings(int(self.samples), float(self.exploration), self.estimator == "paper",
+                               self.estimator == "backup")
         return plain(AMSWalk(self._stack, progress, self._request)), plain(settings)
 
     def _run_kernel(self, walk: tuple, settings: tuple, draw_limit: int) -> int:
@@ -140,25 +155,48 @@ class CBAMSPlanner(SamplingPlanner):
         self.value, self.pending_child = resized(self.value, n, np.nan), resized(self.pending_child, n, -1)
 
     def _answer(self, node: Node, root: int, draws: int) -> PlanResult:
-        """Policy extraction: the argmax of the per-action means at ``root`` (ties: the default
-        policy's action when among them, else a seeded random one)."""
+        """Policy extraction at ``root`` and the estimate with its interval.
+
+        The action is the argmax of the per-action means, or with ``estimator="backup"`` of the
+        backed-up ``sum_k p_k V(q'_k)`` (the paper's ``mu_i(q) = argmax_a sum P V``); ties go to
+        the default policy's action when among them, else to a seeded random one.  ``stats["interval"]``
+        bounds ``P_max`` at ``root`` by the DP over the explored graph
+        (:func:`~activeclass_ros.core.kernels.explored_bounds`); when it is one point the explored
+        graph is closed (``stats["closed"]``) and ``stats["exact_value"]`` is ``P_max`` itself.
+        ``value`` is always the sampled estimate.
+        """
         count, total = self.count[root], self.total[root]
         means = np.where(count > 0, total / np.maximum(count, 1), -np.inf)
-        tied = np.flatnonzero(means == means.max())
+        graph = self.graph.kernel_arrays()
+        if self.estimator == "backup":
+            scores = np.empty(self.problem.n_actions)
+            backup_action_values(GraphArrays(*graph), self.value, root, scores)
+            scores[count == 0] = -np.inf
+        else:
+            scores = means
+        tied = np.flatnonzero(scores == scores.max())
         best = self._default_or_random(node, tied)
         best = self._random_among(tied) if best is None else best
         complete = not np.isnan(self.value[root])
         if complete:
-            value = float(self.value[root])
-        else:  # stopped by the deadline: the estimator over the samples so far
-            value = float(total.sum() / count.sum() if self.estimator == "paper" else means[best])
+            estimate = float(self.value[root])
+        elif self.estimator == "paper":  # stopped by the deadline: the estimator over the samples so far
+            estimate = float(total.sum() / count.sum())
+        else:
+            estimate = float(scores[best])
+        lower, upper = explored_bounds(graph, root, self.problem.horizon + 1)
+        interval = (float(lower[root]), float(upper[root]))
+        closed = interval[0] == interval[1]
         available = self.graph.first_edge[root] != UNAVAILABLE
         stats = {
             "estimator": self.estimator,
             "complete": complete,
-            "action_values": [float(m) if c else None for m, c in zip(means, count)],
+            "interval": interval,
+            "closed": closed,
+            "exact_value": interval[0] if closed else None,
+            "action_values": [float(m) if c else None for m, c in zip(scores, count)],
             "action_visits": [int(c) if ok else None for c, ok in zip(count, available)],
             "memo_nodes": int(np.count_nonzero(~np.isnan(self.value[: self.graph.n_nodes]))),
             "graph_nodes": self.graph.n_nodes,
         }
-        return PlanResult(best, value, draws, stats=stats)
+        return PlanResult(best, estimate, draws, stats=stats)

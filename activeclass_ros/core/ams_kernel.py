@@ -18,7 +18,8 @@ import numpy as np
 
 from .belief_graph import NOT_EXPANDED, GraphArrays
 from .outcome import GOAL_CODE, OPEN_CODE
-from .kernels import DONE, NEED_EXPANSION, NEED_RANDOM, Uniforms, best_mean, njit, sample_child, ucb1_action
+from .kernels import (DONE, NEED_EXPANSION, NEED_RANDOM, Uniforms, backup_action_values, best_mean, njit,
+                      sample_child, ucb1_action)
 
 #: Indices into :attr:`AMSWalk.progress`: the depth of the node being sampled (-1: the
 #: stack is empty, the root is done) and the samples drawn so far by this plan call.
@@ -49,7 +50,9 @@ class AMSSettings(NamedTuple):
 
     samples: int
     exploration: float
-    paper_average: bool  # True: P~ = (1/N_i) sum_a Q(q, a); False: max_a Q(q, a) / N(q, a)
+    paper_average: bool  # True: P~ = (1/N_i) sum_a Q(q, a)
+    bellman_backup: bool  # True: max_a sum_k p_k P~(q'_k) / sum_k p_k over the memoised children;
+    # neither: max_a Q(q, a) / N(q, a)
 
 
 @njit(cache=True)
@@ -60,6 +63,7 @@ def cbams_kernel(graph_fields, memo_fields, walk_fields, uniforms_fields, settin
     uniforms, settings = Uniforms(*uniforms_fields), AMSSettings(*settings_fields)
     stack, progress, request = walk.stack, walk.progress, walk.request
     cursor = uniforms.cursor
+    backed_up = np.empty(graph.first_edge.shape[1])  # per-action values of the Bellman backup
     while progress[DEPTH] >= 0 and progress[DRAWS] < draw_limit:
         depth = progress[DEPTH]
         g = stack[depth]
@@ -81,6 +85,9 @@ def cbams_kernel(graph_fields, memo_fields, walk_fields, uniforms_fields, settin
         if memo.count[g, a] > 0 and memo.drawn[g] >= settings.samples:  # lines 21-22
             if settings.paper_average:
                 memo.value[g] = memo.total[g].sum() / memo.drawn[g]
+            elif settings.bellman_backup:
+                backup_action_values(graph, memo.value, g, backed_up)
+                memo.value[g] = backed_up.max()
             else:
                 memo.value[g] = best_mean(memo.count, memo.total, g)
             progress[DEPTH] = depth - 1

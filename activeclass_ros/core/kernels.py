@@ -29,7 +29,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .belief_graph import UNAVAILABLE
+from .belief_graph import UNAVAILABLE, GraphArrays
+from .outcome import GOAL_CODE, OPEN_CODE
 
 try:
     from numba import njit
@@ -123,3 +124,92 @@ def best_mean(count, total, g):
         if count[g, a] > 0:
             best = max(best, total[g, a] / count[g, a])
     return best
+
+
+@njit(cache=True)
+def _edge_probability(cumprob, start, k):
+    """``p_k`` of edge ``k`` of the block at ``start`` (the difference of the cumulative probabilities)."""
+    return cumprob[start + k] - (cumprob[start + k - 1] if k > 0 else 0.0)
+
+
+@njit(cache=True)
+def backup_action_values(graph, value, g, out):
+    """``out[a] = sum_k p_k V(q'_k) / sum_k p_k`` over the children of ``(g, a)`` whose value is known
+    (terminal: 1 in ``G`` else 0; open: ``value[c]`` not NaN), the partial Bellman backup of the
+    DP of Section 4.1 over the memoised children; ``-inf`` where no child value is known."""
+    for a in range(graph.first_edge.shape[1]):
+        out[a] = -np.inf
+        start = graph.first_edge[g, a]
+        if start < 0:
+            continue
+        weighted, mass = 0.0, 0.0
+        for k in range(graph.edge_count[g, a]):
+            c = graph.child[start + k]
+            if graph.outcome[c] != OPEN_CODE:
+                v = 1.0 if graph.outcome[c] == GOAL_CODE else 0.0
+            elif np.isnan(value[c]):
+                continue
+            else:
+                v = value[c]
+            p = _edge_probability(graph.cumprob, start, k)
+            weighted += p * v
+            mass += p
+        if mass > 0.0:
+            out[a] = weighted / mass
+
+
+@njit(cache=True)
+def explored_bounds(graph_fields, root, max_depth):
+    """Bounds ``lower <= P_max(q) <= upper`` at every node ``q`` reachable from ``root`` in the explored
+    graph: the DP of Section 4.1 over the enumerated edges, terminal nodes at their value, an action
+    not enumerated yet worth anything in ``[0, 1]``.  Exact (``lower == upper``) where the explored
+    graph below the node is closed.  Returns ``(lower, upper)`` (NaN at nodes not reached).
+    ``graph_fields`` is :meth:`BeliefGraph.kernel_arrays` (a plain tuple, named here)."""
+    graph = GraphArrays(*graph_fields)
+    n, n_actions = graph.first_edge.shape
+    lower, upper = np.full(n, np.nan), np.full(n, np.nan)
+    if graph.outcome[root] != OPEN_CODE:
+        lower[root] = upper[root] = 1.0 if graph.outcome[root] == GOAL_CODE else 0.0
+        return lower, upper
+    node = np.empty(max_depth + 1, dtype=np.int64)  # depth-first, one cursor (action, edge) per depth
+    action = np.zeros(max_depth + 1, dtype=np.int64)
+    edge = np.zeros(max_depth + 1, dtype=np.int64)
+    depth, node[0] = 0, root
+    while depth >= 0:
+        g = node[depth]
+        descended = False
+        while action[depth] < n_actions and not descended:
+            start = graph.first_edge[g, action[depth]]
+            while start >= 0 and edge[depth] < graph.edge_count[g, action[depth]]:
+                c = graph.child[start + edge[depth]]
+                edge[depth] += 1
+                if np.isnan(lower[c]):
+                    if graph.outcome[c] != OPEN_CODE:
+                        lower[c] = upper[c] = 1.0 if graph.outcome[c] == GOAL_CODE else 0.0
+                    else:
+                        node[depth + 1], action[depth + 1], edge[depth + 1] = c, 0, 0
+                        descended = True
+                        break
+            if not descended:
+                action[depth] += 1
+                edge[depth] = 0
+        if descended:
+            depth += 1
+            continue
+        best_lower, best_upper = 0.0, 0.0
+        for a in range(n_actions):
+            start = graph.first_edge[g, a]
+            if start == UNAVAILABLE:
+                continue
+            if start < 0:  # not enumerated: anything in [0, 1]
+                best_upper = 1.0
+                continue
+            low, high = 0.0, 0.0
+            for k in range(graph.edge_count[g, a]):
+                p = _edge_probability(graph.cumprob, start, k)
+                low += p * lower[graph.child[start + k]]
+                high += p * upper[graph.child[start + k]]
+            best_lower, best_upper = max(best_lower, low), max(best_upper, high)
+        lower[g], upper[g] = best_lower, best_upper
+        depth -= 1
+    return lower, upper

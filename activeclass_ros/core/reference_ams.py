@@ -17,6 +17,9 @@ code departs from the printed pseudocode in, each marked ``[departure]`` below (
   number of available actions (each is sampled once, lines 9-14);
 * the default estimator (``"max"``) stores ``max_a Q(q, a) / N(q, a)`` instead of line 21's
   average ``(1/N_i) sum_a Q(q, a)`` (``"paper"``), which is biased low at every stage;
+  ``"backup"`` stores ``max_a sum_k p_k P~(q'_k) / sum_k p_k`` over the children already
+  estimated (the chance node's distribution is cached, so the sampled frequencies are replaced
+  by the probabilities of eq. (1));
 * one ``N`` serves every stage (``N_i = N``).
 """
 
@@ -63,9 +66,30 @@ def cb_ams(graph: BeliefGraph, q: int, samples: int, memo: Memo, uniforms: Unifo
         n += 1
     if estimator == "paper":  # line 21: P~(q) = (1 / N_i) sum_a Q(q, a)
         memo.value[q] = float(total.sum() / n)
+    elif estimator == "backup":  # [departure] the DP's backup over the memoised children
+        memo.value[q] = max(backed_up(graph, q, a, memo) for a in actions)
     else:  # [departure] the value of the extracted policy's action, max_a Q(q, a) / N(q, a)
         memo.value[q] = max(float(total[a] / count[a]) for a in actions if count[a] > 0)
     return memo.value[q]  # line 22
+
+
+def backed_up(graph: BeliefGraph, q: int, a: int, memo: Memo) -> float:
+    """``sum_k p_k V(q'_k) / sum_k p_k`` over the children ``q'_k`` of ``(q, a)`` whose value is known:
+    terminal (1 in ``G``, else 0) or memoised; ``-inf`` if none is (the DP of Section 4.1, partial)."""
+    children, cumulative = graph.chance_node(q, a)
+    weighted = mass = 0.0
+    for k, child in enumerate(children.tolist()):
+        outcome = Outcome(int(graph.outcome[child]))
+        if outcome != Outcome.OPEN:
+            value = outcome.value_of_node
+        elif child in memo.value:
+            value = memo.value[child]
+        else:
+            continue
+        p = float(cumulative[k]) - (float(cumulative[k - 1]) if k else 0.0)  # eq. (1)
+        weighted += p * value
+        mass += p
+    return weighted / mass if mass > 0.0 else -math.inf
 
 
 def ucb1(actions: np.ndarray, count: np.ndarray, mean: np.ndarray, n: int, exploration: float) -> int:

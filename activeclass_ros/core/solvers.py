@@ -20,8 +20,9 @@ _SAMPLING = {"ams": ("ams", "CBAMSPlanner", 300), "mcts": ("mcts", "MCTSPlanner"
 PLANNER_OPTIONS = {"exact": (), "ams": ("exploration", "estimator"), "mcts": ("exploration", "backup"),
                    "heuristic": ()}
 
-#: CB-AMS estimators: the largest per-action mean at a finished node (default), or as printed.
-ESTIMATORS = ("max", "paper")
+#: CB-AMS estimators: the largest per-action mean at a finished node (default), as printed, or the
+#: Bellman backup ``max_a sum_k p_k V(q'_k)`` over the memoised children.
+ESTIMATORS = ("max", "paper", "backup")
 #: MCTS backups: the partial Bellman backup (default), or the running mean of Algorithm 3.
 BACKUPS = ("bellman", "mean")
 
