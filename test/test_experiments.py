@@ -52,6 +52,18 @@ def test_medical_quick_exact_values_are_the_paper_example(quick):
     assert first["exact"]["value"] == pytest.approx(0.25)
 
 
+def test_convergence_quick_record_measures_the_estimators(quick):
+    record = quick[1]["convergence"]
+    assert record["problems"]["medical"]["mu_star"] == pytest.approx(0.7588255, abs=1e-6)
+    rows = {(r["problem"], r["variant"], r["budget"]): r for r in record["rows"]}
+    assert len(rows) == 2 * 5 * 2 and all(r["runs"] == 2 for r in rows.values())
+    backup = rows["medical", "ams backup", 100]
+    assert backup["mean_abs_error"] < 1e-3 and backup["closed_rate"] == 1.0  # the 1,280-node graph closes
+    assert rows["medical", "ams paper", 100]["bias"] < -0.05  # line 21 averages every sample: biased low
+    row = rows["intruder", "mcts mean", 10]
+    assert row["low"] <= row["mu_star"] + row["bias"] <= row["high"] and "closed_rate" not in row
+
+
 def test_cli_runs_an_experiment(tmp_path, capsys):
     assert main(["experiment", "medical", "--quick", "--no-progress", "--out", str(tmp_path)]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

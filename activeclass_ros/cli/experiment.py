@@ -1,7 +1,8 @@
 """Reproduce one of the paper's experiments: JSON and PNG files under docs/results/.
 
 Names: medical (Table 2, mu* vs H), intruder (Section 5.2), wildlife (Section 5.3),
-episodes (one episode per domain drawn step by step), or all.  --quick runs a small version
+episodes (one episode per domain drawn step by step), convergence (sampled estimates
+against mu* as the budget grows), or all.  --quick runs a small version
 of every code path in seconds (not the published numbers), into build/quick-results/ unless
 --out says otherwise.  Existing results are never replaced without --force.
 

@@ -19,6 +19,7 @@ EXPERIMENTS = {
     "intruder": "intruder",  # Section 5.2 at gamma = 0.1, closed loop, gamma sweep
     "wildlife": "wildlife",  # Section 5.3: time per decision and success vs horizon
     "episodes": "episodes",  # one episode per domain drawn step by step (Fig. 7)
+    "convergence": "convergence",  # estimate error and bias vs mu* as the budget grows (future work)
 }
 
 
