@@ -139,3 +139,54 @@ def test_an_unknown_parameter_override_is_an_error_listing_the_valid_names(domai
         assert f"unknown parameter {typo} for node" in result.stderr and "valid: " in result.stderr
         assert ("samples" if module == "classifier_node" else "n_targets") in result.stderr.split("valid: ")[1]
         assert "Traceback" not in result.stderr
+
+
+# ------------------------------------------------------------------------------ lifecycle
+class LifecycleClient:
+    """``ros2 lifecycle get/set`` for one node, from a driver's node."""
+
+    def __init__(self, driver: EpisodeDriver, node_name: str):
+        from lifecycle_msgs.srv import ChangeState, GetState
+
+        self.driver, self.ChangeState, self.GetState = driver, ChangeState, GetState
+        self.get = driver.node.create_client(GetState, f"{node_name}/get_state")
+        self.change = driver.node.create_client(ChangeState, f"{node_name}/change_state")
+        assert driver.spin_until(lambda: self.get.service_is_ready() and self.change.service_is_ready(), 30.0)
+
+    def state(self) -> str:
+        return call(self.driver, self.get.call_async(self.GetState.Request())).current_state.label
+
+    def set(self, transition: str) -> bool:
+        from lifecycle_msgs.msg import Transition
+
+        request = self.ChangeState.Request()
+        request.transition.id = getattr(Transition, f"TRANSITION_{transition.upper()}")
+        return call(self.driver, self.change.call_async(request)).success
+
+
+def test_lifecycle_transitions_from_a_client(domain, start_in):  # noqa: F811
+    """autostart:=false waits unconfigured; configure -> inactive (no answers), activate -> the episode
+    is decided, deactivate/cleanup/shutdown as Nav2's servers; an inactive simulator refuses resets."""
+    nodes = [start_in("", "simulator", scenario="medical", resend_timeout=0.3),
+             start_in("", "classifier", scenario="medical", planner="exact", autostart=False)]
+    with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
+        classifier, simulator = LifecycleClient(driver, "classifier"), LifecycleClient(driver, "simulator")
+        assert (classifier.state(), simulator.state()) == ("unconfigured", "active")
+        assert classifier.set("configure") and classifier.state() == "inactive"
+        driver.wait_until_ready(30.0)  # the configured classifier's publishers are there
+        episode = driver.reset(episode=1).episode
+        driver.log.expect("t0", episode)
+        assert not driver.spin_until(lambda: driver.log.decided("t0", episode), 1.5)  # inactive: no answer
+        assert not driver.log.acted_at
+        assert classifier.set("activate") and classifier.state() == "active"
+        assert driver.spin_until(lambda: driver.log.decided("t0", episode), 20.0)  # the re-sent report is answered
+        assert classifier.set("deactivate") and classifier.state() == "inactive"
+        assert classifier.set("cleanup") and classifier.state() == "unconfigured"
+        assert not classifier.set("activate")  # not from unconfigured
+        assert classifier.set("unconfigured_shutdown") and classifier.state() == "finalized"
+        assert simulator.set("deactivate") and simulator.state() == "inactive"
+        refused = driver.reset(episode=2)
+        assert not refused.success and "not active" in refused.message
+        assert simulator.set("activate") and driver.reset(episode=3).success
+    log = nodes[1].log_path.read_text()
+    assert "planner warmed up" in log and "shut down (finalized)" in log

@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
 
@@ -47,6 +46,7 @@ from ..domains.scenarios import parse_overrides
 from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, PlannerSettings, Tracker, Update
 from . import messages
 from .entry import run_node
+from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import (PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem, params_file_values,
                      spec_defaults, validated)
 
@@ -174,38 +174,58 @@ def arrival_of(msg: TargetObservation, info: dict) -> Arrival:
     return Arrival(msg, perf - min(waited, 60.0), received if waited else now_ns)
 
 
-class ClassifierNode(Node):
-    """Adapter: observation message -> :class:`Tracker` -> action, belief, decision messages."""
+class ClassifierNode(ManagedNode):
+    """Adapter: observation message -> :class:`Tracker` -> action, belief, decision messages.
+
+    A managed node (:mod:`activeclass_ros.nodes.lifecycle`): *configure* loads the problem, builds
+    the tracker, warms the planner up and creates the publishers and the planning thread;
+    *activate* subscribes to the observations and enables the publishers; *deactivate* stops both
+    (reports queued but not answered are dropped: the simulator re-sends them); *cleanup* and
+    *shutdown* stop the planning thread and release everything configure built.
+    """
 
     def __init__(self, **node_options):
         super().__init__(NODE_NAME, **node_options)
-        self.rerun_logger: LiveRerunLogger | None = None  # (destroy_node may run on a half-built node)
+        self.rerun_logger: LiveRerunLogger | None = None
         self.worker: threading.Thread | None = None
-        values = declare(self, CLASSIFIER_SPECS)
-        self.values = values
+        self.tracker: Tracker | None = None  # configured
+        self.observation_sub = None  # configured
+        self.active = False
+        self.wakeup = threading.Condition()
+        self.inbox: deque[Arrival] = deque()
+        self.lifecycle_publishers: list = []  # configured
+        self.values = declare(self, CLASSIFIER_SPECS + LIFECYCLE_SPECS)
+        self.retuned: tuple[dict[str, Any], ClassificationProblem] | None = None  # accepted, not yet applied
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        if self.values["autostart"]:
+            self.autostart()
+
+    # ------------------------------------------------------------------ lifecycle
+    def configure(self) -> None:
+        """Load the problem, build the tracker, warm the planner up; publishers and planning thread."""
+        values = self.values
         self.problem = load_selected_problem(values, effective_overrides(values))
         self.planner_settings = planner_settings(values)
         self.deadline = self.planner_settings.time_limit
-        self.retuned: tuple[dict[str, Any], ClassificationProblem] | None = None  # accepted, not yet applied
         self.tracker = Tracker(self.problem, lambda target_id: self.planner_settings.make(self.problem, target_id),
                                values["target_ids"], values["max_targets"], values["session_timeout"] or None)
         self.warm_up()
         self.rerun_logger = open_rerun_logger(self.problem, values["rerun"])
-        self.inbox: deque[Arrival] = deque()
         self.inbox_limit = INBOX_PER_TARGET * values["max_targets"]
         self.dropped = 0  # reports dropped: inbox overflow, and what the middleware says it lost
-        self.wakeup = threading.Condition()
         self.stopping = False
         # The observation subscription first: a simulator that sees this node's action
-        # publisher can then count on its observations being heard.
-        self.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
-                                 event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
-        self.action_pub = self.create_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
-        self.belief_pub = self.create_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
-        self.decision_pub = self.create_publisher(ClassificationDecision, ri.DECISION_TOPIC, ri.DECISION_QOS)
+        # publisher can then count on its observations being heard (once active).
+        self.observation_sub = self.create_subscription(
+            TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
+        self.action_pub = self.create_lifecycle_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
+        self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
+        self.decision_pub = self.create_lifecycle_publisher(ClassificationDecision, ri.DECISION_TOPIC,
+                                                            ri.DECISION_QOS)
+        self.lifecycle_publishers = [self.action_pub, self.belief_pub, self.decision_pub]
         self.worker = threading.Thread(target=self.work, name="classifier-planning", daemon=True)
         self.worker.start()
-        self.add_on_set_parameters_callback(self.on_set_parameters)
         task = self.problem.task
         self.get_logger().info(
             f"classifying {self.problem.name!r} ({task.attribute}: "
@@ -213,6 +233,37 @@ class ClassifierNode(Node):
             + f"; H={task.horizon}, D={task.cost_bound:g}) with {values['planner']}, "
             f"{values['samples']} samples, deadline {values['deadline']:g} s"
             + (f"; logging to rerun ({values['rerun']})" if values["rerun"] else ""))
+
+    def activate(self) -> None:
+        """Take observations (the lifecycle enables the publishers)."""
+        self.active = True
+
+    def deactivate(self) -> None:
+        """Ignore observations; drop the reports not yet taken (the simulator re-sends what goes unanswered)."""
+        with self.wakeup:
+            self.active = False
+            self.inbox.clear()
+
+    def cleanup(self) -> None:
+        """Stop the planning thread, send what the rerun logger still buffers, release the problem."""
+        self.deactivate()
+        if self.worker is not None:
+            with self.wakeup:
+                self.stopping = True
+                self.wakeup.notify()
+            self.worker.join(timeout=10.0)
+            self.worker = None
+        if self.rerun_logger is not None:
+            logger, self.rerun_logger = self.rerun_logger, None
+            try:
+                logger.close()
+            except Exception as err:  # noqa: BLE001 - the node must still be cleaned up
+                self.get_logger().error(f"closing the rerun log failed: {err}")
+        for publisher in self.lifecycle_publishers:
+            self.destroy_lifecycle_publisher(publisher)
+        if self.observation_sub is not None:
+            self.destroy_subscription(self.observation_sub)
+        self.lifecycle_publishers, self.observation_sub, self.tracker = [], None, None
 
     def warm_up(self) -> None:
         """One throw-away decision at the root, so compilation and caches do not delay the first target."""
@@ -223,9 +274,11 @@ class ClassifierNode(Node):
 
     # ------------------------------------------------------------------ executor thread
     def on_observation(self, msg: TargetObservation, info: dict) -> None:
-        """Queue the report with its arrival time; the planning thread does the rest."""
+        """Queue the report with its arrival time; the planning thread does the rest (inactive: ignored)."""
         arrival = arrival_of(msg, info)
         with self.wakeup:
+            if not self.active:
+                return
             self.inbox.append(arrival)
             overflow = len(self.inbox) - self.inbox_limit
             for _ in range(max(0, overflow)):
@@ -251,19 +304,22 @@ class ClassifierNode(Node):
         if not changed:
             return SetParametersResult(successful=True)  # use_sim_time and the like: rclpy's own
         with self.wakeup:
-            base, problem = self.retuned or (self.values, self.problem)
+            base, problem = self.retuned or (self.values, None)
         values = dict(base)
         try:
             for name, value in changed.items():
                 values[name] = validated(specs[name], value)
-            if values["thresholds"] != base["thresholds"]:
+            if self.tracker is not None and values["thresholds"] != base["thresholds"]:
                 problem = load_selected_problem(values, effective_overrides(values))
         except ParameterError as err:
             self.get_logger().warning(f"refused to set {', '.join(changed)}: {err}")
             return SetParametersResult(successful=False, reason=str(err))
         with self.wakeup:
-            self.retuned = values, problem
-            self.wakeup.notify()
+            if self.tracker is None:  # not configured: configure takes them
+                self.values = values
+            else:
+                self.retuned = values, problem or self.problem
+                self.wakeup.notify()
         self.get_logger().info("set " + ", ".join(f"{name}={_shown(values[name])}" for name in changed)
                                + ": applies from the next decision")
         return SetParametersResult(successful=True)
@@ -388,24 +444,14 @@ class ClassifierNode(Node):
             self.get_logger().error(f"rerun logging failed: {err}", throttle_duration_sec=10.0)
 
     def destroy_node(self) -> None:
-        """Stop the planning thread, send what the rerun logger still buffers, then destroy the node."""
-        if self.worker is not None:
-            with self.wakeup:
-                self.stopping = True
-                self.wakeup.notify()
-            self.worker.join(timeout=10.0)
-        if self.rerun_logger is not None:
-            logger, self.rerun_logger = self.rerun_logger, None
-            try:
-                logger.close()
-            except Exception as err:  # noqa: BLE001 - the node must still be destroyed
-                self.get_logger().error(f"closing the rerun log failed: {err}")
+        """Release what configure built, then destroy the node."""
+        self.cleanup()
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run activeclass_ros classifier [--ros-args ...]``."""
-    return run_node(ClassifierNode, NODE_NAME, __doc__, CLASSIFIER_SPECS, args)
+    return run_node(ClassifierNode, NODE_NAME, __doc__, CLASSIFIER_SPECS + LIFECYCLE_SPECS, args)
 
 
 if __name__ == "__main__":

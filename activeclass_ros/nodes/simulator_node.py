@@ -30,8 +30,8 @@ import time
 import uuid
 
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
-from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.timer import Timer
 
 from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
 from activeclass_msgs.srv import ResetEpisode
@@ -41,6 +41,7 @@ from ..online.reports import TargetReport
 from ..online.simulation import RejectedAction, Simulation
 from . import messages
 from .entry import run_node
+from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem
 
 NODE_NAME = "simulator"
@@ -66,23 +67,38 @@ SIMULATOR_SPECS = PROBLEM_SPECS + (
 )
 
 
-class SimulatorNode(Node):
-    """Adapter: action / decision / reset messages -> :class:`Simulation` -> observation messages."""
+class SimulatorNode(ManagedNode):
+    """Adapter: action / decision / reset messages -> :class:`Simulation` -> observation messages.
+
+    A managed node (:mod:`activeclass_ros.nodes.lifecycle`): *configure* loads the problem and
+    the targets and creates the publishers and the reset service; *activate* subscribes to
+    actions and decisions and starts the timers (episodes, re-sends, timer-mode steps); while not
+    active a reset is refused.  *deactivate* stops the timers and subscriptions (the open
+    episodes wait); *cleanup* and *shutdown* release everything configure built.
+    """
 
     def __init__(self, **node_options):
         super().__init__(NODE_NAME, **node_options)
-        values = declare(self, SIMULATOR_SPECS)
+        self.sim: Simulation | None = None  # configured
+        self.active_entities: list = []  # subscriptions and timers while active
+        self.values = declare(self, SIMULATOR_SPECS + LIFECYCLE_SPECS)
+        self.run_id = uuid.uuid4().hex[:12]
+        if self.values["autostart"]:
+            self.autostart()
+
+    # ------------------------------------------------------------------ lifecycle
+    def configure(self) -> None:
+        values = self.values
         problem = load_selected_problem(values)
         target_ids = values["target_ids"] or tuple(f"t{k}" for k in range(values["n_targets"]))
-        self.run_id = uuid.uuid4().hex[:12]
+        default = values["default_action"] or problem.action_names[0]
+        if default not in problem.action_names:
+            raise ParameterError(f"parameter default_action: {default!r} is not one of {', '.join(problem.action_names)}")
         try:
             self.sim = Simulation(problem, target_ids, values["max_steps"] or problem.horizon,
                                   values["seed"], values["true_model"], self.run_id)
         except ValueError as err:
             raise ParameterError(f"parameters target_ids/true_model: {err}") from None
-        default = values["default_action"] or problem.action_names[0]
-        if default not in problem.action_names:
-            raise ParameterError(f"parameter default_action: {default!r} is not one of {', '.join(problem.action_names)}")
         self.default_action = problem.action_names.index(default)
         self.auto_episodes_left = values["auto_episodes"]
         self.min_subscribers = values["min_subscribers"]
@@ -90,19 +106,38 @@ class SimulatorNode(Node):
         self.resend_timeout = values["resend_timeout"]
         self.sent_at: dict[str, float] = {}  # target -> monotonic time of its last report (or answer)
         self.resent = 0
+        self.lockstep = values["mode"] == "lockstep"
+        self.observation_pub = self.create_lifecycle_publisher(TargetObservation, ri.OBSERVATION_TOPIC,
+                                                               ri.OBSERVATION_QOS)
+        self.truth_pub = self.create_lifecycle_publisher(GroundTruth, ri.GROUND_TRUTH_TOPIC, ri.GROUND_TRUTH_QOS)
+        self.reset_service = self.create_service(ResetEpisode, ri.RESET_EPISODE_SERVICE, self.on_reset)
+        self.get_logger().info(f"simulating {problem.name!r} with targets {', '.join(target_ids)} "
+                               f"({values['mode']}, run {self.run_id}); waiting for a reset or automatic episode")
 
-        self.observation_pub = self.create_publisher(TargetObservation, ri.OBSERVATION_TOPIC, ri.OBSERVATION_QOS)
-        self.truth_pub = self.create_publisher(GroundTruth, ri.GROUND_TRUTH_TOPIC, ri.GROUND_TRUTH_QOS)
+    def activate(self) -> None:
         self.action_sub = self.create_subscription(
             PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS,
             event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
-        self.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS)
-        self.create_service(ResetEpisode, ri.RESET_EPISODE_SERVICE, self.on_reset)
-        self.create_timer(POLL_PERIOD, self.poll)
-        self.lockstep = values["mode"] == "lockstep"
-        self.step_timer = None if self.lockstep else self.create_timer(values["step_period"], self.tick)
-        self.get_logger().info(f"simulating {problem.name!r} with targets {', '.join(target_ids)} "
-                               f"({values['mode']}, run {self.run_id}); waiting for a reset or automatic episode")
+        self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
+        self.active_entities = [self.action_sub, self.create_subscription(
+            ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS),
+            self.create_timer(POLL_PERIOD, self.poll)] + ([self.step_timer] if self.step_timer else [])
+
+    def deactivate(self) -> None:
+        for entity in self.active_entities:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            else:
+                self.destroy_subscription(entity)
+        self.active_entities = []
+
+    def cleanup(self) -> None:
+        self.deactivate()
+        if self.sim is not None:
+            self.destroy_service(self.reset_service)
+            self.destroy_lifecycle_publisher(self.observation_pub)
+            self.destroy_lifecycle_publisher(self.truth_pub)
+            self.sim = None
 
     # ------------------------------------------------------------------ episodes
     def start_episode(self, episode: int = 0, seed: int = -1, true_model: str = "") -> int:
@@ -137,6 +172,9 @@ class SimulatorNode(Node):
             self.start_episode()
 
     def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response) -> ResetEpisode.Response:
+        if not self.active_entities:
+            response.success, response.message = False, "the simulator is not active (lifecycle state inactive)"
+            return response
         try:
             response.episode = self.start_episode(request.episode, request.seed, request.true_model)
             response.success, response.message = True, f"episode {response.episode} started"
@@ -195,7 +233,7 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run activeclass_ros simulator [--ros-args ...]``."""
-    return run_node(SimulatorNode, NODE_NAME, __doc__, SIMULATOR_SPECS, args)
+    return run_node(SimulatorNode, NODE_NAME, __doc__, SIMULATOR_SPECS + LIFECYCLE_SPECS, args)
 
 
 if __name__ == "__main__":
