@@ -70,7 +70,7 @@ def test_without_deadline_exactly_the_budget_runs(medical):
 
 
 def test_subtree_of_the_reached_node_is_reused(medical):
-    planner = MCTSPlanner(medical, samples=2000, seed=5)
+    planner = MCTSPlanner(medical, samples=2000, seed=5, keep_statistics=False)
     first = planner.plan(medical.root())
     succ = medical.successors(medical.root(), first.action)
     k = int(np.flatnonzero(medical.outcomes(succ.next_state, succ.next_belief) == Outcome.OPEN)[0])
@@ -84,9 +84,26 @@ def test_subtree_of_the_reached_node_is_reused(medical):
     assert planner.plan(child).stats["root_visits"] == 2000  # a new episode starts afresh
 
 
+def test_statistics_are_kept_across_episodes(medical, medical_exact):
+    """A new episode starts from the statistics of the last (they belong to the belief MDP, not to
+    the episode's true model): the root's visits add up and the first decision is warm."""
+    planner = MCTSPlanner(medical, samples=300, seed=5)
+    first = planner.plan(medical.root())
+    planner.reset(seed=6)
+    warm = planner.plan(medical.root())
+    assert warm.stats["root_visits"] == first.stats["root_visits"] + 300
+    cold = MCTSPlanner(medical, samples=300, seed=6).plan(medical.root())
+    assert cold.stats["root_visits"] == 300
+    for _ in range(20):  # 20 more episodes of 300 simulations: the root estimate closes in on mu*
+        planner.reset()
+        warm = planner.plan(medical.root())
+    assert abs(warm.value - medical_exact.value) < abs(cold.value - medical_exact.value)
+    assert abs(warm.value - medical_exact.value) < 0.005
+
+
 def test_same_seed_same_answer_whatever_the_cache_holds(medical):
     fresh = MCTSPlanner(medical, samples=500, seed=21).plan(medical.root())
-    warmed = MCTSPlanner(medical, samples=5000, seed=1)
+    warmed = MCTSPlanner(medical, samples=5000, seed=1, keep_statistics=False)
     warmed.plan(medical.root())  # the belief graph now holds the whole unfolding
     warmed.samples = 500
     warmed.reset(seed=21)
@@ -176,7 +193,7 @@ def test_first_simulation_estimates_the_random_policy_after_the_first_action(rol
     policy, or random moves through the graph), estimated directly."""
     horizon = 6 if rollout_hook else 20  # the default policy classifies within 20 steps every time
     problem = wildlife(rollout_hook, horizon)
-    planner = MCTSPlanner(problem, samples=1, seed=0)
+    planner = MCTSPlanner(problem, samples=1, seed=0, keep_statistics=False)
     returns = []
     for seed in range(400):
         planner.reset(seed=seed)

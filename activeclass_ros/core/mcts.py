@@ -47,8 +47,12 @@ Beyond the pseudocode (measured in ``docs/planners.md``):
   :class:`~activeclass_ros.core.belief_graph.BeliefGraph`: equal belief nodes share ``N``
   and ``Q``, which is sound because the value of ``(s, b, e, k)`` does not depend on the
   path to it.  Between decisions the statistics are kept -- the subtree of the reached node
-  is reused -- and :meth:`MCTSPlanner.reset` (a new episode) drops them; the graph itself
-  is kept, being a function of the problem.
+  is reused -- and so are they across episodes (:meth:`MCTSPlanner.reset`), because
+  ``N``, ``Q`` and ``V`` of a belief node are statistics of the belief MDP, which does not
+  depend on the episode's true model: the first decision of a new episode starts warm.
+  ``keep_statistics=False`` drops them at every reset (each episode searches from scratch).
+  The graph itself is kept either way, being a function of the problem; when
+  :meth:`~activeclass_ros.core.belief_graph.BeliefGraph.trim` clears it, the statistics go too.
 
 Anytime: a decision stops after ``samples`` simulations or at the deadline, whichever comes
 first (at least one simulation runs), and returns the best action found so far -- the
@@ -94,17 +98,21 @@ class MCTSPlanner(SamplingPlanner):
     """Algorithm 3 with the fixes above; ``samples`` simulations per decision.
 
     ``backup="bellman"`` (default) or ``"mean"`` (the running mean of returns), and the UCB1
-    ``exploration`` constant (1: the paper's ``sqrt(2 ln n / N)``).
+    ``exploration`` constant (1: the paper's ``sqrt(2 ln n / N)``); ``keep_statistics`` (default
+    true) keeps the node statistics from one episode to the next.
     """
 
     name = "mcts"
     sample_unit = "simulation per decision"
 
     def __init__(self, problem: ClassificationProblem, samples: int = 1000, seed: int | None = 0,
-                 time_limit: float | None = None, exploration: float = 1.0, backup: str = "bellman"):
+                 time_limit: float | None = None, exploration: float = 1.0, backup: str = "bellman",
+                 keep_statistics: bool = True):
         if backup not in BACKUPS:
             raise ValueError(f"unknown MCTS backup {backup!r} (choose from {', '.join(BACKUPS)})")
         self.backup = backup
+        self.keep_statistics = keep_statistics
+        self.visits = None  # the statistics, made by the first reset
         hook = getattr(problem, "rollout", None)
         self._rollout_hook = hook if callable(hook) else None
         super().__init__(problem, samples, seed, time_limit, exploration)
@@ -122,10 +130,14 @@ class MCTSPlanner(SamplingPlanner):
         super()._derive_generators()
 
     def reset(self, seed: int | None = None) -> None:
-        """New episode: drop the statistics (keep the graph); reseed when ``seed`` is given."""
+        """New episode: keep the graph, and the statistics unless ``keep_statistics`` is false or
+        the graph was cleared; reseed when ``seed`` is given."""
         if seed is not None:
             self._seed(seed)
+        nodes = self.graph.n_nodes
         self.graph.trim()
+        if self.keep_statistics and self.visits is not None and self.graph.n_nodes == nodes:
+            return
         n, a = self.graph.capacity, self.problem.n_actions
         self.visits = np.zeros(n, dtype=np.int64)  # n(q): passes through q, its expansion included
         self.count = np.zeros((n, a), dtype=np.int64)  # N(q, a)
