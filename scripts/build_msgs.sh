@@ -54,8 +54,11 @@ clean_env=(env -u PYTHONPATH -u LD_LIBRARY_PATH -u AMENT_PREFIX_PATH
   -u CMAKE_PREFIX_PATH -u COLCON_PREFIX_PATH -u ROS_DISTRO -u ROS_VERSION
   -u _ROS_WHEELS_BOOTSTRAP_COMPLETE -u RMW_IMPLEMENTATION)
 
+# The interface package and the standard messages the nodes use (diagnostics, markers, /clock,
+# lifecycle): a venv from before one of them was pinned is brought up to date.
 import_check() {
-  "${clean_env[@]}" "$PY" -c 'import activeclass_msgs.msg, activeclass_msgs.srv' 2>&1
+  "${clean_env[@]}" "$PY" -c 'import activeclass_msgs.msg, activeclass_msgs.srv
+import diagnostic_msgs.msg, visualization_msgs.msg, rosgraph_msgs.msg, lifecycle_msgs.srv' 2>&1
 }
 
 # One build per venv at a time (others share the venv); a second run waits
@@ -199,7 +202,7 @@ step "build+install took $((SECONDS - t0)) s"
 
 if ! out="$(import_check)"; then
   echo "$out" >&2
-  die "activeclass_msgs was installed but 'import activeclass_msgs.msg' fails in $VENV"
+  die "activeclass_msgs was installed but importing it (or the standard messages) fails in $VENV"
 fi
 mkdir -p "$(dirname "$STAMP")"
 echo "$FP" >"$STAMP"

@@ -190,3 +190,49 @@ def test_lifecycle_transitions_from_a_client(domain, start_in):  # noqa: F811
         assert simulator.set("activate") and driver.reset(episode=3).success
     log = nodes[1].log_path.read_text()
     assert "planner warmed up" in log and "shut down (finalized)" in log
+
+
+# ------------------------------------------------------------------------------ diagnostics
+def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(domain, start_in):  # noqa: F811
+    """OK while the loop runs (decisions, planner, latency p95 among the values); a rejected report
+    turns the classifier's status to WARN for the next period."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from activeclass_msgs.msg import TargetObservation
+    from activeclass_ros.domains.scenarios import load_problem
+    from activeclass_ros.nodes import messages
+    from activeclass_ros.online.simulation import SimulatedTarget
+
+    nodes = [start_in("", "simulator", scenario="medical"),
+             start_in("", "classifier", scenario="medical", planner="exact")]
+    arrays: list[tuple[float, DiagnosticArray]] = []
+    with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
+        import time
+
+        driver.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS.name,
+                                        lambda m: arrays.append((time.monotonic(), m)), ri.DIAGNOSTICS.qos)
+        driver.wait_until_ready(60.0)
+        driver.run_episodes(2, ("t0",), timeout=20.0)
+        statuses = lambda name: [(t, s) for t, a in arrays for s in a.status if s.name == name]  # noqa: E731
+        assert driver.spin_until(lambda: len(statuses("classifier: planning")) >= 3, 5.0)
+        _, ok = statuses("classifier: planning")[-1]
+        values = {kv.key: kv.value for kv in ok.values}
+        assert ok.level == DiagnosticStatus.OK, ok.message
+        assert values["planner"] == "exact" and int(values["decisions"]) > 0 and values["episodes decided"] == "2"
+        assert float(values["latency p95 (s)"]) > 0 and values["rejected reports"] == "0"
+        assert {"targets open", "deadline misses", "simulations per decision"} <= set(values)
+        times = [t for t, _ in statuses("classifier: planning")]
+        assert all(0.5 < b - a < 1.6 for a, b in zip(times, times[1:])), times  # ~1 Hz
+        assert statuses("simulator: episodes")[-1][1].level == DiagnosticStatus.OK
+
+        problem = load_problem("medical")
+        bad = messages.observation_msg(SimulatedTarget(problem, "x", problem.horizon).reset(0, seed=1, true_model=0),
+                                       driver.node.get_clock().now().to_msg())
+        bad.scenario = "wildlife"
+        publisher = driver.node.create_publisher(TargetObservation, ri.OBSERVATION_TOPIC, ri.OBSERVATION_QOS)
+        assert driver.spin_until(lambda: publisher.get_subscription_count() >= 2, 10.0)
+        count = len(statuses("classifier: planning"))
+        publisher.publish(bad)
+        warned = lambda: [s for _, s in statuses("classifier: planning")[count:]  # noqa: E731
+                          if s.level == DiagnosticStatus.WARN]
+        assert driver.spin_until(warned, 5.0)
+        assert "1 report(s) rejected" in warned()[0].message

@@ -28,15 +28,17 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
 
 from activeclass_msgs.msg import Belief, ClassificationDecision, PlannedAction, TargetObservation
+from diagnostic_msgs.msg import DiagnosticArray
 
 from . import ros_interface as ri
 from ..core.problem import ClassificationProblem
@@ -44,7 +46,7 @@ from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..online.reports import report_from_msg
 from ..domains.scenarios import parse_overrides
 from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, PlannerSettings, Tracker, Update
-from . import messages
+from . import diagnostics, messages
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import (PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem, params_file_values,
@@ -142,6 +144,8 @@ def open_rerun_logger(problem: ClassificationProblem, sink: str) -> LiveRerunLog
 PUBLISH_MARGIN = 0.005
 #: Seconds between two looks for silent open episodes (``session_timeout``).
 EXPIRE_PERIOD = 0.5
+#: Decisions over which ``/diagnostics`` gives the latency p95 and the simulations per decision.
+STATS_WINDOW = 1000
 #: Reports queued per tracked target before the oldest are dropped (counted, logged; the
 #: simulator re-sends what goes unanswered).
 INBOX_PER_TARGET = 20
@@ -163,6 +167,24 @@ class PendingPlan:
     arrival: Arrival
     update: Update
     deadline: float | None
+
+
+@dataclass
+class PlanningStats:
+    """What the planning thread counts for ``/diagnostics``, since configure (copied under a lock)."""
+
+    open_targets: int = 0
+    decisions: int = 0  # actions planned and published
+    decided: int = 0  # episodes ended (decision messages)
+    rejected: int = 0  # reports rejected
+    deadline_misses: int = 0  # actions published after their deadline
+    failures: int = 0  # plans that raised
+    latencies: deque = field(default_factory=lambda: deque(maxlen=STATS_WINDOW))  # arrival -> action, s
+    simulations: deque = field(default_factory=lambda: deque(maxlen=STATS_WINDOW))
+
+    def copy(self) -> PlanningStats:
+        return replace(self, latencies=deque(self.latencies, STATS_WINDOW),
+                       simulations=deque(self.simulations, STATS_WINDOW))
 
 
 def arrival_of(msg: TargetObservation, info: dict) -> Arrival:
@@ -194,6 +216,8 @@ class ClassifierNode(ManagedNode):
         self.wakeup = threading.Condition()
         self.inbox: deque[Arrival] = deque()
         self.lifecycle_publishers: list = []  # configured
+        self.stats_lock = threading.Lock()
+        self.diagnostics_timer = None  # active
         self.values = declare(self, CLASSIFIER_SPECS + LIFECYCLE_SPECS)
         self.retuned: tuple[dict[str, Any], ClassificationProblem] | None = None  # accepted, not yet applied
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -223,7 +247,10 @@ class ClassifierNode(ManagedNode):
         self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
         self.decision_pub = self.create_lifecycle_publisher(ClassificationDecision, ri.DECISION_TOPIC,
                                                             ri.DECISION_QOS)
-        self.lifecycle_publishers = [self.action_pub, self.belief_pub, self.decision_pub]
+        self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, ri.DIAGNOSTICS.name, ri.DIAGNOSTICS.qos)
+        self.lifecycle_publishers = [self.action_pub, self.belief_pub, self.decision_pub, self.diagnostics_pub]
+        self.stats, self.reported = PlanningStats(), PlanningStats()
+        self.dropped_reported = 0
         self.worker = threading.Thread(target=self.work, name="classifier-planning", daemon=True)
         self.worker.start()
         task = self.problem.task
@@ -235,14 +262,18 @@ class ClassifierNode(ManagedNode):
             + (f"; logging to rerun ({values['rerun']})" if values["rerun"] else ""))
 
     def activate(self) -> None:
-        """Take observations (the lifecycle enables the publishers)."""
+        """Take observations and publish diagnostics (the lifecycle enables the publishers)."""
         self.active = True
+        self.diagnostics_timer = self.create_timer(diagnostics.PERIOD, self.publish_diagnostics)
 
     def deactivate(self) -> None:
         """Ignore observations; drop the reports not yet taken (the simulator re-sends what goes unanswered)."""
         with self.wakeup:
             self.active = False
             self.inbox.clear()
+        if self.diagnostics_timer is not None:
+            self.destroy_timer(self.diagnostics_timer)
+            self.diagnostics_timer = None
 
     def cleanup(self) -> None:
         """Stop the planning thread, send what the rerun logger still buffers, release the problem."""
@@ -271,6 +302,38 @@ class ClassifierNode(ManagedNode):
         planner = self.planner_settings.make(self.problem, "")
         planner.plan(self.problem.root(), None if self.deadline is None else started + self.deadline)
         self.get_logger().info(f"planner warmed up in {time.perf_counter() - started:.2f} s")
+
+    def publish_diagnostics(self) -> None:
+        """The planning status on ``/diagnostics``: counts since configure; the level from the last period
+        (ERROR: a plan raised; WARN: late decisions, rejected or dropped reports)."""
+        with self.stats_lock:
+            stats = self.stats.copy()
+        last, self.reported = self.reported, stats
+        dropped, self.dropped_reported = self.dropped - self.dropped_reported, self.dropped
+        health = diagnostics.Health()
+        period = f"in the last {diagnostics.PERIOD:g} s"
+        if stats.failures > last.failures:
+            health.error(f"planning failed for {stats.failures - last.failures} target(s) {period}")
+        late, decided = stats.deadline_misses - last.deadline_misses, stats.decisions - last.decisions
+        if late:
+            health.warn(f"{late} of {decided} decisions missed the {self.deadline:g} s deadline {period}")
+        if stats.rejected > last.rejected:
+            health.warn(f"{stats.rejected - last.rejected} report(s) rejected {period}")
+        if dropped:
+            health.warn(f"{dropped} report(s) dropped {period}")
+        latencies, simulations = list(stats.latencies), list(stats.simulations)
+        values = {
+            "targets open": stats.open_targets, "decisions": stats.decisions, "episodes decided": stats.decided,
+            "rejected reports": stats.rejected, "dropped reports": self.dropped,
+            "deadline misses": stats.deadline_misses, "planning failures": stats.failures,
+            "latency p95 (s)": float(np.percentile(latencies, 95)) if latencies else 0.0,
+            "deadline (s)": self.deadline or 0.0, "planner": self.planner_settings.planner,
+            "samples": self.planner_settings.samples,
+            "simulations per decision": float(np.mean(simulations)) if simulations else 0.0,
+        }
+        ok = (f"{decided} decisions {period}, all within the deadline" if decided else "waiting for reports")
+        self.diagnostics_pub.publish(diagnostics.diagnostic_array(
+            self, diagnostics.diagnostic_status(self, "planning", health, ok, values)))
 
     # ------------------------------------------------------------------ executor thread
     def on_observation(self, msg: TargetObservation, info: dict) -> None:
@@ -361,6 +424,9 @@ class ClassifierNode(ManagedNode):
                     for decision in self.tracker.expire():
                         pending.pop(decision.target_id, None)
                         self._publish_decision(decision, self.get_clock().now().to_msg())
+                open_targets = sum(session.is_open for session in self.tracker.sessions.values())
+                with self.stats_lock:
+                    self.stats.open_targets = open_targets
             except Exception as err:  # noqa: BLE001 - one bad message must not stop the classifier
                 if self.stopping:
                     return
@@ -377,6 +443,8 @@ class ClassifierNode(ManagedNode):
             self.action_pub.publish(self._action(update, report.run_id, update.resend))
             self.get_logger().info(f"re-sent the action of target {report.target_id!r} step {report.step}")
         elif update.status == BeliefStatus.REJECTED:
+            with self.stats_lock:
+                self.stats.rejected += 1
             self.get_logger().warning(f"rejected observation (target {report.target_id[:64]!r}, episode "
                                       f"{report.episode}, step {report.step}): {update.detail}")
         moot = pending.pop(report.target_id, None) if update.status != BeliefStatus.REJECTED else None
@@ -400,11 +468,20 @@ class ClassifierNode(ManagedNode):
         try:
             result = self.tracker.plan(first.update.target_id, deadline)
         except Exception as err:  # noqa: BLE001 - a failed plan must not stop the node or other targets
+            with self.stats_lock:
+                self.stats.failures += 1
             self.get_logger().error(f"planning failed for target {first.update.target_id!r}: {err}")
             self.answer(first.arrival, first.update, None)
             return
         action = self._action(first.update, first.arrival.msg.run_id, result)
         self.action_pub.publish(action)
+        latency = time.perf_counter() - first.arrival.perf
+        with self.stats_lock:
+            stats = self.stats
+            stats.decisions += 1
+            stats.deadline_misses += self.deadline is not None and latency > self.deadline
+            stats.latencies.append(latency)
+            stats.simulations.append(result.simulations)
         self.answer(first.arrival, first.update, action)
 
     def _action(self, update: Update, run_id: str, result) -> PlannedAction:
@@ -429,6 +506,8 @@ class ClassifierNode(ManagedNode):
     def _publish_decision(self, d: Decision, stamp) -> ClassificationDecision:
         msg = messages.decision_msg(d, stamp)
         self.decision_pub.publish(msg)
+        with self.stats_lock:
+            self.stats.decided += 1
         self.get_logger().info(f"target {d.target_id!r} episode {d.episode}: {d.outcome.name}"
                                + (f" {d.value} ({d.confidence:.3f})" if d.value else "")
                                + f" after {d.steps} steps, cost {d.cost:g}" + (f": {d.detail}" if d.detail else ""))

@@ -33,15 +33,16 @@ from typing import NamedTuple
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
 from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_TYPE, DECISION_TOPIC,  # noqa: F401
-                                DECISION_TYPE, GROUND_TRUTH_TOPIC, GROUND_TRUTH_TYPE, OBSERVATION_TOPIC,
-                                OBSERVATION_TYPE, RESET_EPISODE_SERVICE)
+                                DECISION_TYPE, DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, GROUND_TRUTH_TOPIC,
+                                GROUND_TRUTH_TYPE, OBSERVATION_TOPIC, OBSERVATION_TYPE, PARAMETER_EVENTS_TOPIC,
+                                PARAMETER_EVENTS_TYPE, RESET_EPISODE_SERVICE)
 
 #: Queue depth of every topic: enough for a burst of many targets, or many latched episodes.
 DEPTH = 1000
 
 
-def _reliable(durability: DurabilityPolicy) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+def _reliable(durability: DurabilityPolicy, depth: int = DEPTH) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
@@ -70,7 +71,9 @@ TOPICS: tuple[Topic, ...] = (
 
 #: rclpy's (absolute) parameter event topic: the recorder keeps it, so a bag shows every runtime
 #: parameter change (``ros2 param set``) at the time it was made.
-PARAMETER_EVENTS = Topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent", qos_profile_parameter_events)
+PARAMETER_EVENTS = Topic(PARAMETER_EVENTS_TOPIC, PARAMETER_EVENTS_TYPE, qos_profile_parameter_events)
+#: Every node's health (:mod:`activeclass_ros.nodes.diagnostics`), about once a second.
+DIAGNOSTICS = Topic(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, _reliable(DurabilityPolicy.VOLATILE, depth=10))
 
-#: What the recorder writes: the interface topics and, beside them, the parameter events.
-RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (PARAMETER_EVENTS,)
+#: What the recorder writes: the interface topics and, beside them, parameter events and diagnostics.
+RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (PARAMETER_EVENTS, DIAGNOSTICS)

@@ -35,11 +35,12 @@ from rclpy.timer import Timer
 
 from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
 from activeclass_msgs.srv import ResetEpisode
+from diagnostic_msgs.msg import DiagnosticArray
 
 from . import ros_interface as ri
 from ..online.reports import TargetReport
 from ..online.simulation import RejectedAction, Simulation
-from . import messages
+from . import diagnostics, messages
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem
@@ -106,11 +107,14 @@ class SimulatorNode(ManagedNode):
         self.resend_timeout = values["resend_timeout"]
         self.sent_at: dict[str, float] = {}  # target -> monotonic time of its last report (or answer)
         self.resent = 0
+        self.sent = self.ignored = self.episodes_started = 0  # reports published, actions ignored
+        self.reported = (0, 0)  # (re-sent, ignored) at the last diagnostics
         self.lockstep = values["mode"] == "lockstep"
         self.observation_pub = self.create_lifecycle_publisher(TargetObservation, ri.OBSERVATION_TOPIC,
                                                                ri.OBSERVATION_QOS)
         self.truth_pub = self.create_lifecycle_publisher(GroundTruth, ri.GROUND_TRUTH_TOPIC, ri.GROUND_TRUTH_QOS)
         self.reset_service = self.create_service(ResetEpisode, ri.RESET_EPISODE_SERVICE, self.on_reset)
+        self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, ri.DIAGNOSTICS.name, ri.DIAGNOSTICS.qos)
         self.get_logger().info(f"simulating {problem.name!r} with targets {', '.join(target_ids)} "
                                f"({values['mode']}, run {self.run_id}); waiting for a reset or automatic episode")
 
@@ -121,7 +125,8 @@ class SimulatorNode(ManagedNode):
         self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
         self.active_entities = [self.action_sub, self.create_subscription(
             ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS),
-            self.create_timer(POLL_PERIOD, self.poll)] + ([self.step_timer] if self.step_timer else [])
+            self.create_timer(POLL_PERIOD, self.poll), self.create_timer(diagnostics.PERIOD, self.publish_diagnostics)
+        ] + ([self.step_timer] if self.step_timer else [])
 
     def deactivate(self) -> None:
         for entity in self.active_entities:
@@ -137,6 +142,7 @@ class SimulatorNode(ManagedNode):
             self.destroy_service(self.reset_service)
             self.destroy_lifecycle_publisher(self.observation_pub)
             self.destroy_lifecycle_publisher(self.truth_pub)
+            self.destroy_lifecycle_publisher(self.diagnostics_pub)
             self.sim = None
 
     # ------------------------------------------------------------------ episodes
@@ -148,6 +154,7 @@ class SimulatorNode(ManagedNode):
             self.truth_pub.publish(messages.ground_truth_msg(truth.target_id, truth.episode, truth.model_name,
                                                              truth.attributes, stamp))
         self.unsent = reports
+        self.episodes_started += 1
         self.get_logger().info(f"episode {self.sim.episode} started")
         self.poll()
         return self.sim.episode
@@ -204,6 +211,7 @@ class SimulatorNode(ManagedNode):
         try:
             action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action, msg.run_id)
         except RejectedAction as err:
+            self.ignored += 1
             self.get_logger().warning(f"ignored action: {err}", throttle_duration_sec=1.0)
             return
         self.sent_at[msg.target_id] = time.monotonic()  # answered (timer mode: until the next tick)
@@ -226,7 +234,30 @@ class SimulatorNode(ManagedNode):
             self.get_logger().info(f"target {msg.target_id!r} episode {msg.episode}: {msg.outcome_name} {msg.value}"
                                    + (f" ({msg.detail})" if msg.detail else ""))
 
+    def publish_diagnostics(self) -> None:
+        """The episodes' status on ``/diagnostics``: WARN while reports wait for a classifier, or when
+        reports had to be re-sent or actions were ignored in the last period."""
+        health = diagnostics.Health()
+        period = f"in the last {diagnostics.PERIOD:g} s"
+        if self.unsent:
+            health.warn(f"{len(self.unsent)} step-0 report(s) wait for a classifier (min_subscribers "
+                        f"{self.min_subscribers})")
+        resent, ignored = self.resent - self.reported[0], self.ignored - self.reported[1]
+        self.reported = (self.resent, self.ignored)
+        if resent:
+            health.warn(f"{resent} report(s) re-sent {period}: no answer within {self.resend_timeout:g} s")
+        if ignored:
+            health.warn(f"{ignored} action(s) ignored {period}")
+        values = {"episode": self.sim.episode, "episodes started": self.episodes_started,
+                  "targets undecided": len(self.sim.undecided), "reports sent": self.sent,
+                  "reports re-sent": self.resent, "actions ignored": self.ignored,
+                  "automatic episodes left": self.auto_episodes_left, "run": self.run_id}
+        ok = f"{len(self.sim.undecided)} target(s) in play" if self.sim.undecided else "waiting for an episode"
+        self.diagnostics_pub.publish(diagnostics.diagnostic_array(
+            self, diagnostics.diagnostic_status(self, "episodes", health, ok, values)))
+
     def publish(self, report: TargetReport) -> None:
+        self.sent += 1
         self.sent_at[report.target_id] = time.monotonic()
         self.observation_pub.publish(messages.observation_msg(report, self.get_clock().now().to_msg()))
 

@@ -24,3 +24,10 @@ BELIEF_TYPE = "activeclass_msgs/msg/Belief"
 DECISION_TYPE = "activeclass_msgs/msg/ClassificationDecision"
 GROUND_TRUTH_TYPE = "activeclass_msgs/msg/GroundTruth"
 
+
+# Beside the interface, by ROS convention absolute (one topic for the whole robot): runtime
+# parameter changes (rclpy publishes them) and the nodes' health; the recorder keeps both.
+PARAMETER_EVENTS_TOPIC = "/parameter_events"
+PARAMETER_EVENTS_TYPE = "rcl_interfaces/msg/ParameterEvent"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
