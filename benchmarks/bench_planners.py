@@ -9,7 +9,9 @@ s3, D = 10, mu* = 0.7588):
   planner: its belief graph is empty, so the decision also enumerates the successor
   distributions it needs) and ``steady`` (the graph filled by earlier decisions and the
   statistics reset, which is what every decision after the first few episodes of a closed
-  loop costs).
+  loop costs; the planner keeps its statistics across episodes by default, which makes
+  later decisions warmer still).  ``--rates-only`` measures just these rates (seconds): the
+  issue-12 target is a cold decision at N = 1000 at >= 10x POMCP's rate.
 * ``closed_loop``: success rate (90% Wilson interval), mean cost and steps, failure causes,
   planning latency and wall time of ``--episodes`` episodes at N = ``--samples`` for both,
   with the same true models and world randomness (episode ``k`` of seed ``s`` draws them
@@ -66,6 +68,7 @@ from timing import median_seconds
 
 #: The issue's targets.
 MCTS_RATE_FACTOR = 5.0  # MCTS simulations per second over POMCP's, same run
+COLD_RATE_FACTOR = 10.0  # a cold first MCTS decision at N = 1000 over POMCP's rate, same run (issue 12)
 CLOSED_LOOP_SECONDS = 60.0  # 2000 episodes at N = 1000 on 2 cores
 AMS_TOLERANCE = 0.02  # |CB-AMS(N_i = 300) - mu*|
 
@@ -301,7 +304,7 @@ def simulation_rates(problem, samples_list, repeat: int, particles: int) -> list
         pomcp = median_seconds(lambda: baseline.new_planner().plan(agents.pop()), repeat)
         cold_planners = [MCTSPlanner(problem, samples=n, seed=k) for k in range(repeat)]
         cold = median_seconds(lambda: cold_planners.pop().plan(root), repeat)
-        steady_planner = MCTSPlanner(problem, samples=20_000, seed=0)
+        steady_planner = MCTSPlanner(problem, samples=20_000, seed=0, keep_statistics=False)
         steady_planner.plan(root)  # fills the belief graph, as earlier decisions of a closed loop do
         steady_planner.samples = n
         seeds = iter(range(1, repeat + 1))
@@ -346,6 +349,8 @@ def main() -> None:
     parser.add_argument("--ams-seeds", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="smoke run: 60 episodes, 3 repeats")
+    parser.add_argument("--rates-only", action="store_true",
+                        help="only the simulation rates (with the cold-decision target), no closed loops")
     args = parser.parse_args()
     if args.quick:
         args.episodes, args.long_episodes, args.repeat, args.ams_seeds = 60, 120, 3, 2
@@ -355,6 +360,13 @@ def main() -> None:
               "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                           "load_average": os.getloadavg()}}
     result["simulation_rate"] = simulation_rates(problem, args.rates, args.repeat, args.particles)
+    cold = [r["cold_over_pomcp"] for r in result["simulation_rate"] if r["samples"] == 1000]
+    result["cold_target"] = {"samples": 1000, "cold_over_pomcp": cold[0] if cold else None,
+                             "limit": COLD_RATE_FACTOR, "met": bool(cold) and cold[0] >= COLD_RATE_FACTOR}
+    if args.rates_only:
+        result["load_average_after"] = os.getloadavg()
+        print(json.dumps(result))
+        return
     result["pomdp_py_tiger_per_second"] = tiger_rate()
     result["cb_ams"] = cb_ams_estimates(problem, exact.value, args.ams_seeds)
     mcts = evaluate(problem, "mcts", samples=args.samples, episodes=args.episodes, seed=args.seed, jobs=args.jobs)

@@ -20,11 +20,11 @@ from reference_stormpy import OPEN, dense_transitions, export_layers, reference_
 
 from activeclass_ros.core.episode import ModelWorld, Step, play_episode
 from activeclass_ros.core.exact import solve_exact
-from activeclass_ros.core.expansion_kernel import merge_layer
+from activeclass_ros.core.expansion_kernel import HashedMergeIndex, merge_layer
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model import THRESHOLD_TOLERANCE
 from activeclass_ros.core.model_file import parse_model_text
-from activeclass_ros.core.node_merge import MERGE_RESOLUTION, merge_labels
+from activeclass_ros.core.node_merge import MERGE_RESOLUTION, MergeIndex, grid_cells, merge_labels
 from activeclass_ros.core.planner import ExactPlanner
 from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.core.problem import Node
@@ -359,6 +359,27 @@ def test_hashed_merge_is_merge_labels():
     got = merge_layer(states[:, None].astype(np.int64), np.column_stack([coords[:, 0], beliefs[:, :-1]]))
     for want, have in zip(expected, got):
         np.testing.assert_array_equal(have, want)
+
+
+def test_hashed_merge_index_is_merge_index():
+    """The belief graph's compiled index gives MergeIndex's ids batch after batch (tables grown
+    from 16 slots on the way), with merges within a batch, across batches and across grids."""
+    rng = np.random.default_rng(3)
+    delta = MERGE_RESOLUTION
+    centres = rng.integers(0, 100, size=(300, 2)) * 3 * delta + 1e-3
+    reference, hashed = MergeIndex(), HashedMergeIndex(capacity=16)
+    nodes = merged = 0
+    for _ in range(40):
+        m = int(rng.integers(1, 200))
+        coords = centres[rng.integers(0, len(centres), m)] + rng.uniform(-1.5, 1.5, size=(m, 2)) * delta
+        exact = np.column_stack([rng.integers(0, 3, m), rng.integers(0, 2, m)])
+        cells = grid_cells(exact, coords[:, 0], np.column_stack([coords[:, 1], 1 - coords[:, 1]]))
+        want, got = reference.ids(cells, nodes), hashed.ids(cells, nodes)
+        np.testing.assert_array_equal(got[0], want[0])
+        assert got[1] == want[1]
+        nodes += len(want[1])
+        merged += m - len(want[1])
+    assert nodes > 500 and merged > 300, "premise: many nodes, many merges"
 
 
 LAYER_FIELDS = ("states", "beliefs", "costs", "outcome", "edge_parent", "edge_action", "edge_prob", "edge_child",

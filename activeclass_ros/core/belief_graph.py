@@ -19,7 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .node_merge import MergeIndex, grid_cells
+from .expansion_kernel import HashedMergeIndex
+from .node_merge import grid_cells
 from .outcome import COST_CODE, GOAL_CODE, HORIZON_CODE, OPEN_CODE, UNSAFE_CODE
 from .problem import ClassificationProblem, Node, _cost_slack
 
@@ -77,7 +78,7 @@ class BeliefGraph:
         self.cumprob = np.zeros(EDGES_PER_NODE * capacity)
         self.n_nodes = 0
         self.n_edges = 0
-        self._index = MergeIndex()
+        self._index = HashedMergeIndex()
 
     def trim(self, max_nodes: int = MAX_GRAPH_NODES) -> None:
         """Clear the graph if it holds more than ``max_nodes`` nodes (bounds memory on huge domains)."""
@@ -96,7 +97,8 @@ class BeliefGraph:
 
     def add_nodes(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """Ids of the given nodes, adding those not in the graph (the merge rule of
-        :class:`~activeclass_ros.core.node_merge.MergeIndex`; vectorised outcome tests)."""
+        :class:`~activeclass_ros.core.node_merge.MergeIndex`, in compiled hash tables:
+        :class:`~activeclass_ros.core.expansion_kernel.HashedMergeIndex`; vectorised outcome tests)."""
         ids, new = self._index.ids(grid_cells(np.column_stack([states, steps]), costs, beliefs), self.n_nodes)
         if new:
             self._register(states[new], beliefs[new], costs[new], steps[new])

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .expansion_kernel import merge_layer
-from .kernels import njit
+from .jit import njit
 from .node_merge import MERGE_RESOLUTION, merge_labels
 from .outcome import GOAL_CODE, OPEN_CODE, Outcome
 from .problem import ClassificationProblem, Node

@@ -30,14 +30,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .belief_graph import UNAVAILABLE, GraphArrays
+from .jit import njit
 from .outcome import GOAL_CODE, OPEN_CODE
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    def njit(*_args, **_kwargs):
-        """Stand-in for ``numba.njit``: the kernels run as plain Python."""
-        return lambda function: function
 
 #: Kernel return codes.
 DONE, NEED_EXPANSION, NEED_RANDOM = 0, 1, 2
