@@ -236,3 +236,51 @@ def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(do
                           if s.level == DiagnosticStatus.WARN]
         assert driver.spin_until(warned, 5.0)
         assert "1 report(s) rejected" in warned()[0].message
+
+
+# ------------------------------------------------------------------------------ markers
+def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, start_in, tmp_path):  # noqa: F811
+    """A late subscriber gets the latched map (every obstacle, the sensitive zone, the hiding cell);
+    each report's target sphere is grey until the classifier's belief is known, then that belief's
+    colour; the recorder keeps the markers and /diagnostics."""
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from activeclass_ros.bag import read_bag
+    from activeclass_ros.domains.scenarios import load_problem
+    from activeclass_ros.nodes.markers import belief_colour
+    from activeclass_ros.nodes.recorder_node import recorder_subscribed
+    from activeclass_ros.viz.scene import grid_scene
+
+    bag_path = tmp_path / "markers.mcap"
+    nodes = [start_in("", "simulator", scenario="intruder", seed=3, min_subscribers=3),
+             start_in("", "classifier", scenario="intruder", planner="exact"),
+             start_in("", "recorder", scenario="intruder", output=str(bag_path))]
+    scenes: list[MarkerArray] = []
+    with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
+        driver.node.create_subscription(MarkerArray, ri.SCENE_MARKERS.name, scenes.append, ri.SCENE_MARKERS.qos)
+        driver.wait_until_ready(60.0)
+        assert driver.spin_until(lambda: recorder_subscribed(driver.node), 30.0)
+        driver.run_episodes(2, ("t0",), timeout=20.0)
+        maps: list[MarkerArray] = []
+        driver.node.create_subscription(MarkerArray, ri.MAP_MARKERS.name, maps.append, ri.MAP_MARKERS.qos)
+        assert driver.spin_until(lambda: maps, 10.0)  # latched: a late subscriber gets it
+        driver.spin_until(lambda: False, 1.5)  # a diagnostics period for the bag
+    scene = grid_scene(load_problem("intruder"))
+    by_ns = {m.ns: m for m in maps[0].markers}
+    assert {m.header.frame_id for m in maps[0].markers} == {"map"}
+    assert len(by_ns["obstacles"].points) == int(scene.blocked.sum()) > 0
+    assert len(by_ns["sensitive"].points) == len(scene.sensitive) > 0 and len(by_ns["hiding"].points) == 1
+    assert by_ns["grid"].type == Marker.LINE_LIST
+    spheres = [m for array in scenes for m in array.markers if m.ns == "targets"]
+    assert len(spheres) == len(driver.log.observed_at) > 0  # one per report
+    rgb = lambda c: (round(c.r, 3), round(c.g, 3), round(c.b, 3))  # noqa: E731 - float32 on the wire
+    grey = rgb(belief_colour(None))
+    assert rgb(spheres[0].color) == grey and any(rgb(s.color) != grey for s in spheres)
+    labels = [m.text for array in scenes for m in array.markers if m.ns == "labels"]
+    assert labels[0] == "t0" and any(text.startswith("t0 ") for text in labels)  # id, then the leading value
+
+    for node in nodes:
+        node.stop()
+    counts = read_bag(bag_path).topic_counts()
+    assert counts["/activeclass/markers/map"] == 1 and counts["/activeclass/markers/scene"] == len(spheres)
+    assert counts["/diagnostics"] >= 2

@@ -34,8 +34,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_TYPE, DECISION_TOPIC,  # noqa: F401
                                 DECISION_TYPE, DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, GROUND_TRUTH_TOPIC,
-                                GROUND_TRUTH_TYPE, OBSERVATION_TOPIC, OBSERVATION_TYPE, PARAMETER_EVENTS_TOPIC,
-                                PARAMETER_EVENTS_TYPE, RESET_EPISODE_SERVICE)
+                                GROUND_TRUTH_TYPE, MAP_MARKERS_TOPIC, MARKER_ARRAY_TYPE, OBSERVATION_TOPIC,
+                                OBSERVATION_TYPE, PARAMETER_EVENTS_TOPIC, PARAMETER_EVENTS_TYPE, RESET_EPISODE_SERVICE,
+                                SCENE_MARKERS_TOPIC)
 
 #: Queue depth of every topic: enough for a burst of many targets, or many latched episodes.
 DEPTH = 1000
@@ -75,5 +76,10 @@ PARAMETER_EVENTS = Topic(PARAMETER_EVENTS_TOPIC, PARAMETER_EVENTS_TYPE, qos_prof
 #: Every node's health (:mod:`activeclass_ros.nodes.diagnostics`), about once a second.
 DIAGNOSTICS = Topic(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, _reliable(DurabilityPolicy.VOLATILE, depth=10))
 
-#: What the recorder writes: the interface topics and, beside them, parameter events and diagnostics.
-RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (PARAMETER_EVENTS, DIAGNOSTICS)
+#: The simulator's markers: the map latched (the last one), each step's scene as it happens.
+MAP_MARKERS = Topic(MAP_MARKERS_TOPIC, MARKER_ARRAY_TYPE, _reliable(DurabilityPolicy.TRANSIENT_LOCAL, depth=1))
+SCENE_MARKERS = Topic(SCENE_MARKERS_TOPIC, MARKER_ARRAY_TYPE, _reliable(DurabilityPolicy.VOLATILE))
+
+#: What the recorder writes: the interface topics and, beside them, the markers, parameter events
+#: and diagnostics.
+RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (MAP_MARKERS, SCENE_MARKERS, PARAMETER_EVENTS, DIAGNOSTICS)

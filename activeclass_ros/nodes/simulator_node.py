@@ -33,14 +33,16 @@ from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
-from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
+from activeclass_msgs.msg import Belief, ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
 from activeclass_msgs.srv import ResetEpisode
 from diagnostic_msgs.msg import DiagnosticArray
+from visualization_msgs.msg import MarkerArray
 
 from . import ros_interface as ri
 from ..online.reports import TargetReport
 from ..online.simulation import RejectedAction, Simulation
-from . import diagnostics, messages
+from . import diagnostics, markers, messages
+from ..viz.scene import grid_scene
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem
@@ -115,6 +117,14 @@ class SimulatorNode(ManagedNode):
         self.truth_pub = self.create_lifecycle_publisher(GroundTruth, ri.GROUND_TRUTH_TOPIC, ri.GROUND_TRUTH_QOS)
         self.reset_service = self.create_service(ResetEpisode, ri.RESET_EPISODE_SERVICE, self.on_reset)
         self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, ri.DIAGNOSTICS.name, ri.DIAGNOSTICS.qos)
+        self.scene = grid_scene(problem)  # None: no markers (medical)
+        self.marker_index = {target_id: k for k, target_id in enumerate(target_ids)}
+        self.beliefs: dict[str, tuple[int, tuple[float, ...]]] = {}  # target -> (episode, marginals) heard
+        self.goal_values = tuple(problem.goal_values)
+        if self.scene is not None:
+            self.map_pub = self.create_lifecycle_publisher(MarkerArray, ri.MAP_MARKERS.name, ri.MAP_MARKERS.qos)
+            self.scene_pub = self.create_lifecycle_publisher(MarkerArray, ri.SCENE_MARKERS.name,
+                                                             ri.SCENE_MARKERS.qos)
         self.get_logger().info(f"simulating {problem.name!r} with targets {', '.join(target_ids)} "
                                f"({values['mode']}, run {self.run_id}); waiting for a reset or automatic episode")
 
@@ -123,7 +133,11 @@ class SimulatorNode(ManagedNode):
             PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS,
             event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
         self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
-        self.active_entities = [self.action_sub, self.create_subscription(
+        if self.scene is not None:
+            self.map_pub.publish(markers.map_markers(self.scene, self.get_clock().now().to_msg()))
+            self.active_entities.append(self.create_subscription(Belief, ri.BELIEF_TOPIC, self.on_belief,
+                                                                 ri.BELIEF_QOS))
+        self.active_entities += [self.action_sub, self.create_subscription(
             ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS),
             self.create_timer(POLL_PERIOD, self.poll), self.create_timer(diagnostics.PERIOD, self.publish_diagnostics)
         ] + ([self.step_timer] if self.step_timer else [])
@@ -143,6 +157,9 @@ class SimulatorNode(ManagedNode):
             self.destroy_lifecycle_publisher(self.observation_pub)
             self.destroy_lifecycle_publisher(self.truth_pub)
             self.destroy_lifecycle_publisher(self.diagnostics_pub)
+            if self.scene is not None:
+                self.destroy_lifecycle_publisher(self.map_pub)
+                self.destroy_lifecycle_publisher(self.scene_pub)
             self.sim = None
 
     # ------------------------------------------------------------------ episodes
@@ -256,10 +273,22 @@ class SimulatorNode(ManagedNode):
         self.diagnostics_pub.publish(diagnostics.diagnostic_array(
             self, diagnostics.diagnostic_status(self, "episodes", health, ok, values)))
 
+    def on_belief(self, msg: Belief) -> None:
+        """Keep each target's latest belief for the colour of its marker."""
+        if msg.marginals and msg.status != Belief.STATUS_REJECTED:
+            self.beliefs[msg.target_id] = (msg.episode, tuple(msg.marginals))
+
     def publish(self, report: TargetReport) -> None:
+        """The report on the observation topic, then its scene markers (grid problems)."""
         self.sent += 1
         self.sent_at[report.target_id] = time.monotonic()
-        self.observation_pub.publish(messages.observation_msg(report, self.get_clock().now().to_msg()))
+        stamp = self.get_clock().now().to_msg()
+        self.observation_pub.publish(messages.observation_msg(report, stamp))
+        if self.scene is not None:
+            episode, marginals = self.beliefs.get(report.target_id, (None, None))
+            self.scene_pub.publish(markers.scene_markers(report, self.marker_index.get(report.target_id, 0),
+                                                         marginals if episode == report.episode else None,
+                                                         self.goal_values, stamp))
 
 
 def main(args: list[str] | None = None) -> int:

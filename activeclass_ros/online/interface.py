@@ -25,6 +25,12 @@ DECISION_TYPE = "activeclass_msgs/msg/ClassificationDecision"
 GROUND_TRUTH_TYPE = "activeclass_msgs/msg/GroundTruth"
 
 
+# The simulator's RViz/Foxglove markers (relative, like the interface): the latched map and each
+# step's targets and UAV (``nodes/markers.py``).
+MAP_MARKERS_TOPIC = "activeclass/markers/map"
+SCENE_MARKERS_TOPIC = "activeclass/markers/scene"
+MARKER_ARRAY_TYPE = "visualization_msgs/msg/MarkerArray"
+
 # Beside the interface, by ROS convention absolute (one topic for the whole robot): runtime
 # parameter changes (rclpy publishes them) and the nodes' health; the recorder keeps both.
 PARAMETER_EVENTS_TOPIC = "/parameter_events"

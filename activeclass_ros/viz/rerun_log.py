@@ -43,21 +43,16 @@ import rerun as rr
 
 from ..online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
 from ..core.problem import ClassificationProblem
-from .scene import grid_scene
+from .scene import UAV_COLOUR, UNKNOWN_COLOUR, VALUE_COLOURS, grid_scene, value_colour  # noqa: F401 - VALUE_COLOURS: tests
 
 TIMELINE = "time"
 EPISODE_TIMELINE = "episode"
 STEP_TIMELINE = "step"
-#: Colours of the values of the classified attribute (belief curves, bars, decision markers).
-VALUE_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-                 (227, 119, 194), (23, 190, 207))
 #: Colours of the targets on the map (none of them a colour of the map or of an animal type).
 TARGET_COLOURS = ((30, 80, 200), (0, 150, 150), (150, 40, 150), (120, 80, 20), (0, 0, 0), (90, 90, 90))
 #: An animal's dot: the type the sensor saw it as; its path: one colour per animal.
 TYPE_COLOURS = {"kangaroo": (235, 130, 20), "other": (130, 60, 200)}
 ANIMAL_TRAIL_COLOURS = ((0, 150, 150), (150, 100, 40), (200, 60, 120), (90, 140, 40))
-UNKNOWN_COLOUR = (128, 128, 128)
-UAV_COLOUR = (20, 20, 20)
 GREY = (150, 150, 150)
 MARK_COLOUR = (225, 225, 225)
 #: Bar view geometry, in scene units: one slot per value (an empty one between targets), a
@@ -71,10 +66,6 @@ UAV_CROSS = 0.45
 #: Marker of each outcome's decisions on the belief plot.
 OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Cross", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down",
                    "ABORTED": "Asterisk"}
-
-
-def value_colour(index: int) -> tuple[int, int, int]:
-    return VALUE_COLOURS[index % len(VALUE_COLOURS)]
 
 
 def target_colour(index: int) -> tuple[int, int, int]:

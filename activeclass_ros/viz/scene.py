@@ -20,6 +20,16 @@ FREE_COLOUR = (236, 236, 236)
 OBSTACLE_COLOUR = (200, 55, 55)
 SENSITIVE_COLOUR = (70, 170, 80)
 HIDING_COLOUR = (240, 200, 40)
+#: Colours of the values of the classified attribute (belief curves, bars, decision markers; the
+#: RViz markers of the targets), of a target whose belief is unknown, and of the UAV.
+VALUE_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                 (227, 119, 194), (23, 190, 207))
+UNKNOWN_COLOUR = (128, 128, 128)
+UAV_COLOUR = (20, 20, 20)
+
+
+def value_colour(index: int) -> tuple[int, int, int]:
+    return VALUE_COLOURS[index % len(VALUE_COLOURS)]
 
 
 @dataclass(frozen=True)
