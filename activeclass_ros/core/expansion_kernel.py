@@ -111,7 +111,10 @@ def merge_layer(exact, coords):
 
     Equal nodes have equal states, so the nodes are bucketed by state (a stable counting sort,
     which keeps the index order within a bucket) and each bucket is merged alone, with a hash
-    table of its own size that stays in cache (2x faster than one table for the layer).
+    table of its own size that stays in cache (2x faster than one table for the layer).  A
+    node whose cell on a grid is its component root's cell is not looked up on that grid: the
+    root's entry already leads that cell to the component (the root, a smaller index, came
+    first and, being a root then, was looked up), so the components do not change.
     """
     n, d = coords.shape
     n_exact = exact.shape[1]
@@ -163,6 +166,9 @@ def merge_layer(exact, coords):
                     cells[p, n_exact + c] = np.int64(np.floor(scaled[lo + p, c] + offset))
             table[:bucket_size] = -1
             for p in range(m):
+                mine = _root(parent, lo + p)
+                if mine != lo + p and _same_row(cells, p, mine - lo):
+                    continue  # the root's entry already leads this cell to the component
                 h = np.uint64(0)
                 for c in range(width):
                     h = (h ^ np.uint64(cells[p, c])) * _MIX
@@ -173,7 +179,7 @@ def merge_layer(exact, coords):
                         table[slot] = p
                         break
                     if _same_row(cells, p, q):  # same cell: one node (union, the smaller root wins)
-                        mine, other = _root(parent, lo + p), _root(parent, lo + q)
+                        other = _root(parent, lo + q)
                         if mine < other:
                             parent[other] = mine
                         elif other < mine:
