@@ -5,7 +5,9 @@ D = 10 and H in 6, 8, 12, 16, 20: seconds of the unfolding (Algorithm 1) and the
 (Section 4.1), each the fastest of ``--repeat`` runs; node and transition counts; nodes per
 second (nodes / fastest unfold + DP).  The compiled unfolding (``solve_exact``) is timed beside
 the numpy reference (``solve_exact(..., compiled=False)``: one ``expand`` call per action,
-sort-based ``merge_labels``) in the same run: ``reference_seconds`` and ``speedup_over_reference``.
+sort-based ``merge_labels``) in the same run: ``reference_seconds`` and ``speedup_over_reference``,
+and beside the plain-Python node-by-node reference (``core/reference_exact.py``, one run):
+``plain_python_seconds`` and ``speedup_over_plain_python``.
 
 Each case also exports *our* unfolded MDP to stormpy (``test/reference_stormpy.py``) and
 times stormpy building it and checking ``Pmax=? [ !"unsafe" U<=H "goal" ]`` on it, in the
@@ -27,6 +29,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from activeclass_ros.core.exact import solve_exact
+from activeclass_ros.core.reference_exact import solve_plain
 from activeclass_ros.domains.scenarios import load_problem
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
@@ -59,6 +62,9 @@ def bench_case(lam: str, safe: bool, horizon: int, repeat: int, with_stormpy: bo
     seconds = min(run.seconds for run in runs)
     seconds_dp = min(run.seconds_dp for run in runs)
     reference_seconds = min(run.seconds for run in references)
+    start = time.perf_counter()
+    plain_value, _ = solve_plain(problem)
+    plain_seconds = time.perf_counter() - start
     record = {
         "lambda": lam, "safe": safe, "horizon": horizon, "value": solution.value,
         "seconds": seconds, "seconds_unfold": min(run.seconds_unfold for run in runs), "seconds_dp": seconds_dp,
@@ -66,6 +72,8 @@ def bench_case(lam: str, safe: bool, horizon: int, repeat: int, with_stormpy: bo
         "nodes_per_second": solution.n_nodes / seconds,
         "reference_seconds": reference_seconds, "speedup_over_reference": reference_seconds / seconds,
         "reference_value_equal": references[-1].value == solution.value,
+        "plain_python_seconds": plain_seconds, "speedup_over_plain_python": plain_seconds / seconds,
+        "plain_python_value_equal": plain_value == solution.value,
     }
     if with_stormpy:
         build, mdp = best_of(repeat, lambda: export_layers(solution.layers, problem.n_actions))

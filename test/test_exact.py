@@ -26,6 +26,7 @@ from activeclass_ros.core.model import THRESHOLD_TOLERANCE
 from activeclass_ros.core.model_file import parse_model_text
 from activeclass_ros.core.node_merge import MERGE_RESOLUTION, MergeIndex, grid_cells, merge_labels
 from activeclass_ros.core.planner import ExactPlanner
+from activeclass_ros.core.reference_exact import solve_plain
 from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.core.problem import Node
 from activeclass_ros.domains.scenarios import load_problem
@@ -410,6 +411,20 @@ def test_compiled_unfolding_is_the_reference_bit_for_bit_random(seed):
 
 def test_compiled_unfolding_is_the_reference_bit_for_bit_intruder():
     assert_same_layers(load_problem("intruder", {"horizon": 5}))
+
+
+@pytest.mark.parametrize("case", ["medical", *[f"random:{seed}" for seed in range(8)]])
+def test_plain_python_reference_is_the_compiled_solver_bit_for_bit(case):
+    """core/reference_exact.py, node by node in plain Python: the same layers and the same value."""
+    problem = medical(horizon=8, lam="c") if case == "medical" else random_case(int(case.split(":")[1]))
+    value, layers = solve_plain(problem)
+    solution = solve_exact(problem)
+    assert value == solution.value
+    assert [len(layer) for layer in layers] == solution.nodes_per_layer
+    for plain, layer in zip(layers, solution.layers):
+        np.testing.assert_array_equal([s for s, _, _ in plain], layer.states)
+        np.testing.assert_array_equal([b for _, b, _ in plain], layer.beliefs)
+        np.testing.assert_array_equal([e for _, _, e in plain], layer.costs)
 
 
 def exact_layer_sizes(problem: ExplicitProblem) -> list[int]:
