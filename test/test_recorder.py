@@ -184,7 +184,7 @@ def test_recorded_loop_reads_back_with_rosbags_and_rclpy(tmp_path):
     # what rosbag2 writes: the rosbag2 record, type hashes as rosidl generates them, log-time order
     assert bag.metadata[ROSBAG2_RECORD]["ROS_DISTRO"] == "kilted"
     assert {c.topic: c.metadata["topic_type_hash"] for c in bag.channels.values()} == {
-        at_root(t.name) if t in ri.TOPICS else t.name: rosidl_type_hash(t.type_name) for t in ri.RECORDED_TOPICS}
+        t.name if t.name.startswith("/") else at_root(t.name): rosidl_type_hash(t.type_name) for t in ri.RECORDED_TOPICS}
     assert file_order_log_times(bag_path) == sorted(file_order_log_times(bag_path))
 
 

@@ -284,3 +284,42 @@ def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, s
     counts = read_bag(bag_path).topic_counts()
     assert counts["/activeclass/markers/map"] == 1 and counts["/activeclass/markers/scene"] == len(spheres)
     assert counts["/diagnostics"] >= 2
+
+
+# ------------------------------------------------------------------------------ /clock
+def test_bag_player_publishes_clock_and_a_node_with_use_sim_time_follows_it(domain, start_in):  # noqa: F811
+    """``bag_player --clock``: /clock runs through the bag's log times, never backwards; a classifier
+    with use_sim_time:=true answers the replayed observations with stamps in bag time (its latched
+    decisions show it)."""
+    import subprocess
+    import sys
+
+    from rosgraph_msgs.msg import Clock
+    from activeclass_msgs.msg import ClassificationDecision
+    from activeclass_ros.bag import read_bag
+    from activeclass_ros.domains.scenarios import config_dir
+    from activeclass_ros.nodes.messages import seconds
+
+    bag_path = config_dir().parent / "bags" / "medical.mcap"
+    log_times = [m.log_time for m in read_bag(bag_path).messages()]
+    first, last = min(log_times) / 1e9, max(log_times) / 1e9
+    classifier = start_in("", "classifier", scenario="medical", planner="exact", use_sim_time=True)
+    clock: list[float] = []
+    decisions: list[ClassificationDecision] = []
+    with EpisodeDriver(domain, classifier.check_alive) as driver:
+        driver.node.create_subscription(Clock, ri.CLOCK.name, lambda m: clock.append(seconds(m.clock)), ri.CLOCK.qos)
+        assert driver.spin_until(lambda: driver.node.count_publishers(ri.DECISION_TOPIC) > 0, 60.0)
+        player = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
+                                   "--topics", "/" + ri.OBSERVATION_TOPIC, "--rate", "0.05", "--clock", "50",
+                                   "--wait-for-subscribers", "30"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True)
+        driver.spin_until(lambda: player.poll() is not None, 60.0)
+        out = player.communicate(timeout=10)[0]
+        assert player.returncode == 0, out
+        driver.node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, decisions.append,
+                                        ri.DECISION_QOS)  # latched: every decision of the replay
+        assert driver.spin_until(lambda: len(decisions) == 6, 10.0), len(decisions)  # the bag's 6 episodes
+    assert len(clock) > 10 and clock == sorted(clock)
+    assert first - 1e-6 <= clock[0] and clock[-1] <= last + 1e-6 and clock[-1] - clock[0] > 0.5 * (last - first)
+    stamps = [seconds(d.header.stamp) for d in decisions]
+    assert all(first - 1.0 <= s <= last + 1.0 for s in stamps), (first, last, stamps)

@@ -1,12 +1,15 @@
 """Bag player node: republishes a bag's topics onto the live graph at the recorded timing.
 
 ``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S] [--delay S] [--ack-timeout S]
-[--ros-args ...]``.  BAG is an .mcap file or a rosbag2 directory, streamed.  Messages go out
+[--clock [HZ]] [--ros-args ...]``.  BAG is an .mcap file or a rosbag2 directory, streamed.  Messages go out
 as recorded (serialized CDR, no decode), in log-time order, spaced by their recorded gaps
 divided by ``--rate`` (``inf``: as fast as they are delivered), with the QoS of
 :mod:`activeclass_ros.nodes.ros_interface` (latched topics stay transient local).  A topic whose
 recorded definition differs from the installed one is refused with one line, since
-subscribers would misread its bytes; a bag with no activeclass topic is an error.
+subscribers would misread its bytes; a bag with no activeclass topic is an error.  With
+``--clock`` the player also publishes ``/clock`` (``rosgraph_msgs/Clock``): each message's log
+time just before it, and the bag time in between (``HZ`` ticks a second), so nodes started with
+``use_sim_time:=true`` stamp and time what they do in the bag's time.
 
 Delivery: every topic is reliable and keeps the last ``depth`` messages for retransmission,
 so a publisher never has more than half its depth unacknowledged -- after that many it waits
@@ -27,7 +30,9 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.time import Time
 from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock
 
 from . import ros_interface as ri
 from ..bag.errors import BagError
@@ -36,6 +41,8 @@ from ..bag.reader import Bag, read_bag
 from .recorder_node import message_class
 
 NODE_NAME = "bag_player"
+#: ``--clock`` without a rate: ticks a second, as ``ros2 bag play --clock``.
+DEFAULT_CLOCK_HZ = 40.0
 
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:
@@ -49,6 +56,9 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--delay", type=float, default=0.5, help="then wait this long before the first message")
     p.add_argument("--ack-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="how long to wait for subscribers to acknowledge a window of messages")
+    p.add_argument("--clock", type=float, nargs="?", const=DEFAULT_CLOCK_HZ, default=0.0, metavar="HZ",
+                   help=f"publish /clock (rosgraph_msgs/Clock) from the bag's log times, HZ times a second "
+                        f"(default {DEFAULT_CLOCK_HZ:g}) and with every message, for nodes with use_sim_time:=true")
     return p.parse_args(argv)
 
 
@@ -101,10 +111,13 @@ class Delivery:
 class BagPlayerNode(Node):
     """One raw publisher per topic; :meth:`play` sends the schedule."""
 
-    def __init__(self, bag: Bag, topics: list[PlayedTopic], ack_timeout: float = 10.0, **node_options):
+    def __init__(self, bag: Bag, topics: list[PlayedTopic], ack_timeout: float = 10.0, clock_hz: float = 0.0,
+                 **node_options):
         super().__init__(NODE_NAME, **node_options)
         self.bag = bag
         self.topics = topics
+        self.clock_pub = self.create_publisher(Clock, ri.CLOCK.name, ri.CLOCK.qos) if clock_hz > 0 else None
+        self.clock_period = 1.0 / clock_hz if clock_hz > 0 else None
         self.publishers_by_topic = {p.name: self.create_publisher(message_class(p.topic.type_name), p.name, p.topic.qos)
                                     for p in topics}
         self.deliveries = {p.name: Delivery(self.publishers_by_topic[p.name], max(1, p.topic.qos.depth // 2),
@@ -119,19 +132,35 @@ class BagPlayerNode(Node):
             time.sleep(0.05)
         return True
 
+    def sleep_until(self, wake: float, bag_time) -> None:
+        """Sleep until ``wake`` (``time.monotonic``); with ``--clock``, tick ``/clock`` at ``bag_time()``
+        every clock period meanwhile."""
+        while (left := wake - time.monotonic()) > 0:
+            if self.clock_period is None:
+                time.sleep(left)
+                return
+            time.sleep(min(self.clock_period, left))
+            self.publish_clock(bag_time())
+
+    def publish_clock(self, nanoseconds: int) -> None:
+        """``/clock`` at a bag time (with ``--clock``)."""
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=Time(nanoseconds=nanoseconds).to_msg()))
+
     def play(self, rate: float, delay: float) -> tuple[int, int]:
         """Publish the schedule; ``(messages published, messages not acknowledged)``."""
         messages = (m for m in self.bag.messages(*{p.topic.type_name for p in self.topics})
                     if m.topic in self.publishers_by_topic)
         time.sleep(delay)
         start = time.monotonic()
-        sent = 0
+        sent, first_log_time = 0, None
         for offset, message in playback_schedule(messages, rate):
-            wait = start + offset - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            first_log_time = message.log_time if first_log_time is None else first_log_time
+            self.sleep_until(start + offset, lambda: min(message.log_time, first_log_time + int(
+                (time.monotonic() - start) * rate * 1e9)))
             if not rclpy.ok():
                 break
+            self.publish_clock(message.log_time)
             self.deliveries[message.topic].publish(message.data)
             sent += 1
         for delivery in self.deliveries.values():
@@ -159,11 +188,13 @@ def main(args: list[str] | None = None) -> int:
             logger.warning(f"{options.bag}: {bag.damage or 'unfinished'}; playing what is readable")
         if not options.rate > 0:
             raise BagError(f"--rate {options.rate:g}: must be positive")
+        if not options.clock >= 0:
+            raise BagError(f"--clock {options.clock:g}: must be a positive rate in Hz")
     except (BagError, OSError) as err:
         logger.fatal(str(err))
         return 2
     rclpy.init(args=argv)
-    node = BagPlayerNode(bag, topics, options.ack_timeout)
+    node = BagPlayerNode(bag, topics, options.ack_timeout, options.clock)
     undelivered = 0
     try:
         if options.wait_for_subscribers > 0 and not node.wait_for_subscribers(options.wait_for_subscribers):

@@ -1,8 +1,9 @@
 """Recorder node: writes every activeclass topic to an MCAP bag (ROS 2 profile) as it arrives.
 
 Subscriptions are raw (``raw=True``): the serialized CDR bytes go into the bag untouched,
-with the time the recorder takes the message as log time (never earlier than the previous
-one, so the file is in log-time order, as rosbag2 writes it) and the source time as publish time.
+with the time the recorder takes the message as log time (its clock: the bag player's ``/clock``
+with ``use_sim_time:=true``; never earlier than the previous one, so the file is in log-time
+order, as rosbag2 writes it) and the source time as publish time.
 ``output`` ending in ``.mcap`` is one MCAP file; any other name is a rosbag2 directory
 (``metadata.yaml`` written at the end, split every ``max_file_size`` bytes when that is set).
 The bag is written as ``<output>.partial`` and renamed to ``output`` when the recorder
@@ -25,7 +26,6 @@ import json
 import os
 import signal
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -144,8 +144,8 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording {len(ri.RECORDED_TOPICS)} topics of {run.scenario!r} to {values['output']}")
 
     def _writer_for(self, channel: int):
-        def write(data: bytes, info) -> None:
-            self._last_log_time = max(time.time_ns(), self._last_log_time)
+        def write(data: bytes, info) -> None:  # log time: the node's clock (/clock with use_sim_time:=true)
+            self._last_log_time = max(self.get_clock().now().nanoseconds, self._last_log_time)
             self.writer.write(channel, data, self._last_log_time, info["source_timestamp"])
         return write
 

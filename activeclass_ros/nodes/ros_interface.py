@@ -32,8 +32,8 @@ from typing import NamedTuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
-from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_TYPE, DECISION_TOPIC,  # noqa: F401
-                                DECISION_TYPE, DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, GROUND_TRUTH_TOPIC,
+from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_TYPE, CLOCK_TOPIC,  # noqa: F401
+                                CLOCK_TYPE, DECISION_TOPIC, DECISION_TYPE, DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, GROUND_TRUTH_TOPIC,
                                 GROUND_TRUTH_TYPE, MAP_MARKERS_TOPIC, MARKER_ARRAY_TYPE, OBSERVATION_TOPIC,
                                 OBSERVATION_TYPE, PARAMETER_EVENTS_TOPIC, PARAMETER_EVENTS_TYPE, RESET_EPISODE_SERVICE,
                                 SCENE_MARKERS_TOPIC)
@@ -83,3 +83,6 @@ SCENE_MARKERS = Topic(SCENE_MARKERS_TOPIC, MARKER_ARRAY_TYPE, _reliable(Durabili
 #: What the recorder writes: the interface topics and, beside them, the markers, parameter events
 #: and diagnostics.
 RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (MAP_MARKERS, SCENE_MARKERS, PARAMETER_EVENTS, DIAGNOSTICS)
+
+#: ``/clock`` as rosbag2's player offers it and rclpy's time source takes it (best effort, the latest).
+CLOCK = Topic(CLOCK_TOPIC, CLOCK_TYPE, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))

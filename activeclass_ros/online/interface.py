@@ -37,3 +37,7 @@ PARAMETER_EVENTS_TOPIC = "/parameter_events"
 PARAMETER_EVENTS_TYPE = "rcl_interfaces/msg/ParameterEvent"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+#: Simulated time (the bag player's ``--clock``), absolute by convention; nodes follow it with
+#: ``use_sim_time:=true``.
+CLOCK_TOPIC = "/clock"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
