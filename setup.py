@@ -1,11 +1,38 @@
-"""ament_python package: ``pip install .`` puts the executables in ``bin/``; ``colcon build``
-(via setup.cfg) in ``install/activeclass_ros/lib/activeclass_ros/`` for ``ros2 run``."""
+"""ament_python package: ``pip install .`` puts the executables in ``bin/`` with package-prefixed
+names (``activeclass-classifier``, ...: nothing generic lands on ``PATH``); ``colcon build`` (via
+setup.cfg) installs them in ``install/activeclass_ros/lib/activeclass_ros/`` under the short
+names ``ros2 run activeclass_ros classifier`` uses."""
 
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.install_scripts import install_scripts
 
 PACKAGE = "activeclass_ros"
+#: The nodes' console scripts: package-prefixed name -> the ``ros2 run`` name (and the module).
+NODE_SCRIPTS = {
+    "activeclass-simulator": ("simulator", "activeclass_ros.nodes.simulator_node:main"),
+    "activeclass-classifier": ("classifier", "activeclass_ros.nodes.classifier_node:main"),
+    "activeclass-recorder": ("recorder", "activeclass_ros.nodes.recorder_node:main"),
+    "activeclass-bag-player": ("bag_player", "activeclass_ros.nodes.bag_player_node:main"),
+}
+
+
+class InstallScripts(install_scripts):
+    """In a package's ``lib/<package>/`` (the ament layout of setup.cfg) the node scripts take their
+    short ``ros2 run`` names; anywhere else (``bin/``) they keep the prefixed ones."""
+
+    def run(self):
+        super().run()
+        if os.path.normpath(self.install_dir).endswith(os.path.join("lib", PACKAGE)):
+            renamed = {}
+            for prefixed, (short, _) in NODE_SCRIPTS.items():
+                source = os.path.join(self.install_dir, prefixed)
+                if os.path.exists(source):
+                    renamed[source] = os.path.join(self.install_dir, short)
+                    os.replace(source, renamed[source])
+            self.outfiles = [renamed.get(path, path) for path in self.outfiles]
 
 
 def tree(folder: str) -> list[tuple[str, list[str]]]:
@@ -35,12 +62,8 @@ setup(
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={
-        "console_scripts": [
-            "activeclass = activeclass_ros.cli:main",
-            "simulator = activeclass_ros.nodes.simulator_node:main",
-            "classifier = activeclass_ros.nodes.classifier_node:main",
-            "recorder = activeclass_ros.nodes.recorder_node:main",
-            "bag_player = activeclass_ros.nodes.bag_player_node:main",
-        ],
+        "console_scripts": ["activeclass = activeclass_ros.cli:main"]
+        + [f"{name} = {target}" for name, (_, target) in NODE_SCRIPTS.items()],
     },
+    cmdclass={"install_scripts": InstallScripts},
 )

@@ -65,7 +65,8 @@ def test_both_packages_are_installed(workspace):
 def test_ros2_run_executables_start(workspace):
     lib = workspace / "install" / "activeclass_ros" / "lib" / "activeclass_ros"
     executables = sorted(p.name for p in lib.iterdir())
-    assert "activeclass" in executables
+    # the short `ros2 run` names here; the package-prefixed ones (activeclass-classifier, ...) only in bin/
+    assert set(executables) == {"activeclass", "simulator", "classifier", "recorder", "bag_player"}, executables
     for exe in executables:
         result = _run_installed(workspace, f"{lib / exe} --help")
         assert result.returncode == 0, f"{exe}: {result.stderr[-2000:]}"

@@ -8,6 +8,7 @@ Every test gets its own random ``ROS_DOMAIN_ID`` with discovery limited to this 
 from __future__ import annotations
 
 import os
+import sys
 
 import pytest
 
@@ -323,3 +324,106 @@ def test_bag_player_publishes_clock_and_a_node_with_use_sim_time_follows_it(doma
     assert first - 1e-6 <= clock[0] and clock[-1] <= last + 1e-6 and clock[-1] - clock[0] > 0.5 * (last - first)
     stamps = [seconds(d.header.stamp) for d in decisions]
     assert all(first - 1.0 <= s <= last + 1.0 for s in stamps), (first, last, stamps)
+
+
+# ------------------------------------------------------------------------------ launch file
+LAUNCH_FILE = PARAMS.parent.parent / "launch" / "surveillance.launch.py"
+REQUIRED_LAUNCH_ARGUMENTS = {"namespace", "params_file", "use_sim_time", "log_level", "scenario", "planner",
+                             "autostart"}
+
+
+def load_launch_file(monkeypatch):
+    """The launch file's description with the few ROS 2 launch classes it uses stubbed (launch has no
+    PyPI wheel): ``(declared arguments: name -> default, every LaunchConfiguration it reads, the
+    OpaqueFunction's function)``."""
+    import importlib.util
+    import types
+
+    read: list[str] = []
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+            read.append(name)
+
+        def perform(self, context):
+            return context[self.name]
+
+    class Recorded:
+        def __init__(self, *args, **kwargs):
+            self.args, self.kwargs = args, kwargs
+
+    stubs = {"launch": {"LaunchDescription": Recorded}, "launch.actions": {
+        "DeclareLaunchArgument": Recorded, "OpaqueFunction": Recorded},
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
+        "launch_ros": {}, "launch_ros.actions": {"Node": Recorded},
+        "ament_index_python.packages": {"get_package_share_directory": lambda package: str(PARAMS.parent.parent)}}
+    for name, attributes in stubs.items():
+        monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attributes))
+    spec = importlib.util.spec_from_file_location("surveillance_launch", LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    entities = description.args[0]
+    declared = {e.args[0]: e.kwargs["default_value"] for e in entities if "default_value" in e.kwargs}
+    function = next(e.kwargs["function"] for e in entities if "function" in e.kwargs)
+    return declared, read, function
+
+
+def test_every_launch_argument_and_parameter_exists_and_the_launched_nodes_run(domain, tmp_path, monkeypatch):  # noqa: F811
+    """The launch file declares the documented arguments and reads no other; every parameter it sets
+    (its dict and the params files) is one the node declares; the two nodes started as it starts
+    them (namespace, log level, params files, parameters) run an episode."""
+    import signal
+    import subprocess
+
+    import yaml
+
+    from activeclass_ros.nodes.classifier_node import CLASSIFIER_SPECS
+    from activeclass_ros.nodes.lifecycle import LIFECYCLE_SPECS
+    from activeclass_ros.nodes.simulator_node import SIMULATOR_SPECS
+
+    declared, read, surveillance_nodes = load_launch_file(monkeypatch)
+    assert REQUIRED_LAUNCH_ARGUMENTS <= set(declared)
+    valid = {"simulator": {s.name for s in SIMULATOR_SPECS + LIFECYCLE_SPECS} | {"use_sim_time"},
+             "classifier": {s.name for s in CLASSIFIER_SPECS + LIFECYCLE_SPECS} | {"use_sim_time"}}
+    extra = tmp_path / "both.yaml"
+    extra.write_text("/**/simulator:\n  ros__parameters:\n    seed: 5\n"
+                     "/**/classifier:\n  ros__parameters:\n    samples: 200\n    deadline: 0.0\n")
+    context = {**declared, "namespace": "lt", "log_level": "warn", "scenario": "medical", "planner": "mcts",
+               "params_file": str(extra), "auto_episodes": "0"}
+    nodes = surveillance_nodes(context)
+    assert set(read) <= set(declared)  # every argument it reads is declared
+    processes = []
+    try:
+        for node in nodes:
+            name = node.kwargs["executable"]
+            assert name == node.kwargs["name"] and name in valid
+            files, values = node.kwargs["parameters"][:-1], node.kwargs["parameters"][-1]
+            assert files[-1] == str(extra)
+            assert set(values) <= valid[name], set(values) - valid[name]
+            for path in files:
+                sections = yaml.safe_load(open(path))
+                assert set(sections[f"/**/{name}"]["ros__parameters"]) <= valid[name], path
+            command = [sys.executable, "-m", f"activeclass_ros.nodes.{name}_node", "--ros-args",
+                       "-r", f"__ns:=/{node.kwargs['namespace'].perform(context)}",
+                       *[a.perform(context) if hasattr(a, "perform") else a for a in node.kwargs["arguments"][1:]]]
+            for path in files:
+                command += ["--params-file", path]
+            for key, value in values.items():
+                command += ["-p", f"{key}:={value.perform(context)}"]
+            log = open(tmp_path / f"{name}.log", "w")
+            processes.append((name, subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)))
+        check = lambda: [p.poll() is None or pytest.fail(open(tmp_path / f"{n}.log").read())  # noqa: E731
+                         for n, p in processes]
+        with EpisodeDriver(domain, check, namespace="/lt") as driver:
+            driver.wait_until_ready(60.0)
+            log = driver.run_episodes(1, ("t0",), timeout=20.0)
+        assert log.summary()["outcomes"]["TIMEOUT"] == 0
+        assert max(s for _, _, s in log.acted_at.values()) == 200  # the params_file's samples, no deadline
+    finally:
+        for _, process in processes:
+            process.send_signal(signal.SIGINT)
+            process.wait(timeout=10)
+    assert all(process.returncode == 0 for _, process in processes)
+    assert "planner warmed up" not in open(tmp_path / "classifier.log").read()  # log_level warn: no INFO
