@@ -123,13 +123,13 @@ def test_closed_graph_gives_the_exact_value(medical, medical_exact):
 
 
 def test_open_graph_interval_brackets_mu_star():
-    """Intruder (615 nodes) with N_i = 5 leaves actions unenumerated: a proper interval around mu*;
-    with N_i = 50 the graph closes and the interval is mu*."""
-    intruder = load_problem("intruder")
+    """Intruder at H = 8, D = 12 (3,200 nodes): N_i = 2 leaves actions unenumerated, a proper
+    interval around mu*; with N_i = 20 the graph closes and the interval is mu*."""
+    intruder = load_problem("intruder").with_task(horizon=8, cost_bound=12.0)
     mu = solve_exact(intruder).value
-    result = CBAMSPlanner(intruder, samples=5, seed=1).plan(intruder.root())
+    result = CBAMSPlanner(intruder, samples=2, seed=1).plan(intruder.root())
     low, high = result.stats["interval"]
     assert not result.stats["closed"] and result.stats["exact_value"] is None
     assert low - 1e-12 <= mu <= high + 1e-12 and high - low > 0.01
-    closed = CBAMSPlanner(intruder, samples=50, seed=1).plan(intruder.root())
+    closed = CBAMSPlanner(intruder, samples=20, seed=1).plan(intruder.root())
     assert closed.stats["closed"] and closed.stats["exact_value"] == pytest.approx(mu, abs=1e-12)

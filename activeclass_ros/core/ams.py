@@ -42,7 +42,7 @@ from the DP over the explored graph (terminal nodes at their value, an action wh
 successors are not enumerated yet anywhere in ``[0, 1]``).  When the explored graph is
 closed -- every open node reached has all its affordable actions enumerated -- the bounds
 meet, ``stats["closed"]`` is true and ``stats["exact_value"]`` is ``P_max`` (the medical
-example's 1,280-node graph is closed after the first decision at every ``N_i``).
+example's 1,280-node graph is closed after the first decision from ``N_i = 30`` on).
 
 Departures, all documented: only affordable actions are sampled (the paper also samples
 actions with ``e' > D`` whose estimate is 0: the maximum is the same, and ``P~`` loses a

@@ -22,7 +22,7 @@ import numpy as np
 from .expansion_kernel import HashedMergeIndex
 from .node_merge import grid_cells
 from .outcome import COST_CODE, GOAL_CODE, HORIZON_CODE, OPEN_CODE, UNSAFE_CODE
-from .problem import ClassificationProblem, Node, _cost_slack
+from .problem import ClassificationProblem, LayerExpansion, Node, _cost_slack
 
 #: ``first_edge`` value of an affordable action whose successors are not enumerated yet.
 NOT_EXPANDED = -1
@@ -122,12 +122,14 @@ class BeliefGraph:
         """Enumerate the successors of node ``g`` under ``action`` (eqs. (1)-(3)).
 
         While the graph is small (:data:`PREFETCH_GRAPH_LIMIT`), recently added nodes of the
-        same step that also lack ``action`` are enumerated in the same vectorised
-        :meth:`~ClassificationProblem.expand` call (at most :data:`PREFETCH` nodes): the
-        searches ask for them next, and one call for many nodes costs about as much as a call
-        for one.  Prefetching changes no result, only when the work is done.  A caller that
-        knows better which nodes will ask for ``action`` passes them as ``candidates``: the
-        first ``PREFETCH - 1`` of them that still lack it join ``g``'s call instead.
+        same step that also lack ``action`` are enumerated in the same call (at most
+        :data:`PREFETCH` nodes), and so are their other actions not enumerated yet, with one
+        :meth:`~ClassificationProblem.expand_layer` call (compiled for explicit models): the
+        searches ask for them next (every action of a visited node is tried), and one call for
+        many nodes costs about as much as a call for one.  Prefetching changes no result, only
+        when the work is done.  A caller that knows better which nodes will ask for ``action``
+        passes them as ``candidates``: the first ``PREFETCH - 1`` of them that still lack it
+        join ``g``'s call instead.
         """
         if self.first_edge[g, action] != NOT_EXPANDED:
             return
@@ -136,28 +138,42 @@ class BeliefGraph:
         else:
             others = candidates[(candidates != g) & (self.first_edge[candidates, action] == NOT_EXPANDED)]
             parents = np.concatenate([[g], others[:PREFETCH - 1]]).astype(np.int64)
-        succ = self.problem.expand(self.state[parents], self.belief[parents], action)
-        order = np.argsort(succ.parent, kind="stable")
-        parent, prob = succ.parent[order], succ.prob[order]
-        counts = np.bincount(parent, minlength=len(parents))
-        if not counts.all():
-            raise ValueError(f"action {self.problem.action_names[action]} has no successor from "
-                             f"{self.problem.state_name(int(self.state[parents[counts == 0][0]]))}")
-        next_cost = self.cost[parents] + self.problem.action_costs(self.state[parents])[:, action]
-        children = self.add_nodes(succ.next_state[order], succ.next_belief[order], next_cost[parent],
-                                  self.step[parents][parent] + 1)
+        if self.n_nodes < PREFETCH_GRAPH_LIMIT:  # every action the batch still lacks
+            succ = self.problem.expand_layer(self.state[parents], self.belief[parents], self.cost[parents])
+            wanted = self.first_edge[parents, :] == NOT_EXPANDED
+        else:  # ``action`` alone
+            single = self.problem.expand(self.state[parents], self.belief[parents], action)
+            next_cost = self.cost[parents] + self.problem.action_costs(self.state[parents])[:, action]
+            succ = LayerExpansion(single.parent, np.full(len(single.parent), action), single.prob, single.next_state,
+                                  single.observation, single.next_belief, next_cost[single.parent])
+            wanted = np.zeros((len(parents), self.n_actions), dtype=bool)
+            wanted[:, action] = True
+        pair = succ.parent * self.n_actions + succ.action  # (parent row, action) of each successor
+        keep = wanted.reshape(-1)[pair]
+        order = np.flatnonzero(keep)[np.argsort(pair[keep], kind="stable")]
+        pair, prob = pair[order], succ.prob[order]
+        counts = np.bincount(pair, minlength=wanted.size)
+        missing = np.flatnonzero(wanted.reshape(-1) & (counts == 0))
+        if len(missing):
+            row, a = divmod(int(missing[0]), self.n_actions)
+            raise ValueError(f"action {self.problem.action_names[a]} has no successor from "
+                             f"{self.problem.state_name(int(self.state[parents[row]]))}")
+        children = self.add_nodes(succ.next_state[order], succ.next_belief[order], succ.next_cost[order],
+                                  self.step[parents][succ.parent[order]] + 1)
         n = len(prob)
         self._grow_edges(self.n_edges + n)
         ends = np.cumsum(counts)
         column = np.arange(n) - np.repeat(ends - counts, counts)
-        rows = np.zeros((len(parents), counts.max()))  # one row per parent: each block's cumsum is
-        rows[parent, column] = prob  # computed alone, so it does not depend on its batch
+        rows = np.zeros((wanted.size, max(int(counts.max()), 1)))  # one row per (parent, action): each
+        rows[pair, column] = prob  # block's cumsum is computed alone, so it does not depend on its batch
         cumulative = np.cumsum(rows, axis=1)
         block = slice(self.n_edges, self.n_edges + n)
         self.child[block] = children
-        self.cumprob[block] = cumulative[parent, column] / cumulative[parent, counts[parent] - 1]  # ends at 1
-        self.first_edge[parents, action] = self.n_edges + ends - counts
-        self.edge_count[parents, action] = counts
+        self.cumprob[block] = cumulative[pair, column] / cumulative[pair, counts[pair] - 1]  # ends at 1
+        filled = np.flatnonzero(wanted.reshape(-1))
+        row, a = np.divmod(filled, self.n_actions)
+        self.first_edge[parents[row], a] = self.n_edges + ends[filled] - counts[filled]
+        self.edge_count[parents[row], a] = counts[filled]
         self.n_edges += n
 
     def _prefetch_batch(self, g: int, action: int) -> np.ndarray:

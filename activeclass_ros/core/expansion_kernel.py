@@ -212,10 +212,11 @@ class HashedMergeIndex:
     node joins the first earlier node that shares a cell with it on some grid (grids in order),
     and its cells on every grid then lead to that node; the same ids, also within a batch.
     One table per grid holds each cell's key in full, so a hash collision costs a probe, never
-    a wrong merge.  Tables double when half full.
+    a wrong merge.  Tables start with ``capacity`` slots (4096: the medical example's graph
+    fits without a rehash, which costs a cold decision ~0.3 ms) and double when half full.
     """
 
-    def __init__(self, capacity: int = 1024):
+    def __init__(self, capacity: int = 4096):
         self._capacity = capacity
         self._keys: np.ndarray | None = None  # (grids, capacity, width), made at the first call
         self._values: np.ndarray | None = None  # (grids, capacity): node id, -1 for an empty slot
