@@ -62,8 +62,8 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
 NOT_RUN: dict[str, str] = {
     "make": "bootstraps .venv, then runs the demo or the whole test suite itself",
     "ros2": "needs a ROS 2 install (the ros2 command line)",
-    "simulator": "a node: it spins until interrupted (test_nodes.py runs it)",
-    "classifier": "a node: it spins until interrupted (test_nodes.py runs it)",
+    "activeclass-simulator": "a node: it spins until interrupted (test_nodes.py runs it)",
+    "activeclass-classifier": "a node: it spins until interrupted (test_nodes.py runs it)",
     "activeclass_ros.nodes.recorder_node": "a node: it spins until interrupted (test_recorder.py runs it)",
     "activeclass view --screenshot": "renders through a Vulkan driver (a GPU or Mesa lavapipe; test_view.py)",
     "activeclass evaluate --scheduler": "needs a running Dask scheduler (test_scaleout.py starts one)",
@@ -260,21 +260,55 @@ def _check_flags(command: Command, help_text: str) -> None:
                 assert (REPO / value).is_file(), f"{command.where()}: no file {value}"
 
 
+def _launch_arguments(path: Path) -> list[str]:
+    """The names in the launch file's ``ARGUMENTS`` table of ``(name, default, description)``."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    table = next(node.value for node in tree.body if isinstance(node, ast.Assign)
+                 and any(getattr(t, "id", "") == "ARGUMENTS" for t in node.targets))
+    return [name for name, _, _ in ast.literal_eval(table)]
+
+
+def _node_parameters(name: str, command: Command) -> tuple[str, dict]:
+    """The node a ``ros2`` command names (``/classifier``, ``/r2/simulator``) and its parameter specs."""
+    from activeclass_ros.nodes.classifier_node import CLASSIFIER_SPECS
+    from activeclass_ros.nodes.lifecycle import LIFECYCLE_SPECS
+    from activeclass_ros.nodes.simulator_node import SIMULATOR_SPECS
+
+    node = name.rsplit("/", 1)[-1]
+    specs = {"classifier": CLASSIFIER_SPECS, "simulator": SIMULATOR_SPECS}
+    assert node in specs, f"{command.where()}: no node {name}"
+    return node, {spec.name: spec for spec in specs[node] + LIFECYCLE_SPECS}
+
+
 def _check_ros2(command: Command) -> None:
     argv = command.argv
     if argv[1] == "launch":
         package, launch_file = argv[2], argv[3]
         assert package == "activeclass_ros", command.where()
-        declared = set(re.findall(r'DeclareLaunchArgument\("(\w+)"', (REPO / "launch" / launch_file).read_text()))
+        declared = set(_launch_arguments(REPO / "launch" / launch_file))
         for argument in argv[4:]:
             assert argument.split(":=", 1)[0] in declared, f"{command.where()}: not a launch argument ({declared})"
+    elif argv[1:3] in (("param", "set"), ("param", "dump")):
+        node, parameters = _node_parameters(argv[3], command)
+        if argv[2] == "set":
+            assert argv[4] in parameters and parameters[argv[4]].dynamic, \
+                f"{command.where()}: {argv[4]} is not a dynamic parameter of {node}"
+    elif argv[1:3] == ("lifecycle", "set"):
+        _node_parameters(argv[3], command)
+        assert argv[4] in ("configure", "activate", "deactivate", "cleanup", "shutdown"), command.where()
+    elif argv[1:3] == ("topic", "echo"):
+        from activeclass_ros.nodes.ros_interface import RECORDED_TOPICS
+        assert argv[3] in {t.name if t.name.startswith("/") else "/" + t.name for t in RECORDED_TOPICS}, \
+            f"{command.where()}: not a topic of the nodes"
     elif argv[1:3] == ("service", "call"):
         import yaml
         from activeclass_msgs import srv
 
         from activeclass_ros.online.interface import RESET_EPISODE_SERVICE
         name, service_type, request = argv[3:6]
-        assert name == RESET_EPISODE_SERVICE, command.where()
+        assert name.endswith("/" + RESET_EPISODE_SERVICE), command.where()  # in any namespace
         package, _, type_name = service_type.split("/")
         assert package == "activeclass_msgs", command.where()
         fields = getattr(srv, type_name).Request.get_fields_and_field_types()
