@@ -1,14 +1,19 @@
 """Classifier node: belief tracking and receding-horizon planning for every target.
 
-Subscribes to ``/activeclass/observation``; for each report it updates the target's belief
-(eq. (2)) with :class:`~activeclass_ros.online.tracking.Tracker`, plans the next action under the
-per-step ``deadline`` and publishes it on ``/activeclass/action``, then the belief on
-``/activeclass/belief``; when the episode ends it publishes the latched
-``/activeclass/decision``.  A bad report is logged, reported on the belief topic with status
+Subscribes to ``activeclass/observation`` (topic names are relative: ``/activeclass/...`` in the
+root namespace); for each report it updates the target's belief (eq. (2)) with
+:class:`~activeclass_ros.online.tracking.Tracker`, plans the next action under the per-step
+``deadline`` and publishes it on ``activeclass/action``, then the belief on
+``activeclass/belief``; when the episode ends it publishes the latched
+``activeclass/decision``.  A bad report is logged, reported on the belief topic with status
 ``rejected`` and changes nothing.  With the ``rerun`` parameter set it also logs every
 observation it receives and every message it publishes to rerun
-(:class:`~activeclass_ros.viz.live.LiveRerunLogger`), after publishing.  Parameters:
-``config/params/classifier.yaml``, ``docs/ros.md``.
+(:class:`~activeclass_ros.viz.live.LiveRerunLogger`), after publishing.  A managed node
+(configure, activate, ...: :class:`ClassifierNode`); while active it publishes its health on
+``/diagnostics`` (:meth:`ClassifierNode.publish_diagnostics`).  ``planner``, ``samples``,
+``deadline``, ``thresholds`` and the planner options can be set at runtime
+(:meth:`ClassifierNode.on_set_parameters`).  Parameters: ``config/params/classifier.yaml``,
+``docs/ros.md``.
 
 Timing: the subscription callback only stamps each report with its arrival (the middleware's
 reception time) and queues it; one planning thread takes every queued report, updates the

@@ -1,14 +1,18 @@
 """Simulator node: plays one scenario's targets from their true models.
 
-Publishes each target's report on ``/activeclass/observation`` and its true model on the
-latched ``/activeclass/ground_truth``; applies the actions of ``/activeclass/action``.  In
-``lockstep`` mode (default) a target moves one step per action received; in ``timer`` mode
-every ``step_period`` seconds, with ``default_action`` when no action for the current step
-arrived in time.  A target stops when the world ends its episode or its decision arrives on
-``/activeclass/decision``.  ``/activeclass/reset_episode`` starts a new episode; with
+Publishes each target's report on ``activeclass/observation`` (topic names are relative:
+``/activeclass/...`` in the root namespace) and its true model on the latched
+``activeclass/ground_truth``; applies the actions of ``activeclass/action``.  In ``lockstep``
+mode (default) a target moves one step per action received; in ``timer`` mode every
+``step_period`` seconds, with ``default_action`` when no action for the current step arrived in
+time.  A target stops when the world ends its episode or its decision arrives on
+``activeclass/decision``.  ``activeclass/reset_episode`` starts a new episode; with
 ``auto_episodes > 0`` the node also starts that many by itself, one after the other (each
 once every target of the previous one is decided).  The step-0 reports of an episode go out
-once a classifier is connected.
+once a classifier is connected.  On a grid it also publishes RViz/Foxglove markers
+(:mod:`~activeclass_ros.nodes.markers`: the latched map, each report's target coloured by the
+classifier's belief); while active its health goes to ``/diagnostics``.  A managed node
+(:class:`SimulatorNode`).
 
 Liveness (``docs/ros.md``, "Protocol"): every report carries this process's ``run_id``, drawn
 at start, so a classifier recognises a restarted simulator; actions and decisions of other runs

@@ -22,3 +22,4 @@
     max_targets: 100        # targets tracked at once (a planner each); a decided one is evicted for a new one
     session_timeout: 30.0   # seconds without a report before an open episode ends ABORTED; 0: never
     rerun: ""               # live rerun logging: "" off | spawn | rerun+http://127.0.0.1:9876/proxy | run.rrd
+    autostart: true         # configure and activate at start; false: wait for `ros2 lifecycle set`

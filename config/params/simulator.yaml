@@ -16,3 +16,4 @@
     auto_episodes: 0        # episodes started without the reset service; 0: only by service
     min_subscribers: 1      # observation subscribers to wait for before an episode's first reports
     resend_timeout: 2.0     # seconds without an answer before a target's last report is sent again; 0: never
+    autostart: true         # configure and activate at start; false: wait for `ros2 lifecycle set`
