@@ -54,11 +54,13 @@ def domain(monkeypatch) -> int:
 
 @pytest.fixture
 def start(tmp_path, domain):
-    """``start("simulator", scenario=...)``: a node process, stopped (SIGINT) after the test."""
+    """``start("simulator", scenario=...)``: a node process (in ``namespace="/r1"`` if given), stopped
+    (SIGINT) after the test."""
     started: list[NodeProcess] = []
 
-    def launch(name: str, **overrides) -> NodeProcess:
-        node = NodeProcess(f"{name}_node", PARAMS / f"{name}.yaml", overrides, dict(os.environ), tmp_path)
+    def launch(name: str, namespace: str = "", **overrides) -> NodeProcess:
+        node = NodeProcess(f"{name}_node", PARAMS / f"{name}.yaml", overrides, dict(os.environ), tmp_path,
+                           namespace=namespace)
         started.append(node)
         return node
 

@@ -7,45 +7,26 @@ Every test gets its own random ``ROS_DOMAIN_ID`` with discovery limited to this 
 
 from __future__ import annotations
 
-import os
 import sys
 
 import pytest
 
 import rclpy  # noqa: F401 - pinned ROS 2 wheels: fail, never skip
 
-from activeclass_ros.cli.demo import NodeProcess
 from activeclass_ros.cli.episode_driver import EpisodeDriver
 from activeclass_ros.nodes import ros_interface as ri
 
-from test_nodes import PARAMS, domain  # noqa: F401 - the fixture
+from test_nodes import PARAMS, domain, start  # noqa: F401 - the fixtures
 
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture
-def start_in(tmp_path, domain):  # noqa: F811
-    """``start_in("/r1", "simulator", scenario=...)``: a node process in a namespace, stopped after the test."""
-    started: list[NodeProcess] = []
-
-    def launch(namespace: str, name: str, **overrides) -> NodeProcess:
-        node = NodeProcess(f"{name}_node", PARAMS / f"{name}.yaml", overrides, dict(os.environ), tmp_path,
-                           namespace=namespace)
-        started.append(node)
-        return node
-
-    yield launch
-    for node in started:
-        node.stop()
-        assert node.process.returncode == 0, f"{node.name} did not shut down cleanly:\n{node.tail()}"
-
-
 # ------------------------------------------------------------------------------ namespaces
-def test_two_namespaced_pairs_on_one_domain_run_independently(domain, start_in):  # noqa: F811
+def test_two_namespaced_pairs_on_one_domain_run_independently(domain, start):  # noqa: F811
     """/r1 plays medical target a0, /r2 medical target b0 with another true model: each driver sees
     only its own pair's traffic, and every name resolves under its namespace."""
-    nodes = {ns: [start_in(ns, "simulator", scenario="medical", target_ids=[target], true_model=model),
-                  start_in(ns, "classifier", scenario="medical", planner="exact")]
+    nodes = {ns: [start("simulator", namespace=ns, scenario="medical", target_ids=[target], true_model=model),
+                  start("classifier", namespace=ns, scenario="medical", planner="exact")]
              for ns, target, model in (("/r1", "a0", "d1"), ("/r2", "b0", "d2"))}
     logs = {}
     for ns, target in (("/r1", "a0"), ("/r2", "b0")):
@@ -73,7 +54,7 @@ def simulations_of(log, episode: int) -> set[int]:
     return {simulations for (_, ep, _), (_, _, simulations) in log.acted_at.items() if ep == episode}
 
 
-def test_parameters_read_in_one_call_and_samples_set_at_runtime_takes_effect(domain, start_in, tmp_path):  # noqa: F811
+def test_parameters_read_in_one_call_and_samples_set_at_runtime_takes_effect(domain, start, tmp_path):  # noqa: F811
     """Bulk get answers every listed parameter; ``samples`` set over the parameter service applies from
     the next decision (and is recorded as a parameter event); bad and read-only values are refused
     with a reason."""
@@ -84,9 +65,9 @@ def test_parameters_read_in_one_call_and_samples_set_at_runtime_takes_effect(dom
     from activeclass_ros.nodes.recorder_node import recorder_subscribed
 
     bag_path = tmp_path / "params.mcap"
-    nodes = [start_in("", "simulator", scenario="intruder", seed=4, min_subscribers=3),
-             start_in("", "classifier", scenario="intruder", planner="mcts", samples=300, deadline=0.0),
-             start_in("", "recorder", scenario="intruder", output=str(bag_path))]
+    nodes = [start("simulator", scenario="intruder", seed=4, min_subscribers=3),
+             start("classifier", scenario="intruder", planner="mcts", samples=300, deadline=0.0),
+             start("recorder", scenario="intruder", output=str(bag_path))]
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
         driver.wait_until_ready(60.0)
         assert driver.spin_until(lambda: recorder_subscribed(driver.node), 30.0)
@@ -165,11 +146,11 @@ class LifecycleClient:
         return call(self.driver, self.change.call_async(request)).success
 
 
-def test_lifecycle_transitions_from_a_client(domain, start_in):  # noqa: F811
+def test_lifecycle_transitions_from_a_client(domain, start):  # noqa: F811
     """autostart:=false waits unconfigured; configure -> inactive (no answers), activate -> the episode
     is decided, deactivate/cleanup/shutdown as Nav2's servers; an inactive simulator refuses resets."""
-    nodes = [start_in("", "simulator", scenario="medical", resend_timeout=0.3),
-             start_in("", "classifier", scenario="medical", planner="exact", autostart=False)]
+    nodes = [start("simulator", scenario="medical", resend_timeout=0.3),
+             start("classifier", scenario="medical", planner="exact", autostart=False)]
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
         classifier, simulator = LifecycleClient(driver, "classifier"), LifecycleClient(driver, "simulator")
         assert (classifier.state(), simulator.state()) == ("unconfigured", "active")
@@ -194,7 +175,7 @@ def test_lifecycle_transitions_from_a_client(domain, start_in):  # noqa: F811
 
 
 # ------------------------------------------------------------------------------ diagnostics
-def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(domain, start_in):  # noqa: F811
+def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(domain, start):  # noqa: F811
     """OK while the loop runs (decisions, planner, latency p95 among the values); a rejected report
     turns the classifier's status to WARN for the next period."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -203,8 +184,8 @@ def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(do
     from activeclass_ros.nodes import messages
     from activeclass_ros.online.simulation import SimulatedTarget
 
-    nodes = [start_in("", "simulator", scenario="medical"),
-             start_in("", "classifier", scenario="medical", planner="exact")]
+    nodes = [start("simulator", scenario="medical"),
+             start("classifier", scenario="medical", planner="exact")]
     arrays: list[tuple[float, DiagnosticArray]] = []
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
         import time
@@ -240,7 +221,7 @@ def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(do
 
 
 # ------------------------------------------------------------------------------ markers
-def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, start_in, tmp_path):  # noqa: F811
+def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, start, tmp_path):  # noqa: F811
     """A late subscriber gets the latched map (every obstacle, the sensitive zone, the hiding cell);
     each report's target sphere is grey until the classifier's belief is known, then that belief's
     colour; the recorder keeps the markers and /diagnostics."""
@@ -253,9 +234,9 @@ def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, s
     from activeclass_ros.viz.scene import grid_scene
 
     bag_path = tmp_path / "markers.mcap"
-    nodes = [start_in("", "simulator", scenario="intruder", seed=3, min_subscribers=3),
-             start_in("", "classifier", scenario="intruder", planner="exact"),
-             start_in("", "recorder", scenario="intruder", output=str(bag_path))]
+    nodes = [start("simulator", scenario="intruder", seed=3, min_subscribers=3),
+             start("classifier", scenario="intruder", planner="exact"),
+             start("recorder", scenario="intruder", output=str(bag_path))]
     scenes: list[MarkerArray] = []
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
         driver.node.create_subscription(MarkerArray, ri.SCENE_MARKERS.name, scenes.append, ri.SCENE_MARKERS.qos)
@@ -288,7 +269,7 @@ def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, s
 
 
 # ------------------------------------------------------------------------------ /clock
-def test_bag_player_publishes_clock_and_a_node_with_use_sim_time_follows_it(domain, start_in):  # noqa: F811
+def test_bag_player_publishes_clock_and_a_node_with_use_sim_time_follows_it(domain, start):  # noqa: F811
     """``bag_player --clock``: /clock runs through the bag's log times, never backwards; a classifier
     with use_sim_time:=true answers the replayed observations with stamps in bag time (its latched
     decisions show it)."""
@@ -304,7 +285,7 @@ def test_bag_player_publishes_clock_and_a_node_with_use_sim_time_follows_it(doma
     bag_path = config_dir().parent / "bags" / "medical.mcap"
     log_times = [m.log_time for m in read_bag(bag_path).messages()]
     first, last = min(log_times) / 1e9, max(log_times) / 1e9
-    classifier = start_in("", "classifier", scenario="medical", planner="exact", use_sim_time=True)
+    classifier = start("classifier", scenario="medical", planner="exact", use_sim_time=True)
     clock: list[float] = []
     decisions: list[ClassificationDecision] = []
     with EpisodeDriver(domain, classifier.check_alive) as driver:
