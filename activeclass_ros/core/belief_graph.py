@@ -1,12 +1,15 @@
 """The belief MDP ``B``, expanded lazily into flat arrays: the model cache of CB-AMS and MCTS.
 
 Sampling planners enumerate the successors of each node under each action once, with
-:meth:`ClassificationProblem.expand` (eqs. (1)-(3)), and keep the answer: node ``g`` of the
+:meth:`ClassificationProblem.expand` or, while the graph is small, every action of a batch at
+once with :meth:`ClassificationProblem.expand_layer` (eqs. (1)-(3); the exact solver's
+compiled expansion for explicit models), and keep the answer: node ``g`` of the
 graph is a belief node ``(s, b, e, k)`` and the pair ``(g, a)`` owns the edge block
 ``first_edge[g, a] : first_edge[g, a] + edge_count[g, a]`` of children with their
 cumulative probabilities.  Equal nodes reached
 along different paths are merged by the exact solver's rule (state and step exactly, cost and
-belief on the offset grids of :mod:`~activeclass_ros.core.node_merge`), so the graph of the
+belief on the offset grids of :mod:`~activeclass_ros.core.node_merge`, in the compiled hash
+tables of :class:`~activeclass_ros.core.expansion_kernel.HashedMergeIndex`), so the graph of the
 medical example never exceeds the 1,280 nodes of its unfolding however many simulations
 run.  The compiled kernels of :mod:`~activeclass_ros.core.ams_kernel` and
 :mod:`~activeclass_ros.core.mcts_kernel` walk these arrays (one :class:`GraphArrays` record;
