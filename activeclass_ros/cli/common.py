@@ -38,7 +38,8 @@ def add_planner_option_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exploration", type=float, default=None,
                    help="UCB1 exploration constant of ams/mcts (default 1: the paper's sqrt(2 ln n / N))")
     p.add_argument("--estimator", choices=ESTIMATORS, default=None,
-                   help="CB-AMS: value a finished node stores (default max; paper: as printed)")
+                   help="CB-AMS: value a finished node stores (default max; paper: as printed; "
+                        "backup: sum_k p_k V(child_k) over the estimated children)")
     p.add_argument("--backup", choices=BACKUPS, default=None,
                    help="MCTS: Q backup (default bellman, the partial Bellman backup; mean: Algorithm 3)")
 
