@@ -152,10 +152,10 @@ def test_simulator_killed_and_restarted_the_loop_resumes(domain, nodes, when):  
 def test_a_burst_of_80_targets_is_all_decided(domain, nodes):  # noqa: F811
     nodes.start("simulator", scenario="medical", n_targets=80, auto_episodes=1, resend_timeout=RESEND)
     classifier = nodes.start("classifier", scenario="medical", planner="exact")
-    with Watcher(domain) as watch:
-        assert watch.spin_until(lambda: watch.runs and len(watch.decided(watch.runs[0])) == 80, 90.0), (
-            classifier.tail())
-    assert {d.target_id for d in watch.decided(watch.runs[0])} == {f"t{k}" for k in range(80)}
+    with Watcher(domain) as watch:  # decisions are latched: a watcher that joins after the episode still gets them
+        assert watch.spin_until(lambda: len(watch.decisions) == 80, 90.0), classifier.tail()
+    assert {d.target_id for d in watch.decisions.values()} == {f"t{k}" for k in range(80)}
+    assert len({d.run_id for d in watch.decisions.values()}) == 1  # one simulator run
 
 
 def test_a_burst_of_2000_reports_is_answered_or_counted(domain, nodes):  # noqa: F811

@@ -35,11 +35,11 @@ DEFAULT_FLUSH_INTERVAL = 0.5  # seconds
 DEFAULT_CHUNK_SIZE = 64 * 1024  # bytes of uncompressed messages per chunk, at most
 
 
-def offered_qos_profiles(*, reliable: bool, transient_local: bool, depth: int) -> str:
-    """The ``offered_qos_profiles`` channel metadata of rosbag2 (one keep-last profile, YAML)."""
+def offered_qos_profiles(*, reliable: bool, transient_local: bool, depth: int, keep_all: bool = False) -> str:
+    """The ``offered_qos_profiles`` channel metadata of rosbag2 (one keep-last or keep-all profile, YAML)."""
     zero = "{sec: 0, nsec: 0}"
     return "\n".join([
-        "- history: keep_last",
+        f"- history: {'keep_all' if keep_all else 'keep_last'}",
         f"  depth: {depth}",
         f"  reliability: {'reliable' if reliable else 'best_effort'}",
         f"  durability: {'transient_local' if transient_local else 'volatile'}",

@@ -33,7 +33,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from . import ros_interface as ri
@@ -69,7 +69,8 @@ def channel_metadata(qos: QoSProfile) -> dict[str, str]:
     """rosbag2's ``offered_qos_profiles`` for a topic of :mod:`activeclass_ros.nodes.ros_interface`."""
     return {"offered_qos_profiles": offered_qos_profiles(
         reliable=qos.reliability == ReliabilityPolicy.RELIABLE,
-        transient_local=qos.durability == DurabilityPolicy.TRANSIENT_LOCAL, depth=qos.depth)}
+        transient_local=qos.durability == DurabilityPolicy.TRANSIENT_LOCAL, depth=qos.depth,
+        keep_all=qos.history == HistoryPolicy.KEEP_ALL)}
 
 
 def recorder_parameters(output: str, *, scenario: str = "", model_path: str = "",

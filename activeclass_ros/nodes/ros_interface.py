@@ -47,7 +47,12 @@ def _reliable(durability: DurabilityPolicy, depth: int = DEPTH) -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
-OBSERVATION_QOS = _reliable(DurabilityPolicy.VOLATILE)
+#: Reports are never overwritten in a queue: keep-all on both ends, so a burst the classifier
+#: has not taken yet waits in the middleware (the writer's reliable history) instead of being
+#: replaced unseen, which keep-last does without any event the reader could count.
+#: (``depth`` is what the bag player keeps unacknowledged at most: half of it.)
+OBSERVATION_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
 ACTION_QOS = _reliable(DurabilityPolicy.VOLATILE)
 BELIEF_QOS = _reliable(DurabilityPolicy.VOLATILE)
 DECISION_QOS = _reliable(DurabilityPolicy.TRANSIENT_LOCAL)
