@@ -436,3 +436,31 @@ def test_only_a_few_decided_sessions_keep_their_planner(intruder, monkeypatch):
     tracker.observe(dataclasses.replace(start, target_id="a", episode=1))  # "a" comes back: a new planner
     tracker.observe(dataclasses.replace(start, target_id="b", episode=1))  # "b" kept its own
     assert built == ["a", "b", "c", "a"] and tracker.sessions["a"].planner is not None
+
+
+# ------------------------------------------------------------------------------ live parameters
+def test_retune_applies_new_thresholds_and_planners_from_the_next_step(intruder):
+    """Tracker.retune (the classifier's runtime parameters): the open episode keeps its belief, is
+    judged by the new task from its next report on and plans with a new planner; a decided
+    session gets its new planner at its next episode."""
+    built: list[str] = []
+
+    def planner_of(target_id):
+        built.append(target_id)
+        return make_planner("exact", tracker.problem)
+
+    tracker = Tracker(intruder, planner_of)
+    sim = Simulation(intruder, ("open", "done"), intruder.horizon, seed=2, true_model="human")
+    open_start, done_start = sim.start_episode()
+    tracker.observe(open_start)
+    tracker.observe(done_start)
+    tracker.sessions["done"].finish(Outcome.ABORTED, "for the test")
+    old_planner, belief = tracker.sessions["open"].planner, tracker.sessions["open"].node.belief.copy()
+    lenient = load_problem("intruder", {"thresholds.human": 0.51, "thresholds.animal": 0.51})
+    tracker.retune(lenient)
+    assert built == ["open", "done", "open"]  # only the open session got a new planner now
+    assert tracker.sessions["open"].planner is not old_planner and tracker.sessions["done"].planner is None
+    np.testing.assert_array_equal(tracker.sessions["open"].node.belief, belief)
+    update = tracker.observe(sim.step("open", tracker.plan("open").action))
+    assert update.belief.thresholds == (0.51, 0.51)  # the snapshot reports the new task
+    assert tracker.problem is lenient and tracker.sessions["done"].problem is lenient
