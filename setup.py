@@ -7,6 +7,7 @@ import os
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.develop import develop
 from setuptools.command.install_scripts import install_scripts
 
 PACKAGE = "activeclass_ros"
@@ -19,13 +20,18 @@ NODE_SCRIPTS = {
 }
 
 
+def in_package_lib(folder: str) -> bool:
+    """Whether ``folder`` is a package's ``lib/<package>/`` (the ament layout of setup.cfg)."""
+    return os.path.normpath(folder).endswith(os.path.join("lib", PACKAGE))
+
+
 class InstallScripts(install_scripts):
-    """In a package's ``lib/<package>/`` (the ament layout of setup.cfg) the node scripts take their
-    short ``ros2 run`` names; anywhere else (``bin/``) they keep the prefixed ones."""
+    """In ``lib/<package>/`` (``colcon build``) the node scripts take their short ``ros2 run``
+    names; anywhere else (``bin/``) they keep the prefixed ones."""
 
     def run(self):
         super().run()
-        if os.path.normpath(self.install_dir).endswith(os.path.join("lib", PACKAGE)):
+        if in_package_lib(self.install_dir):
             renamed = {}
             for prefixed, (short, _) in NODE_SCRIPTS.items():
                 source = os.path.join(self.install_dir, prefixed)
@@ -33,6 +39,16 @@ class InstallScripts(install_scripts):
                     renamed[source] = os.path.join(self.install_dir, short)
                     os.replace(source, renamed[source])
             self.outfiles = [renamed.get(path, path) for path in self.outfiles]
+
+
+class Develop(develop):
+    """The same renaming for ``colcon build --symlink-install`` (``setup.py develop`` with the
+    script folder of setup.cfg)."""
+
+    def write_script(self, script_name, contents, mode="t", blockers=()):
+        if in_package_lib(self.script_dir) and script_name in NODE_SCRIPTS:
+            script_name = NODE_SCRIPTS[script_name][0]
+        return super().write_script(script_name, contents, mode, blockers)
 
 
 def tree(folder: str) -> list[tuple[str, list[str]]]:
@@ -65,5 +81,5 @@ setup(
         "console_scripts": ["activeclass = activeclass_ros.cli:main"]
         + [f"{name} = {target}" for name, (_, target) in NODE_SCRIPTS.items()],
     },
-    cmdclass={"install_scripts": InstallScripts},
+    cmdclass={"install_scripts": InstallScripts, "develop": Develop},
 )

@@ -31,8 +31,9 @@ def _copy_sources(src: Path) -> None:
     shutil.copytree(REPO / "msg_defs" / "activeclass_msgs", src / "activeclass_msgs", ignore=ignore)
 
 
-@pytest.fixture(scope="module")
-def workspace(tmp_path_factory) -> Path:
+@pytest.fixture(scope="module", params=["copies", "symlink-install"])
+def workspace(tmp_path_factory, request) -> Path:
+    """A built workspace: ``colcon build`` and ``colcon build --symlink-install`` (``setup.py develop``)."""
     assert shutil.which("colcon", path=str(VENV / "bin")), "colcon is not installed in the venv (requirements.txt)"
     ws = tmp_path_factory.mktemp("ws")
     _copy_sources(ws / "src")
@@ -40,7 +41,7 @@ def workspace(tmp_path_factory) -> Path:
     env.update(PATH=f"{VENV / 'bin'}:{env.get('PATH', '')}", AMENT_PREFIX_PATH=str(VENV),
                CMAKE_PREFIX_PATH=str(VENV))
     build = subprocess.run(
-        ["colcon", "build",
+        ["colcon", "build", *(["--symlink-install"] if request.param == "symlink-install" else []),
          "--cmake-args", f"-DPython3_EXECUTABLE={VENV / 'bin' / 'python'}", "-DBUILD_TESTING=OFF"],
         cwd=ws, env=env, capture_output=True, text=True, timeout=600,
     )
