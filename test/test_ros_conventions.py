@@ -108,19 +108,20 @@ def test_parameters_read_in_one_call_and_samples_set_at_runtime_takes_effect(dom
 
 def test_an_unknown_parameter_override_is_an_error_listing_the_valid_names(domain, tmp_path):  # noqa: F811
     import subprocess
-    import sys
 
     params_file = tmp_path / "typo.yaml"
     params_file.write_text("/**/simulator:\n  ros__parameters:\n    n_target: 2\n")
-    for module, args in (("classifier_node", ["-p", "sampels:=10"]), ("simulator_node", ["--params-file",
-                                                                                        str(params_file)])):
-        result = subprocess.run([sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--ros-args", *args],
+    bag = PARAMS.parent.parent / "bags" / "medical.mcap"
+    for module, args, typo, valid in (("classifier_node", ["--ros-args", "-p", "sampels:=10"], "sampels", "samples"),
+                                      ("simulator_node", ["--ros-args", "--params-file", str(params_file)],
+                                       "n_target", "n_targets"),
+                                      ("bag_player_node", [str(bag), "--ros-args", "-p", "rate:=2"], "rate",
+                                       "use_sim_time")):
+        result = subprocess.run([sys.executable, "-m", f"activeclass_ros.nodes.{module}", *args],
                                 capture_output=True, text=True, timeout=60)
         assert result.returncode == 2, result.stderr
-        typo = "sampels" if module == "classifier_node" else "n_target"
-        assert f"unknown parameter {typo} for node" in result.stderr and "valid: " in result.stderr
-        assert ("samples" if module == "classifier_node" else "n_targets") in result.stderr.split("valid: ")[1]
-        assert "Traceback" not in result.stderr
+        assert f"unknown parameter {typo} for node" in result.stderr and "Traceback" not in result.stderr
+        assert valid in result.stderr.split("valid: ")[1].strip().split(", ")
 
 
 # ------------------------------------------------------------------------------ lifecycle

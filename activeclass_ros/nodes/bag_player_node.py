@@ -38,6 +38,7 @@ from . import ros_interface as ri
 from ..bag.errors import BagError
 from ..bag.playback import playback_schedule
 from ..bag.reader import Bag, read_bag
+from .params import ParameterError, refuse_unknown_overrides
 from .recorder_node import message_class
 
 NODE_NAME = "bag_player"
@@ -195,6 +196,13 @@ def main(args: list[str] | None = None) -> int:
         return 2
     rclpy.init(args=argv)
     node = BagPlayerNode(bag, topics, options.ack_timeout, options.clock)
+    try:
+        refuse_unknown_overrides(node)  # its settings are options; -p sets only rclpy's (use_sim_time)
+    except ParameterError as err:
+        logger.fatal(str(err))
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
     undelivered = 0
     try:
         if options.wait_for_subscribers > 0 and not node.wait_for_subscribers(options.wait_for_subscribers):
