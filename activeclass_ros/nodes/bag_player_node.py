@@ -133,15 +133,16 @@ class BagPlayerNode(Node):
             time.sleep(0.05)
         return True
 
-    def sleep_until(self, wake: float, bag_time) -> None:
-        """Sleep until ``wake`` (``time.monotonic``); with ``--clock``, tick ``/clock`` at ``bag_time()``
-        every clock period meanwhile."""
+    def sleep_until(self, wake: float, log_time: int, rate: float) -> None:
+        """Sleep until ``wake`` (``time.monotonic``), when the message of ``log_time`` is due; with
+        ``--clock``, tick ``/clock`` every clock period meanwhile, at the bag time of the moment
+        (``log_time`` less the wall time left, times ``rate``)."""
         while (left := wake - time.monotonic()) > 0:
             if self.clock_period is None:
                 time.sleep(left)
                 return
             time.sleep(min(self.clock_period, left))
-            self.publish_clock(bag_time())
+            self.publish_clock(log_time - max(0, int((wake - time.monotonic()) * rate * 1e9)))
 
     def publish_clock(self, nanoseconds: int) -> None:
         """``/clock`` at a bag time (with ``--clock``)."""
@@ -154,11 +155,9 @@ class BagPlayerNode(Node):
                     if m.topic in self.publishers_by_topic)
         time.sleep(delay)
         start = time.monotonic()
-        sent, first_log_time = 0, None
+        sent = 0
         for offset, message in playback_schedule(messages, rate):
-            first_log_time = message.log_time if first_log_time is None else first_log_time
-            self.sleep_until(start + offset, lambda: min(message.log_time, first_log_time + int(
-                (time.monotonic() - start) * rate * 1e9)))
+            self.sleep_until(start + offset, message.log_time, rate)
             if not rclpy.ok():
                 break
             self.publish_clock(message.log_time)
