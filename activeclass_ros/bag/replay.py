@@ -45,7 +45,8 @@ def recorded_settings(bag: Bag) -> PlannerSettings:
     return PlannerSettings(run.planner, int(params.get("samples", 1000)), run.seed,
                            float(params.get("deadline") or 0.0),
                            float(params.get("exploration", defaults.exploration)),
-                           str(params.get("estimator", defaults.estimator)), str(params.get("backup", defaults.backup)))
+                           str(params.get("estimator", defaults.estimator)), str(params.get("backup", defaults.backup)),
+                           bool(params.get("keep_statistics", defaults.keep_statistics)))
 
 
 @dataclass(frozen=True)

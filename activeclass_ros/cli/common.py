@@ -34,7 +34,7 @@ def add_planner_arguments(p: argparse.ArgumentParser, flag: str = "--solver") ->
 
 
 def add_planner_option_arguments(p: argparse.ArgumentParser) -> None:
-    """``--exploration``, ``--estimator`` and ``--backup``: the options of ``make_planner``."""
+    """``--exploration``, ``--estimator``, ``--backup``, ``--no-keep-statistics``: the options of ``make_planner``."""
     p.add_argument("--exploration", type=float, default=None,
                    help="UCB1 exploration constant of ams/mcts (default 1: the paper's sqrt(2 ln n / N))")
     p.add_argument("--estimator", choices=ESTIMATORS, default=None,
@@ -42,6 +42,13 @@ def add_planner_option_arguments(p: argparse.ArgumentParser) -> None:
                         "backup: sum_k p_k V(child_k) over the estimated children)")
     p.add_argument("--backup", choices=BACKUPS, default=None,
                    help="MCTS: Q backup (default bellman, the partial Bellman backup; mean: Algorithm 3)")
+    p.add_argument("--no-keep-statistics", dest="keep_statistics", action="store_const", const=False, default=None,
+                   help="MCTS: drop the node statistics at every new episode (default: keep them, warm starts)")
+
+
+#: Planner option -> its command-line flag.
+OPTION_FLAGS = {"exploration": "--exploration", "estimator": "--estimator", "backup": "--backup",
+                "keep_statistics": "--no-keep-statistics"}
 
 
 def planner_options(args: argparse.Namespace, planner: str | None = None) -> dict:
@@ -51,11 +58,11 @@ def planner_options(args: argparse.Namespace, planner: str | None = None) -> dic
     An option the chosen planner does not take is an error, not silently ignored.
     """
     planner = args.solver if planner is None else planner
-    given = {k: getattr(args, k) for k in ("exploration", "estimator", "backup") if getattr(args, k) is not None}
+    given = {k: getattr(args, k) for k in OPTION_FLAGS if getattr(args, k) is not None}
     unknown = sorted(set(given) - set(PLANNER_OPTIONS[planner]))
     if unknown:
-        raise ValueError(f"--{unknown[0]}: planner {planner!r} has no such option "
-                         f"(its options: {', '.join('--' + o for o in PLANNER_OPTIONS[planner]) or 'none'})")
+        raise ValueError(f"{OPTION_FLAGS[unknown[0]]}: planner {planner!r} has no such option "
+                         f"(its options: {', '.join(OPTION_FLAGS[o] for o in PLANNER_OPTIONS[planner]) or 'none'})")
     return given
 
 

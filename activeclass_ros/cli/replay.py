@@ -13,9 +13,9 @@ import argparse
 import sys
 from dataclasses import replace
 
-from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES, PLANNER_OPTIONS
+from ..core.solvers import PLANNER_NAMES
 from ..domains.scenarios import parse_overrides
-from .common import print_json
+from .common import add_planner_option_arguments, planner_options, print_json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,9 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", "-N", type=int, help="planner samples per decision (default: recorded)")
     p.add_argument("--seed", type=int, help="planner seed (default: recorded)")
     p.add_argument("--deadline", type=float, help="seconds per step, 0: none (default: recorded)")
-    p.add_argument("--exploration", type=float, help="UCB1 exploration constant of ams/mcts (default: recorded)")
-    p.add_argument("--estimator", choices=ESTIMATORS, help="CB-AMS estimator (default: recorded)")
-    p.add_argument("--backup", choices=BACKUPS, help="MCTS backup (default: recorded)")
+    add_planner_option_arguments(p)  # each defaults to the recorded value
     p.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a scenario or task setting (repeatable), e.g. --set thresholds.human=0.8")
     p.add_argument("--json", action="store_true", help="print one JSON line")
@@ -39,12 +37,9 @@ def run(args: argparse.Namespace) -> int:
 
     bag = read_bag(args.bag)
     recorded = recorded_settings(bag)
-    changes = {k: getattr(args, k) for k in ("planner", "samples", "seed", "deadline", "exploration", "estimator",
-                                             "backup") if getattr(args, k) is not None}
+    changes = {k: getattr(args, k) for k in ("planner", "samples", "seed", "deadline") if getattr(args, k) is not None}
     settings = replace(recorded, **changes)
-    unknown = sorted({"exploration", "estimator", "backup"} & set(changes) - set(PLANNER_OPTIONS[settings.planner]))
-    if unknown:
-        raise ValueError(f"--{unknown[0]}: planner {settings.planner!r} has no such option")
+    settings = replace(settings, **planner_options(args, settings.planner))
     report = replay_bag(bag, settings, parse_overrides(args.set))
     if args.json:
         print_json({"bag": str(bag.path), "complete": bag.complete, **report.to_json()})

@@ -15,10 +15,11 @@ PLANNER_NAMES = ("exact", "ams", "mcts", "heuristic")
 _SAMPLING = {"ams": ("ams", "CBAMSPlanner", 300), "mcts": ("mcts", "MCTSPlanner", 1000)}
 
 #: The options each sampling planner takes beside ``samples``, ``seed`` and ``time_limit``:
-#: UCB1's ``exploration`` constant (both), CB-AMS's ``estimator`` (``max`` or ``paper``) and
-#: MCTS's ``backup`` (``bellman`` or ``mean``); see ``docs/planners.md``.
-PLANNER_OPTIONS = {"exact": (), "ams": ("exploration", "estimator"), "mcts": ("exploration", "backup"),
-                   "heuristic": ()}
+#: UCB1's ``exploration`` constant (both), CB-AMS's ``estimator`` (``max``, ``paper`` or
+#: ``backup``), MCTS's ``backup`` (``bellman`` or ``mean``) and ``keep_statistics`` (keep the
+#: node statistics across episodes; default true); see ``docs/planners.md``.
+PLANNER_OPTIONS = {"exact": (), "ams": ("exploration", "estimator"),
+                   "mcts": ("exploration", "backup", "keep_statistics"), "heuristic": ()}
 
 #: CB-AMS estimators: the largest per-action mean at a finished node (default), as printed, or the
 #: Bellman backup ``max_a sum_k p_k V(q'_k)`` over the memoised children.

@@ -63,7 +63,8 @@ if TYPE_CHECKING:
 NODE_NAME = "classifier"
 
 CLASSIFIER_SPECS = PROBLEM_SPECS + (
-    Spec("planner", "mcts", "planner: exact policy, CB-AMS or MCTS", choices=PLANNER_NAMES, dynamic=True),
+    Spec("planner", "mcts", "planner: exact policy, CB-AMS, MCTS or the domain's heuristic", choices=PLANNER_NAMES,
+         dynamic=True),
     Spec("samples", 1000, "samples per decision: MCTS simulations, CB-AMS N_i", low=1, high=10**9, dynamic=True),
     Spec("deadline", 0.1, "seconds per step from observation received to action published; 0: none",
          low=0.0, high=3600.0, dynamic=True),
@@ -74,10 +75,12 @@ CLASSIFIER_SPECS = PROBLEM_SPECS + (
     Spec("seed", 0, "random seed of the planners (each target's planner derives its own)", low=0, high=2**31 - 1),
     Spec("exploration", 1.0, "UCB1 exploration constant of ams/mcts (1: the paper's sqrt(2 ln n / N))",
          low=0.0, high=1e6, dynamic=True),
-    Spec("estimator", "max", "CB-AMS: value a finished node stores (max, or paper: as printed)", choices=ESTIMATORS,
-         dynamic=True),
+    Spec("estimator", "max", "CB-AMS: value a finished node stores (max; paper: as printed; backup: the Bellman "
+         "backup over the memoised children)", choices=ESTIMATORS, dynamic=True),
     Spec("backup", "bellman", "MCTS: Q backup (bellman: partial Bellman backup, mean: Algorithm 3)",
          choices=BACKUPS, dynamic=True),
+    Spec("keep_statistics", True, "MCTS: keep the node statistics across episodes (warm first decisions)",
+         dynamic=True),
     Spec("target_ids", Parameter.Type.STRING_ARRAY, "accepted target ids; empty: any target announced at step 0"),
     Spec("max_targets", DEFAULT_MAX_TARGETS, "targets tracked at once, each with a planner: a new one evicts the "
          "least recently heard decided one and is refused when all are open", low=1, high=100_000),
@@ -128,7 +131,7 @@ def _shown(value: Any) -> str:
 def planner_settings(values: dict[str, Any]) -> PlannerSettings:
     """The :class:`PlannerSettings` of the classifier's parameter values."""
     return PlannerSettings(values["planner"], values["samples"], values["seed"], values["deadline"],
-                           values["exploration"], values["estimator"], values["backup"])
+                           values["exploration"], values["estimator"], values["backup"], values["keep_statistics"])
 
 
 def open_rerun_logger(problem: ClassificationProblem, sink: str) -> LiveRerunLogger | None:

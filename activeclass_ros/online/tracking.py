@@ -51,7 +51,6 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Callable
 
-import numpy as np
 
 from ..core.episode import EpisodeResult
 from ..core.planner import Planner, PlanResult
@@ -439,8 +438,9 @@ def planner_seed(seed: int, target_id: str) -> int:
 class PlannerSettings:
     """How each target's planner is built and run (the classifier's ``planner``, ``samples``,
     ``seed``, ``deadline`` and planner-option parameters); :meth:`make` is the per-target
-    planner factory.  The options (``exploration``, ``estimator``, ``backup``) apply to the
-    planners that take them (:data:`~activeclass_ros.core.solvers.PLANNER_OPTIONS`)."""
+    planner factory.  The options (``exploration``, ``estimator``, ``backup``,
+    ``keep_statistics``) apply to the planners that take them
+    (:data:`~activeclass_ros.core.solvers.PLANNER_OPTIONS`)."""
 
     planner: str
     samples: int = 1000
@@ -449,6 +449,7 @@ class PlannerSettings:
     exploration: float = 1.0
     estimator: str = "max"
     backup: str = "bellman"
+    keep_statistics: bool = True
 
     @property
     def time_limit(self) -> float | None:

@@ -1,5 +1,5 @@
 # Parameters of the classifier node (docs/ros.md). planner, samples, deadline, thresholds and the
-# planner options (exploration, estimator, backup) can be changed at runtime (`ros2 param set
+# planner options (exploration, estimator, backup, keep_statistics) can be changed at runtime (`ros2 param set
 # classifier samples 500`: from the next decision); the others are read-only after start.
 # Override one with --ros-args -p name:=value (doubles need a decimal point: 0.2, not 1); a name
 # that is not a parameter below is refused.
@@ -16,8 +16,9 @@
     cost_bound: -1.0        # D (.inf: none); -1: the scenario's
     seed: 0                 # planner seed (each target's planner derives its own)
     exploration: 1.0        # UCB1 exploration constant of ams/mcts (1: the paper's)
-    estimator: max          # CB-AMS: max | paper (docs/planners.md)
+    estimator: max          # CB-AMS: max | paper | backup (docs/planners.md)
     backup: bellman         # MCTS: bellman | mean (docs/planners.md)
+    keep_statistics: true   # MCTS: keep the node statistics across episodes (warm first decisions)
     # target_ids: ["t0", "t1"]     # accepted targets; unset: any target announced at step 0
     max_targets: 100        # targets tracked at once (a planner each); a decided one is evicted for a new one
     session_timeout: 30.0   # seconds without a report before an open episode ends ABORTED; 0: never
