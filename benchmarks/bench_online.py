@@ -29,7 +29,8 @@ from pathlib import Path
 from activeclass_ros.cli.demo import NodeProcess, claim_domain, isolated_environment
 from activeclass_ros.domains.scenarios import config_dir, load_problem
 from activeclass_ros.online.simulation import SimulatedTarget
-from activeclass_ros.online.tracking import DEFAULT_MAX_TARGETS, PlannerSettings, Tracker
+from activeclass_ros.online.planner_settings import PlannerSettings
+from activeclass_ros.online.tracking import DEFAULT_MAX_TARGETS, Tracker
 
 PARAMS = config_dir() / "params"
 

@@ -14,7 +14,8 @@ from activeclass_ros.online.reports import InvalidReport, ReportDecoder, TargetR
 from activeclass_ros.online.simulation import RejectedAction, Simulation, SimulatedTarget
 from activeclass_ros.domains.scenarios import load_problem
 from activeclass_ros.core.outcome import Outcome
-from activeclass_ros.online.tracking import BeliefStatus, EpisodeLog, Tracker
+from activeclass_ros.online.episode_log import EpisodeLog
+from activeclass_ros.online.tracking import BeliefStatus, Tracker
 
 
 @pytest.fixture(scope="module")

@@ -394,7 +394,7 @@ def test_headless_screenshot_shows_grid_colours_and_plots(intruder_rrd, tmp_path
     left, right = image[:, : width // 2], image[:, width // 2:]
     for colour in (OBSTACLE_COLOUR, SENSITIVE_COLOUR, HIDING_COLOUR):  # the map, on the left
         assert _count(left, colour) > 500, f"map colour {colour} not drawn"
-    from activeclass_ros.viz.rerun_log import VALUE_COLOURS
+    from activeclass_ros.viz.scene import VALUE_COLOURS
     for colour in VALUE_COLOURS[:2]:  # the two classes' belief curves and bars, on the right
         assert _count(right, colour, 20) > 200, f"plot colour {colour} not drawn"
 

@@ -3,7 +3,7 @@
 The recorded observations are played, in log-time order, through the same
 :class:`~activeclass_ros.online.tracking.Tracker` (belief update, receding-horizon planner,
 episode ends) as the classifier node, with the problem rebuilt from the bag's metadata and
-each target's planner built by the same :class:`~activeclass_ros.online.tracking.PlannerSettings`;
+each target's planner built by the same :class:`~activeclass_ros.online.planner_settings.PlannerSettings`;
 no ROS is involved (the messages are decoded by rosbags, never rclpy).  Each step's replayed
 belief and action, and each episode's decision, are compared with what the classifier
 published at the time.
@@ -26,7 +26,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from ..online.reports import report_from_msg
-from ..online.tracking import PlannerSettings, Tracker
+from ..online.planner_settings import PlannerSettings
+from ..online.tracking import Tracker
 from .errors import BagError
 from .reader import Bag
 from .scenario import rebuild_problem

@@ -1,7 +1,7 @@
 """Episode driver: the evaluator of ``activeclass demo`` and the node tests.
 
 Starts episodes through ``activeclass/reset_episode`` and records, in an
-:class:`~activeclass_ros.online.tracking.EpisodeLog`, the ground truth, every observation and action
+:class:`~activeclass_ros.online.episode_log.EpisodeLog`, the ground truth, every observation and action
 stamp and every decision.  It spins its own context and executor, so it can live inside a
 command-line process or a test.
 """
@@ -20,7 +20,7 @@ from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAct
 from activeclass_msgs.srv import ResetEpisode
 
 from ..nodes import ros_interface as ri
-from ..online.tracking import EpisodeLog
+from ..online.episode_log import EpisodeLog
 from ..nodes.messages import decision_outcome, seconds
 
 #: Seconds per executor wait while waiting for something.

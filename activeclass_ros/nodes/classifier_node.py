@@ -50,7 +50,8 @@ from ..core.problem import ClassificationProblem
 from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..online.reports import report_from_msg
 from ..domains.scenarios import parse_overrides
-from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, PlannerSettings, Tracker, Update
+from ..online.planner_settings import PlannerSettings
+from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, Tracker, Update
 from . import diagnostics, messages
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode

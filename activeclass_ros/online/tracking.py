@@ -2,7 +2,8 @@
 
 The classifier node is a thin adapter over :class:`Tracker`; the offline replay tool feeds it
 the same :class:`~activeclass_ros.online.reports.TargetReport` values read from a recording, with
-each target's planner built by the same :class:`PlannerSettings`.
+each target's planner built by the same
+:class:`~activeclass_ros.online.planner_settings.PlannerSettings`.
 For every target id the tracker keeps one :class:`TargetSession`: the simulator run and
 episode it follows, the belief node ``(s, b, e, k)`` of that episode, its planner and, once the
 episode is over, its :class:`Decision`.
@@ -45,19 +46,15 @@ every session is open.
 from __future__ import annotations
 
 import time
-import zlib
 from collections import OrderedDict
 from dataclasses import dataclass
 from enum import Enum
 from typing import Callable
 
 
-from ..core.episode import EpisodeResult
 from ..core.planner import Planner, PlanResult
 from ..core.outcome import Outcome
 from ..core.problem import ClassificationProblem, ImpossibleObservation, Node
-from ..core.summary import summarise
-from ..core.solvers import PLANNER_OPTIONS, make_planner
 from .reports import Decoded, InvalidReport, ReportDecoder, TargetReport
 
 #: Default ``max_targets``: targets tracked at once, each with its own planner.
@@ -426,112 +423,3 @@ class Tracker:
         self.sessions[target_id] = session
         self.ended.pop(target_id, None)
         return session
-
-
-# ---------------------------------------------------------------------------- planners
-def planner_seed(seed: int, target_id: str) -> int:
-    """A per-target seed, stable across runs (the planners of two targets differ)."""
-    return (seed * 1_000_003 + zlib.crc32(target_id.encode())) % 2**31
-
-
-@dataclass(frozen=True)
-class PlannerSettings:
-    """How each target's planner is built and run (the classifier's ``planner``, ``samples``,
-    ``seed``, ``deadline`` and planner-option parameters); :meth:`make` is the per-target
-    planner factory.  The options (``exploration``, ``estimator``, ``backup``,
-    ``keep_statistics``) apply to the planners that take them
-    (:data:`~activeclass_ros.core.solvers.PLANNER_OPTIONS`)."""
-
-    planner: str
-    samples: int = 1000
-    seed: int = 0
-    deadline: float = 0.0  # seconds per step; 0: none
-    exploration: float = 1.0
-    estimator: str = "max"
-    backup: str = "bellman"
-    keep_statistics: bool = True
-
-    @property
-    def time_limit(self) -> float | None:
-        """The deadline in seconds, ``None`` for none."""
-        return self.deadline or None
-
-    @property
-    def options(self) -> dict:
-        """The options the chosen planner takes, with their values."""
-        return {name: getattr(self, name) for name in PLANNER_OPTIONS[self.planner]}
-
-    def make(self, problem: ClassificationProblem, target_id: str) -> Planner:
-        """The planner of ``target_id``, seeded with :func:`planner_seed`."""
-        return make_planner(self.planner, problem, samples=self.samples, seed=planner_seed(self.seed, target_id),
-                            time_limit=self.time_limit, **self.options)
-
-
-# ---------------------------------------------------------------------------- evaluation
-@dataclass
-class TargetEpisode:
-    """One target in one episode as an evaluator sees it: the decision, once it arrives."""
-
-    attribute: str = ""
-    value: str = ""
-    outcome: Outcome = Outcome.TIMEOUT  # until a decision arrives
-    steps: int = 0
-    cost: float = 0.0
-
-
-class EpisodeLog:
-    """Ground truths, decisions and stamps of a run (the demo, a replayed recording).
-
-    Target episodes are keyed ``(target_id, episode)``; stamps are seconds, keyed
-    ``(target_id, episode, step)``.  :meth:`summary` is the one summary of
-    :mod:`~activeclass_ros.core.summary`, with observation -> action latencies.
-    """
-
-    def __init__(self):
-        self.truths: dict[tuple[str, int], dict[str, str]] = {}
-        self.true_models: dict[tuple[str, int], str] = {}
-        self.results: dict[tuple[str, int], TargetEpisode] = {}
-        self.observed_at: dict[tuple[str, int, int], float] = {}
-        self.acted_at: dict[tuple[str, int, int], tuple[float, float, int]] = {}  # stamp, planning s, simulations
-
-    def expect(self, target_id: str, episode: int) -> None:
-        """A target episode that counts (as a TIMEOUT) even if its decision never arrives."""
-        self.results.setdefault((target_id, episode), TargetEpisode())
-
-    def truth(self, target_id: str, episode: int, attributes: dict[str, str], model_name: str = "") -> None:
-        self.truths[(target_id, episode)] = dict(attributes)
-        self.true_models[(target_id, episode)] = model_name
-
-    def decision(self, target_id: str, episode: int, attribute: str, value: str, outcome: Outcome,
-                 steps: int, cost: float) -> None:
-        self.results[(target_id, episode)] = TargetEpisode(attribute, value, outcome, steps, cost)
-
-    def decided(self, target_id: str, episode: int) -> bool:
-        result = self.results.get((target_id, episode))
-        return result is not None and result.outcome != Outcome.TIMEOUT
-
-    def observation(self, target_id: str, episode: int, step: int, stamp: float) -> None:
-        self.observed_at[(target_id, episode, step)] = stamp
-
-    def action(self, target_id: str, episode: int, step: int, stamp: float, planning_time: float,
-               simulations: int = 0) -> None:
-        self.acted_at[(target_id, episode, step)] = (stamp, planning_time, simulations)
-
-    def episode_results(self) -> list[EpisodeResult]:
-        """Every target episode as the summary counts it, with its timed actions."""
-        timed: dict[tuple[str, int], list[tuple[float, float, int]]] = {}
-        for (target_id, episode, step), (stamp, planning, simulations) in self.acted_at.items():
-            seen = self.observed_at.get((target_id, episode, step))
-            if seen is not None:
-                timed.setdefault((target_id, episode), []).append((stamp - seen, planning, simulations))
-        out = []
-        for key, r in self.results.items():
-            truth = self.truths.get(key, {})
-            latency, planning, simulations = zip(*timed[key]) if key in timed else ((), (), ())
-            out.append(EpisodeResult(r.outcome, self.true_models.get(key, ""), truth.get(r.attribute, ""), r.value,
-                                     r.cost, r.steps, latency, planning, sum(simulations)))
-        return out
-
-    def summary(self, seconds: float = 0.0) -> dict:
-        """:func:`~activeclass_ros.core.summary.summarise` of :meth:`episode_results`."""
-        return summarise(self.episode_results(), seconds)

@@ -43,7 +43,7 @@ import rerun as rr
 
 from ..online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
 from ..core.problem import ClassificationProblem
-from .scene import UAV_COLOUR, UNKNOWN_COLOUR, VALUE_COLOURS, grid_scene, value_colour  # noqa: F401 - VALUE_COLOURS: tests
+from .scene import UAV_COLOUR, UNKNOWN_COLOUR, grid_scene, value_colour
 
 TIMELINE = "time"
 EPISODE_TIMELINE = "episode"
