@@ -91,18 +91,25 @@ def mid_episode(watch: "Watcher") -> bool:
     return last is not None and last.step >= 1 and not last.terminal
 
 
+def start_pair_mid_episode(watch: "Watcher", nodes, when: str):
+    """Simulator and classifier running, ``when`` = "episode 0" or "later" (6 decisions in), and
+    a fresh report just seen: the episode is open.  Returns both processes and the run id."""
+    simulator = nodes.start("simulator", auto_episodes=1000, **SIMULATOR)
+    classifier = nodes.start("classifier", **CLASSIFIER)
+    assert watch.spin_until(lambda: watch.runs, 60.0), simulator.tail()
+    run = watch.runs[0]
+    if when == "later":
+        assert watch.spin_until(lambda: len(watch.decided(run)) >= 6, 60.0), classifier.tail()
+    watch.last_observation = None  # a fresh report: its classifier is planning, the episode open
+    assert watch.spin_until(lambda: mid_episode(watch), 30.0)
+    return simulator, classifier, run
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("when", ["episode 0", "later"])
 def test_classifier_killed_and_restarted_the_loop_resumes(domain, nodes, when):  # noqa: F811
     with Watcher(domain) as watch:
-        simulator = nodes.start("simulator", auto_episodes=1000, **SIMULATOR)
-        classifier = nodes.start("classifier", **CLASSIFIER)
-        assert watch.spin_until(lambda: watch.runs, 60.0), simulator.tail()
-        run = watch.runs[0]
-        if when == "later":
-            assert watch.spin_until(lambda: len(watch.decided(run)) >= 6, 60.0), classifier.tail()
-        watch.last_observation = None  # a fresh report: its classifier is planning, the episode open
-        assert watch.spin_until(lambda: mid_episode(watch), 30.0)
+        simulator, classifier, run = start_pair_mid_episode(watch, nodes, when)
         kill9(classifier)
         before = len(watch.decided(run))
         killed = time.monotonic()
@@ -124,14 +131,7 @@ def test_classifier_killed_and_restarted_the_loop_resumes(domain, nodes, when): 
 @pytest.mark.parametrize("when", ["episode 0", "later"])
 def test_simulator_killed_and_restarted_the_loop_resumes(domain, nodes, when):  # noqa: F811
     with Watcher(domain) as watch:
-        simulator = nodes.start("simulator", auto_episodes=1000, **SIMULATOR)
-        classifier = nodes.start("classifier", **CLASSIFIER)
-        assert watch.spin_until(lambda: watch.runs, 60.0), simulator.tail()
-        first = watch.runs[0]
-        if when == "later":
-            assert watch.spin_until(lambda: len(watch.decided(first)) >= 6, 60.0), classifier.tail()
-        watch.last_observation = None  # a fresh report: its classifier is planning, the episode open
-        assert watch.spin_until(lambda: mid_episode(watch), 30.0)
+        simulator, classifier, first = start_pair_mid_episode(watch, nodes, when)
         kill9(simulator)
         simulator = nodes.start("simulator", auto_episodes=1000, **SIMULATOR)
         assert watch.spin_until(lambda: len(watch.runs) == 2 and len(watch.decided(watch.runs[1])) >= 6, 60.0), (
