@@ -11,7 +11,6 @@ import os
 import random
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -21,7 +20,6 @@ import activeclass_msgs.msg  # noqa: F401,E402
 
 from geometry_msgs.msg import Point  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from activeclass_msgs.msg import Belief, PlannedAction, TargetObservation  # noqa: E402
@@ -32,7 +30,7 @@ from activeclass_ros.core.exact import solve_exact  # noqa: E402
 from activeclass_ros.online.simulation import SimulatedTarget  # noqa: E402
 from activeclass_ros.nodes import messages  # noqa: E402
 from activeclass_ros.nodes.classifier_node import ClassifierNode  # noqa: E402
-from activeclass_ros.cli.episode_driver import EpisodeDriver  # noqa: E402
+from activeclass_ros.cli.episode_driver import EpisodeDriver, IsolatedNode  # noqa: E402
 from activeclass_ros.nodes.params import ParameterError  # noqa: E402
 from activeclass_ros.nodes.simulator_node import SimulatorNode  # noqa: E402
 from activeclass_ros.domains.scenarios import config_dir, load_problem  # noqa: E402
@@ -166,15 +164,11 @@ def test_timer_mode_applies_the_default_action_when_no_action_arrives(domain, st
 
 
 # ------------------------------------------------------------------------------ bad input
-class Probe:
+class Probe(IsolatedNode):
     """A test node that plays the simulator (observations) or the classifier (actions)."""
 
     def __init__(self, domain_id: int):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("probe", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__("probe", domain_id)
         self.observations: list[TargetObservation] = []
         self.beliefs: list[Belief] = []
         self.actions: list[PlannedAction] = []
@@ -188,22 +182,6 @@ class Probe:
         from activeclass_msgs.srv import ResetEpisode
         self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
         self.reset_request = ResetEpisode.Request
-
-    def __enter__(self) -> "Probe":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-    def spin_until(self, done, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while not done():
-            if time.monotonic() > end:
-                return False
-            self.executor.spin_once(timeout_sec=0.02)
-        return True
 
     def publish_action(self, observation: TargetObservation, action: str) -> None:
         self.acted_on = observation.step

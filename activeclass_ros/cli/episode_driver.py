@@ -31,29 +31,55 @@ class DriverError(RuntimeError):
     """The nodes did not come up or answer in time."""
 
 
+class IsolatedNode:
+    """Context manager: a node ``name`` with its own context and executor on ROS domain ``domain_id``.
+
+    It lives inside any process (a command, a test) beside other rclpy users;
+    :meth:`spin_until` calls :meth:`check_alive` while it waits (a no-op here).
+    """
+
+    def __init__(self, name: str, domain_id: int, namespace: str = ""):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, namespace=namespace, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def check_alive(self) -> None:
+        """Raise while waiting when something waited on has died (subclasses)."""
+
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``done()`` or ``timeout`` seconds; whether ``done()`` became true."""
+        end = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > end:
+                return False
+            self.check_alive()
+            self.executor.spin_once(timeout_sec=SPIN_STEP)
+        return True
+
+
 def domain_nodes(domain_id: int, seconds: float) -> list[str]:
     """The nodes another process runs on ROS domain ``domain_id``, as discovery finds them within
     ``seconds`` (sooner when one shows up); empty for a free domain."""
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    try:
-        node = Node("activeclass_domain_probe", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        end = time.monotonic() + seconds
-        others: list[str] = []
-        while not others and time.monotonic() < end:
-            executor.spin_once(timeout_sec=SPIN_STEP)
-            others = [f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()
-                      if name != node.get_name()]
-        executor.shutdown()
-        node.destroy_node()
-        return others
-    finally:
-        rclpy.try_shutdown(context=context)
+    with IsolatedNode("activeclass_domain_probe", domain_id) as probe:
+        def others() -> list[str]:
+            return [f"{ns.rstrip('/')}/{name}" for name, ns in probe.node.get_node_names_and_namespaces()
+                    if name != probe.node.get_name()]
+
+        probe.spin_until(others, seconds)
+        return others()
 
 
-class EpisodeDriver:
+class EpisodeDriver(IsolatedNode):
     """Context manager: a node on ``domain_id`` that runs and records episodes.
 
     ``check_alive()`` is called while waiting; it raises when a node process has died.  The
@@ -61,11 +87,7 @@ class EpisodeDriver:
     """
 
     def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None, namespace: str = ""):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("episode_driver", namespace=namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__("episode_driver", domain_id, namespace)
         self.check_alive = check_alive
         self.log = EpisodeLog()
         node = self.node
@@ -75,14 +97,6 @@ class EpisodeDriver:
         self.action_sub = node.create_subscription(PlannedAction, ri.ACTION_TOPIC, self._on_action, ri.ACTION_QOS)
         node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, self._on_decision, ri.DECISION_QOS)
         node.create_subscription(GroundTruth, ri.GROUND_TRUTH_TOPIC, self._on_truth, ri.GROUND_TRUTH_QOS)
-
-    def __enter__(self) -> "EpisodeDriver":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
     # ------------------------------------------------------------------ callbacks
     def _on_observation(self, msg: TargetObservation) -> None:
@@ -100,16 +114,6 @@ class EpisodeDriver:
         self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)), msg.model_name)
 
     # ------------------------------------------------------------------ waiting
-    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
-        """Spin until ``done()`` or ``timeout`` seconds; whether ``done()`` became true."""
-        end = time.monotonic() + timeout
-        while not done():
-            if time.monotonic() > end:
-                return False
-            self.check_alive()
-            self.executor.spin_once(timeout_sec=SPIN_STEP)
-        return True
-
     def wait_until_ready(self, timeout: float) -> None:
         """Until the simulator's service and the classifier's action publisher are matched."""
         ready = self.spin_until(lambda: self.reset_client.service_is_ready()
