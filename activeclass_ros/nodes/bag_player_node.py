@@ -53,7 +53,7 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--topics", nargs="+", metavar="TOPIC",
                    help="only these recorded topics (default: every activeclass topic of the bag)")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
-                   help="first wait (at most this long) until every republished topic has a subscriber")
+                   help="first wait (at most this long) until every republished topic (and /clock) has a subscriber")
     p.add_argument("--delay", type=float, default=0.5, help="then wait this long before the first message")
     p.add_argument("--ack-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="how long to wait for subscribers to acknowledge a window of messages")
@@ -125,9 +125,11 @@ class BagPlayerNode(Node):
                                             ack_timeout) for p in topics}
 
     def wait_for_subscribers(self, timeout: float) -> bool:
-        """Until every publisher has a subscriber, at most ``timeout`` seconds; whether they all do."""
+        """Until every publisher (``/clock``'s too, with ``--clock``) has a subscriber, at most
+        ``timeout`` seconds; whether they all do."""
+        publishers = [*self.publishers_by_topic.values(), *([self.clock_pub] if self.clock_pub is not None else [])]
         end = time.monotonic() + timeout
-        while not all(p.get_subscription_count() for p in self.publishers_by_topic.values()):
+        while not all(p.get_subscription_count() for p in publishers):
             if time.monotonic() >= end:
                 return False
             time.sleep(0.05)
