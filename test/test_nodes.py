@@ -153,6 +153,7 @@ def test_timer_mode_applies_the_default_action_when_no_action_arrives(domain, st
           true_model="animal")
     with Probe(domain) as probe:  # its action publisher makes it look like a classifier
         assert probe.spin_until(probe.reset_client.service_is_ready, 30.0)
+        probe.settle()
         future = probe.reset_client.call_async(probe.reset_request())
         assert probe.spin_until(future.done, 10.0) and future.result().success
         assert probe.spin_until(lambda: len(probe.observations) >= 2, 10.0)

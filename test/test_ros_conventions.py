@@ -8,6 +8,7 @@ Every test gets its own random ``ROS_DOMAIN_ID`` with discovery limited to this 
 from __future__ import annotations
 
 import sys
+import time
 
 import pytest
 
@@ -45,9 +46,20 @@ def test_two_namespaced_pairs_on_one_domain_run_independently(domain, start):  #
 
 
 # ------------------------------------------------------------------------------ parameters
-def call(driver: EpisodeDriver, future, timeout: float = 10.0):
-    assert driver.spin_until(future.done, timeout), "no answer from the parameter service"
-    return future.result()
+def call(driver: EpisodeDriver, send, timeout: float = 10.0, resend_after: float = 2.0):
+    """The answer to the request ``send()`` makes, sent again every ``resend_after`` seconds.
+
+    Only for requests that may be repeated.  A service whose response writer has not yet matched
+    a new client's reader drops the response (Fast DDS waits 100 ms, then gives up); on a loaded
+    machine that can happen to a client's first requests even after
+    :meth:`~activeclass_ros.cli.episode_driver.IsolatedNode.settle`, so a lost answer is asked for again.
+    """
+    futures = [send()]
+    end = time.monotonic() + timeout
+    while not driver.spin_until(lambda: any(f.done() for f in futures), resend_after):
+        assert time.monotonic() < end, f"no answer within {timeout:g} s"
+        futures.append(send())
+    return next(f for f in futures if f.done()).result()
 
 
 def simulations_of(log, episode: int) -> set[int]:
@@ -62,7 +74,6 @@ def test_parameters_read_in_one_call_and_samples_set_at_runtime_takes_effect(dom
     from rclpy.parameter_client import AsyncParameterClient
 
     from activeclass_ros.bag import read_bag
-    from activeclass_ros.nodes.recorder_node import recorder_subscribed
 
     bag_path = tmp_path / "params.mcap"
     nodes = [start("simulator", scenario="intruder", seed=4, min_subscribers=3),
@@ -70,28 +81,28 @@ def test_parameters_read_in_one_call_and_samples_set_at_runtime_takes_effect(dom
              start("recorder", scenario="intruder", output=str(bag_path))]
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
         driver.wait_until_ready(60.0)
-        assert driver.spin_until(lambda: recorder_subscribed(driver.node), 30.0)
+        driver.wait_for_recorder(30.0)
         client = AsyncParameterClient(driver.node, "classifier")
         assert client.wait_for_services(10.0)
-        names = call(driver, client.list_parameters()).result.names
-        values = call(driver, client.get_parameters(names)).values
+        names = call(driver, lambda: client.list_parameters()).result.names
+        values = call(driver, lambda: client.get_parameters(names)).values
         assert len(values) == len(names) > 15 and all(v.type != 0 for v in values)  # every one has a value
         by_name = dict(zip(names, values))
         assert by_name["overrides"].type == Parameter.Type.STRING_ARRAY.value
         assert list(by_name["thresholds"].double_array_value) == []
-        descriptors = dict(zip(names, call(driver, client.describe_parameters(names)).descriptors))
+        descriptors = dict(zip(names, call(driver, lambda: client.describe_parameters(names)).descriptors))
         assert not descriptors["samples"].read_only and descriptors["seed"].read_only
         assert "read-only" in descriptors["seed"].description
 
         driver.run_episode(("t0",), 30.0, episode=1)
-        results = call(driver, client.set_parameters([Parameter("samples", value=40)])).results
+        results = call(driver, lambda: client.set_parameters([Parameter("samples", value=40)])).results
         assert results[0].successful, results[0].reason
-        refused = call(driver, client.set_parameters([Parameter("thresholds", value=[0.4])])).results[0]
+        refused = call(driver, lambda: client.set_parameters([Parameter("thresholds", value=[0.4])])).results[0]
         assert not refused.successful and "outside (0.5, 1]" in refused.reason
-        read_only = call(driver, client.set_parameters([Parameter("seed", value=5)])).results[0]
+        read_only = call(driver, lambda: client.set_parameters([Parameter("seed", value=5)])).results[0]
         assert not read_only.successful and "read-only" in read_only.reason
         driver.run_episode(("t0",), 30.0, episode=2)
-        assert call(driver, client.get_parameters(["samples"])).values[0].integer_value == 40
+        assert call(driver, lambda: client.get_parameters(["samples"])).values[0].integer_value == 40
     assert max(simulations_of(driver.log, 1)) == 300 and max(simulations_of(driver.log, 2)) == 40
     assert simulations_of(driver.log, 2) <= set(range(1, 41))
     for node in nodes:
@@ -128,6 +139,9 @@ def test_an_unknown_parameter_override_is_an_error_listing_the_valid_names(domai
 class LifecycleClient:
     """``ros2 lifecycle get/set`` for one node, from a driver's node."""
 
+    GOAL = {"configure": "inactive", "activate": "active", "deactivate": "inactive", "cleanup": "unconfigured",
+            "unconfigured_shutdown": "finalized"}
+
     def __init__(self, driver: EpisodeDriver, node_name: str):
         from lifecycle_msgs.srv import ChangeState, GetState
 
@@ -135,16 +149,22 @@ class LifecycleClient:
         self.get = driver.node.create_client(GetState, f"{node_name}/get_state")
         self.change = driver.node.create_client(ChangeState, f"{node_name}/change_state")
         assert driver.spin_until(lambda: self.get.service_is_ready() and self.change.service_is_ready(), 30.0)
+        driver.settle()
 
     def state(self) -> str:
-        return call(self.driver, self.get.call_async(self.GetState.Request())).current_state.label
+        return call(self.driver, lambda: self.get.call_async(self.GetState.Request())).current_state.label
 
     def set(self, transition: str) -> bool:
+        """Whether the transition succeeded.  A transition is not repeated: when its answer is lost
+        (see :func:`call`), the node's state tells whether it took place."""
         from lifecycle_msgs.msg import Transition
 
         request = self.ChangeState.Request()
         request.transition.id = getattr(Transition, f"TRANSITION_{transition.upper()}")
-        return call(self.driver, self.change.call_async(request)).success
+        before, future = self.state(), self.change.call_async(request)
+        if self.driver.spin_until(future.done, 5.0):
+            return future.result().success
+        return self.state() == self.GOAL[transition] != before
 
 
 def test_lifecycle_transitions_from_a_client(domain, start):  # noqa: F811
@@ -189,7 +209,6 @@ def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(do
              start("classifier", scenario="medical", planner="exact")]
     arrays: list[tuple[float, DiagnosticArray]] = []
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
-        import time
 
         driver.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS.name,
                                         lambda m: arrays.append((time.monotonic(), m)), ri.DIAGNOSTICS.qos)
@@ -231,7 +250,6 @@ def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, s
     from activeclass_ros.bag import read_bag
     from activeclass_ros.domains.scenarios import load_problem
     from activeclass_ros.nodes.markers import belief_colour
-    from activeclass_ros.nodes.recorder_node import recorder_subscribed
     from activeclass_ros.viz.scene import grid_scene
 
     bag_path = tmp_path / "markers.mcap"
@@ -242,7 +260,7 @@ def test_markers_of_the_map_and_the_targets_are_published_and_recorded(domain, s
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
         driver.node.create_subscription(MarkerArray, ri.SCENE_MARKERS.name, scenes.append, ri.SCENE_MARKERS.qos)
         driver.wait_until_ready(60.0)
-        assert driver.spin_until(lambda: recorder_subscribed(driver.node), 30.0)
+        driver.wait_for_recorder(30.0)
         driver.run_episodes(2, ("t0",), timeout=20.0)
         maps: list[MarkerArray] = []
         driver.node.create_subscription(MarkerArray, ri.MAP_MARKERS.name, maps.append, ri.MAP_MARKERS.qos)
@@ -402,6 +420,7 @@ def test_every_launch_argument_and_parameter_exists_and_the_launched_nodes_run(d
             driver.wait_until_ready(60.0)
             log = driver.run_episodes(1, ("t0",), timeout=20.0)
         assert log.summary()["outcomes"]["TIMEOUT"] == 0
+        assert log.acted_at, (log.results, log.observed_at)
         assert max(s for _, _, s in log.acted_at.values()) == 200  # the params_file's samples, no deadline
     finally:
         for _, process in processes:

@@ -216,12 +216,7 @@ def run(args: argparse.Namespace) -> int:
             with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes]) as driver:
                 driver.wait_until_ready(STARTUP_TIMEOUT)
                 if args.record:
-                    from ..nodes.recorder_node import recorder_subscribed
-                    if not driver.spin_until(lambda: recorder_subscribed(driver.node), STARTUP_TIMEOUT):
-                        raise DriverError("the recorder node did not subscribe in time")
-                    # the graph shows the recorder as soon as it is discovered; give the classifier's
-                    # publishers the same discovery round to match it before the first action
-                    driver.spin_until(lambda: False, RECORDER_SETTLE_SECONDS)
+                    driver.wait_for_recorder(STARTUP_TIMEOUT, RECORDER_SETTLE_SECONDS)
                 startup = time.perf_counter() - started
                 target_ids = tuple(f"t{k}" for k in range(args.targets))
                 log = driver.run_episodes(args.episodes, target_ids, args.episode_timeout)

@@ -26,6 +26,9 @@ from ..nodes.messages import decision_outcome, seconds
 #: Seconds per executor wait while waiting for something.
 SPIN_STEP = 0.02
 
+#: Seconds :meth:`IsolatedNode.settle` waits by default after this side sees its matches.
+SETTLE = 0.5
+
 
 class DriverError(RuntimeError):
     """The nodes did not come up or answer in time."""
@@ -65,6 +68,16 @@ class IsolatedNode:
             self.check_alive()
             self.executor.spin_once(timeout_sec=SPIN_STEP)
         return True
+
+    def settle(self, seconds: float = SETTLE) -> None:
+        """Spin ``seconds`` after this side has seen a match, so the remote side matches too.
+
+        A match seen here is this side's: a remote writer (a publisher, a service's response)
+        matches this node's reader when *its* participant learns of it, which on a loaded machine
+        can come later.  Until then a volatile message is not sent here and a service response is
+        dropped.
+        """
+        self.spin_until(lambda: False, seconds)
 
 
 def domain_nodes(domain_id: int, seconds: float) -> list[str]:
@@ -114,13 +127,24 @@ class EpisodeDriver(IsolatedNode):
         self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)), msg.model_name)
 
     # ------------------------------------------------------------------ waiting
-    def wait_until_ready(self, timeout: float) -> None:
-        """Until the simulator's service and the classifier's action publisher are matched."""
+    def wait_until_ready(self, timeout: float, settle: float = SETTLE) -> None:
+        """Until the simulator's service and the classifier's action publisher are matched, then
+        :meth:`settle` ``settle`` seconds for the classifier's and simulator's side of them."""
         ready = self.spin_until(lambda: self.reset_client.service_is_ready()
                                 and self.action_sub.get_publisher_count() > 0
                                 and self.observation_sub.get_publisher_count() > 0, timeout)
         if not ready:
             raise DriverError(f"the simulator and classifier nodes did not come up within {timeout:g} s")
+        self.settle(settle)
+
+    def wait_for_recorder(self, timeout: float, settle: float = SETTLE) -> None:
+        """Until a recorder node subscribes to every interface topic, then :meth:`settle` ``settle``
+        seconds so the publishers match it before the first message."""
+        from ..nodes.recorder_node import recorder_subscribed
+
+        if not self.spin_until(lambda: recorder_subscribed(self.node), timeout):
+            raise DriverError(f"the recorder node did not subscribe within {timeout:g} s")
+        self.settle(settle)
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed: int = -1, true_model: str = "", episode: int = 0, timeout: float = 10.0
