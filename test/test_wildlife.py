@@ -152,6 +152,27 @@ def test_default_policy_moves_are_open_and_take_the_shorter_way_round_a_wall():
     assert through <= 8 and all(c[1] < 4 for c in cells[:through]) and all(c[1] >= 4 for c in cells[through:])
 
 
+def test_the_distance_field_cache_changes_no_move(monkeypatch):
+    """Rollouts and default actions with the cache of distance fields equal those with a cache of
+    one field (recomputed at every change of target), on an obstacle-rich large grid."""
+    from activeclass_ros.domains import wildlife
+
+    def draws(problem):
+        rng = np.random.default_rng(3)
+        node = problem.root()
+        rolls = [problem.rollout(node, rng) for _ in range(40)]
+        return rolls, [problem.default_action(problem.sample_successor(node, a % 4, rng), rng) for a in range(40)]
+
+    overrides = {"grid_size": 60, "horizon": 60, "seed": 4}
+    cached = load_problem("wildlife", overrides)
+    assert cached._policy[5].shape[0] == wildlife.FIELD_CACHE_ROWS
+    monkeypatch.setattr(wildlife, "FIELD_CACHE_ROWS", 1)
+    single = load_problem("wildlife", overrides)
+    assert single._policy[5].shape[0] == 1
+    assert draws(cached) == draws(single)
+    assert len(set(cached._policy[7])) > 1  # several targets' fields were kept
+
+
 def test_heuristic_planner_needs_a_default_policy(medical):
     with pytest.raises(ValueError, match="no default policy"):
         make_planner("heuristic", medical)

@@ -27,6 +27,10 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+import numpy as np
+
+from .jit import njit
+
 
 class Outcome(IntEnum):
     """How a node (or a target episode) ended; ``OPEN`` while it goes on."""
@@ -63,3 +67,49 @@ GOAL_CODE = int(Outcome.CLASSIFIED)
 UNSAFE_CODE = int(Outcome.UNSAFE)
 HORIZON_CODE = int(Outcome.HORIZON_REACHED)
 COST_CODE = int(Outcome.COST_EXHAUSTED)
+
+
+@njit(cache=True)
+def outcome_codes(unsafe_state, beliefs, costs, steps, step_costs, bound_matrix, bound_lower, bound_upper,
+                  goal_matrix, goal_thresholds, tolerance, horizon, cost_limit):
+    """The rule above for ``n`` nodes, compiled: the int8 :class:`Outcome` code of each.
+
+    ``unsafe_state`` (n,) is whether the node's state is unsafe; ``beliefs`` (n, M); ``costs``
+    and ``steps`` (n,); ``step_costs`` (n, A) is ``C(s, a)``.  A belief bound ``r`` holds when
+    ``bound_lower[r] - tolerance <= sum_i bound_matrix[r, i] b(i) <= bound_upper[r] + tolerance``;
+    the goal when ``sum_i goal_matrix[g, i] b(i) >= goal_thresholds[g] - tolerance`` for some
+    ``g``; an action is affordable when ``e + C(s, a) <= cost_limit``.  The masses are summed
+    over the models in index order, as ``np.einsum`` does for these shapes.
+    """
+    n, n_models = beliefs.shape
+    out = np.empty(n, dtype=np.int8)
+    for k in range(n):
+        code = OPEN_CODE
+        if unsafe_state[k]:
+            code = UNSAFE_CODE
+        else:
+            for r in range(bound_matrix.shape[0]):
+                mass = 0.0
+                for i in range(n_models):
+                    mass += beliefs[k, i] * bound_matrix[r, i]
+                if mass < bound_lower[r] - tolerance or mass > bound_upper[r] + tolerance:
+                    code = UNSAFE_CODE
+                    break
+        if code == OPEN_CODE:
+            for g in range(goal_matrix.shape[0]):
+                mass = 0.0
+                for i in range(n_models):
+                    mass += beliefs[k, i] * goal_matrix[g, i]
+                if mass >= goal_thresholds[g] - tolerance:
+                    code = GOAL_CODE
+                    break
+        if code == OPEN_CODE and steps[k] >= horizon:
+            code = HORIZON_CODE
+        if code == OPEN_CODE:
+            code = COST_CODE
+            for a in range(step_costs.shape[1]):
+                if costs[k] + step_costs[k, a] <= cost_limit:
+                    code = OPEN_CODE
+                    break
+        out[k] = code
+    return out

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .model import THRESHOLD_TOLERANCE, Task
-from .outcome import Outcome
+from .outcome import Outcome, outcome_codes
 
 
 class ImpossibleObservation(ValueError):
@@ -191,28 +191,20 @@ class ClassificationProblem(ABC):
                  steps: np.ndarray | int = 0) -> np.ndarray:
         """The :class:`~activeclass_ros.core.outcome.Outcome` code (int8) of each node ``(s, b, e, k)``.
 
-        The one outcome rule, vectorised: unsafe (``B_safe``: unsafe state or a violated belief
+        The one outcome rule, compiled (:func:`~activeclass_ros.core.outcome.outcome_codes`): unsafe (``B_safe``: unsafe state or a violated belief
         bound), then the goal ``G`` (non-strict, within
         :data:`~activeclass_ros.core.model.THRESHOLD_TOLERANCE`), then no step left, then no
         affordable action; else open.  ``costs`` and ``steps`` default to those of the root.
         """
         states = np.atleast_1d(states)
-        beliefs = np.atleast_2d(beliefs)
-        costs = np.broadcast_to(np.asarray(costs, dtype=float), states.shape)
-        steps = np.broadcast_to(np.asarray(steps), states.shape)
-        unsafe = self.unsafe_states(states)
-        if len(self.bound_lower):
-            mass = _masses(beliefs, self.bound_matrix)
-            unsafe = unsafe | np.any(
-                (mass < self.bound_lower - THRESHOLD_TOLERANCE) | (mass > self.bound_upper + THRESHOLD_TOLERANCE),
-                axis=1,
-            )
-        goal = np.any(self.goal_mass(beliefs) >= self.goal_thresholds - THRESHOLD_TOLERANCE, axis=1)
-        limit = self.cost_bound + _cost_slack(self.cost_bound)
-        affordable = np.any(costs[:, None] + self.action_costs(states) <= limit, axis=1)
-        return np.select([unsafe, goal, steps >= self.horizon, ~affordable],
-                         [Outcome.UNSAFE, Outcome.CLASSIFIED, Outcome.HORIZON_REACHED, Outcome.COST_EXHAUSTED],
-                         Outcome.OPEN).astype(np.int8)
+        n = len(states)
+        costs = np.broadcast_to(np.asarray(costs, dtype=float), (n,))
+        steps = np.broadcast_to(np.asarray(steps, dtype=np.int64), (n,))
+        return outcome_codes(np.asarray(self.unsafe_states(states), dtype=np.bool_),
+                             np.ascontiguousarray(np.atleast_2d(beliefs), dtype=float), costs, steps,
+                             np.asarray(self.action_costs(states), dtype=float), self.bound_matrix, self.bound_lower,
+                             self.bound_upper, self.goal_matrix, self.goal_thresholds, THRESHOLD_TOLERANCE,
+                             self.horizon, self.cost_bound + _cost_slack(self.cost_bound))
 
     def outcome(self, node: Node) -> Outcome:
         """The :class:`~activeclass_ros.core.outcome.Outcome` of one node (see :meth:`outcomes`)."""

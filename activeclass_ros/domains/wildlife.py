@@ -73,6 +73,10 @@ CONFIG_KEYS = {"name", "grid_size", "obstacle_density", "seed", "attribute", "th
                "max_accuracy", "accuracy_decay", "horizon", "cost_bound"}
 #: The largest grid whose joint state fits the int64 encoding comfortably.
 MAX_GRID_SIZE = 1000
+#: The default policy's cache of distance fields: at most this many targets' fields ...
+FIELD_CACHE_ROWS = 64
+#: ... and this many cells in all (8 MiB; one field where a grid has more cells).
+FIELD_CACHE_CELLS = 1 << 20
 _STATE_NAME = re.compile(r"uav=r(\d+)c(\d+) a1=r(\d+)c(\d+)([NESW]) a2=r(\d+)c(\d+)([NESW])")
 
 
@@ -267,16 +271,19 @@ class WildlifeProblem(ClassificationProblem):
     def _policy_arguments(self) -> tuple:
         """The default policy's kernel arguments: the grid shape, the animals' axes, which
         animals the attribute asks about, the marginal confidence that settles one, and the
-        navigation's scratch (a distance field, its queue, and whose field it holds)."""
+        navigation's scratch: the cache of distance fields (:data:`FIELD_CACHE_CELLS` cells in all,
+        at most :data:`FIELD_CACHE_ROWS` targets), the search queue, and the cache's index."""
         attribute, level = self.task.attribute, float(max(self.goal_thresholds))
         if attribute == "joint":
             relevant, level = np.array([True, True]), math.sqrt(level)
         else:
             relevant = np.array([name == attribute for name in ANIMALS])
         grid = self.layout.grid
-        field = np.full(self.n_cells, -1, dtype=np.int64)  # scratch: the distance field of one target
+        rows = max(1, min(FIELD_CACHE_ROWS, FIELD_CACHE_CELLS // self.n_cells))
         return (grid.n_rows, grid.n_cols, np.array(self.layout.animal_axes, dtype=np.int64), relevant, level,
-                field, np.zeros(self.n_cells, dtype=np.int64), np.array([-1], dtype=np.int64))
+                np.empty((rows, self.n_cells), dtype=np.int64), np.zeros(self.n_cells, dtype=np.int64),
+                np.full(self.n_cells, -1, dtype=np.int64), np.full(rows, -1, dtype=np.int64),
+                np.zeros(1, dtype=np.int64))
 
     # ------------------------------------------------------------------ names and grid view
     def state_name(self, state: int) -> str:

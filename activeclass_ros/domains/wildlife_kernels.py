@@ -147,15 +147,33 @@ def _distance_field(target, uav_next, field, queue):
 
 
 @njit(cache=True)
-def _navigate(uav, target, u, uav_next, n_cols, field, queue, field_target):
+def _field_row(target, uav_next, fields, queue, row_of, owner, cursor):
+    """The row of ``fields`` that holds the distance field of ``target``.
+
+    ``fields`` caches the fields of the last ``len(owner)`` targets (a field depends on the
+    target and the map alone, so the cache changes no move, only how often one is computed):
+    ``row_of[cell]`` is the row of ``cell``'s field (-1: none), ``owner[row]`` the target a row
+    holds.  On a miss the row ``cursor[0]`` is taken in turn (round robin) and recomputed."""
+    row = row_of[target]
+    if row >= 0:
+        return row
+    row = cursor[0]
+    cursor[0] = (row + 1) % len(owner)
+    if owner[row] >= 0:
+        row_of[owner[row]] = -1
+    owner[row], row_of[target] = target, row
+    _distance_field(target, uav_next, fields[row], queue)
+    return row
+
+
+@njit(cache=True)
+def _navigate(uav, target, u, uav_next, n_cols, fields, queue, row_of, owner, cursor):
     """The move towards ``target``: near it (Manhattan <= 2) or out of its reach, :func:`_move_towards`;
-    else down the breadth-first distance field of ``target`` (kept in ``field`` for the next
-    call, ``field_target[0]`` says whose), random among equally short moves."""
+    else down the breadth-first distance field of ``target`` (cached by :func:`_field_row`),
+    random among equally short moves."""
     gap = abs(target // n_cols - uav // n_cols) + abs(target % n_cols - uav % n_cols)
     if gap > 2:
-        if field_target[0] != target:
-            _distance_field(target, uav_next, field, queue)
-            field_target[0] = target
+        field = fields[_field_row(target, uav_next, fields, queue, row_of, owner, cursor)]
         if field[uav] > 0:
             best, ties, pick = field[uav], 0, -1
             for a in range(4):
@@ -199,8 +217,8 @@ def _move_towards(uav, target, u, uav_next, n_cols):
 
 
 @njit(cache=True)
-def _default_action(state, belief, u, n_cells, uav_next, n_rows, n_cols, axes, relevant, settled, field, queue,
-                    field_target):
+def _default_action(state, belief, u, n_cells, uav_next, n_rows, n_cols, axes, relevant, settled, fields, queue,
+                    row_of, owner, cursor):
     """:meth:`WildlifeProblem.default_action`: intercept the unsettled relevant animal (marginal
     confidence below ``settled``) that comes first in the quicker visiting order (both
     unsettled: ``k_1 + k_2`` of either order), or the least certain relevant one if none is."""
@@ -227,13 +245,13 @@ def _default_action(state, belief, u, n_cells, uav_next, n_rows, n_cols, axes, r
     else:
         j = open_j if unsettled == 1 else least_j
         target = _intercept(uav, subs[j], axes[j], n_rows, n_cols, 0)[1]
-    return _navigate(uav, target, u, uav_next, n_cols, field, queue, field_target)
+    return _navigate(uav, target, u, uav_next, n_cols, fields, queue, row_of, owner, cursor)
 
 
 @njit(cache=True)
 def _rollout(state, belief, cost, step, uniforms, horizon, cost_limit, goal_matrix, goal_floor, n_cells, uav_next,
              animal_next, n_cols, reach, offset_accuracy, between, between_valid, blocked, n_rows, policy_cols, axes,
-             relevant, settled, field, queue, field_target):
+             relevant, settled, fields, queue, row_of, owner, cursor):
     """:meth:`WildlifeProblem.rollout`: four uniforms per step (tie-break, model, o_1, o_2);
     returns ``(1 or 0, steps taken)``."""
     b = belief.copy()
@@ -248,7 +266,7 @@ def _rollout(state, belief, cost, step, uniforms, horizon, cost_limit, goal_matr
         if step >= horizon or cost + 1.0 > cost_limit:
             return 0.0, taken
         action = _default_action(state, b, uniforms[u], n_cells, uav_next, n_rows, policy_cols, axes, relevant,
-                                 settled, field, queue, field_target)
+                                 settled, fields, queue, row_of, owner, cursor)
         state, uav, c1, c2 = _step(state, action, n_cells, uav_next, animal_next)
         p1 = _pair_accuracy(uav, c1, n_cols, reach, offset_accuracy, between, between_valid, blocked)
         p2 = _pair_accuracy(uav, c2, n_cols, reach, offset_accuracy, between, between_valid, blocked)
