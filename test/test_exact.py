@@ -346,9 +346,16 @@ def test_merge_labels_guarantees():
     np.testing.assert_array_equal(first, [0, 2, 3, 4])
 
 
-def test_hashed_merge_is_merge_labels():
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_hashed_merge_is_merge_labels(threads, monkeypatch):
     """The compiled hash merge gives merge_labels' groups, representatives and numbering, also for
-    chains of nodes each within delta of the next and for pairs that straddle cell boundaries."""
+    chains of nodes each within delta of the next and for pairs that straddle cell boundaries,
+    with the buckets merged by one thread or split between several."""
+    from activeclass_ros.core import expansion_kernel
+
+    monkeypatch.setattr(expansion_kernel, "MERGE_THREADS", threads)
+    monkeypatch.setattr(expansion_kernel, "THREADED_MERGE_MIN", 0)
+    monkeypatch.setattr(expansion_kernel, "_POOL", [])
     rng = np.random.default_rng(7)
     delta = MERGE_RESOLUTION
     centres = rng.integers(0, 50, size=(400, 2)) * 3 * delta + 1e-3  # some cells, shared by many nodes
@@ -357,7 +364,7 @@ def test_hashed_merge_is_merge_labels():
     beliefs = np.column_stack([coords[:, 1], 1 - coords[:, 1]])
     expected = merge_labels(states, coords[:, 0], beliefs)
     assert 100 < len(expected[1]) < 2500, "premise: many groups, many merged"
-    got = merge_layer(states[:, None].astype(np.int64), np.column_stack([coords[:, 0], beliefs[:, :-1]]))
+    got = merge_layer(states[:, None].astype(np.int64), coords[:, 0].copy(), beliefs)
     for want, have in zip(expected, got):
         np.testing.assert_array_equal(have, want)
 

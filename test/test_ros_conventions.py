@@ -213,7 +213,8 @@ def test_diagnostics_are_published_about_once_a_second_with_meaningful_levels(do
         driver.node.create_subscription(DiagnosticArray, ri.DIAGNOSTICS.name,
                                         lambda m: arrays.append((time.monotonic(), m)), ri.DIAGNOSTICS.qos)
         driver.wait_until_ready(60.0)
-        driver.run_episodes(2, ("t0",), timeout=20.0)
+        log = driver.run_episodes(2, ("t0",), timeout=20.0)
+        assert log.summary()["outcomes"]["TIMEOUT"] == 0, "\n".join(n.tail(30) for n in nodes)
         statuses = lambda name: [(t, s) for t, a in arrays for s in a.status if s.name == name]  # noqa: E731
         assert driver.spin_until(lambda: len(statuses("classifier: planning")) >= 3, 5.0)
         _, ok = statuses("classifier: planning")[-1]

@@ -137,8 +137,7 @@ def unfold(problem: ClassificationProblem, root: Node | None = None, compiled: b
         if len(succ.prob) == 0:
             break
         if compiled:
-            coords = np.column_stack([succ.next_cost, succ.next_belief[:, :-1]])
-            inverse, first = merge_layer(succ.next_state[:, None], coords)
+            inverse, first = merge_layer(succ.next_state[:, None], succ.next_cost, succ.next_belief)
         else:
             inverse, first = merge_labels(succ.next_state, succ.next_cost, succ.next_belief)
         layer.edge_parent, layer.edge_action = open_nodes[succ.parent], succ.action

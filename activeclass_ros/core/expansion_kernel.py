@@ -23,6 +23,9 @@ once per layer instead of one numpy call per action and a sort-based merge:
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from .jit import njit
@@ -85,7 +88,7 @@ def explicit_layer(states, beliefs, costs, step_costs, cost_limit, indptr, next_
             out_cost[:m])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _root(parent, k):
     while parent[k] != k:
         parent[k] = parent[parent[k]]  # path halving
@@ -93,7 +96,7 @@ def _root(parent, k):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _same_row(columns, k, r):
     for c in range(columns.shape[1]):
         if columns[k, c] != columns[r, c]:
@@ -101,24 +104,59 @@ def _same_row(columns, k, r):
     return True
 
 
-@njit(cache=True)
-def merge_layer(exact, coords):
+def merge_layer(exact, costs, beliefs):
     """Group equal nodes: :func:`~activeclass_ros.core.node_merge.merge_labels` by hashing.
 
-    ``exact`` holds the columns compared exactly (``(n, e)`` int64, the first one a state index),
-    ``coords`` the cost and the first ``|M| - 1`` belief entries (``(n, d)``).  Returns
-    ``(inverse, first)`` as ``merge_labels``.
+    ``exact`` holds the columns compared exactly (``(n, e)`` int64, the first one a state index);
+    the coordinates are the cost ``costs`` (n,) and the first ``|M| - 1`` belief entries of
+    ``beliefs`` (n, M), ``d = |M|`` of them.  Returns ``(inverse, first)`` as ``merge_labels``.
 
     Equal nodes have equal states, so the nodes are bucketed by state (a stable counting sort,
-    which keeps the index order within a bucket) and each bucket is merged alone, with a hash
-    table of its own size that stays in cache (2x faster than one table for the layer).  A
-    node whose cell on a grid is its component root's cell is not looked up on that grid: the
-    root's entry already leads that cell to the component (the root, a smaller index, came
-    first and, being a root then, was looked up), so the components do not change.
+    which keeps the index order within a bucket, :func:`_bucketed`) and each bucket is merged
+    alone (:func:`_merge_buckets`), with a hash table of its own size that stays in cache (2x
+    faster than one table for the layer).  Buckets share nothing, so a layer of at least
+    :data:`THREADED_MERGE_MIN` entries has its buckets split between :data:`MERGE_THREADS`
+    threads (the kernels release the GIL); every bucket is still merged by one thread in index
+    order, so the result does not depend on the threads.
     """
-    n, d = coords.shape
+    exact = np.ascontiguousarray(exact, dtype=np.int64)
+    starts, order, scaled, sorted_exact = _bucketed(exact, np.ascontiguousarray(costs, dtype=float),
+                                                    np.ascontiguousarray(beliefs, dtype=float))
+    parent = np.arange(len(order))  # union-find over positions; the smaller position (= node index) is the root
+    n_buckets = len(starts) - 1
+    threads = MERGE_THREADS if len(order) >= THREADED_MERGE_MIN else 1
+    if threads == 1:
+        _merge_buckets(starts, 0, n_buckets, scaled, sorted_exact, parent)
+    else:  # bucket ranges of about equal entries
+        cuts = np.searchsorted(starts, np.linspace(0, len(order), threads + 1)[1:-1])
+        bounds = [0, *cuts.tolist(), n_buckets]
+        list(_pool().map(lambda k: _merge_buckets(starts, bounds[k], bounds[k + 1], scaled, sorted_exact, parent),
+                         range(threads)))
+    return _numbered(parent, order)
+
+
+#: Threads that merge the buckets of a large layer (:func:`merge_layer`): the CPUs this
+#: process may use, at most 4.
+MERGE_THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+#: Entries from which a layer's merge is split between threads (below, one thread is faster).
+THREADED_MERGE_MIN = 200_000
+_POOL: list[ThreadPoolExecutor] = []
+
+
+def _pool() -> ThreadPoolExecutor:
+    if not _POOL:
+        _POOL.append(ThreadPoolExecutor(MERGE_THREADS, thread_name_prefix="activeclass-merge"))
+    return _POOL[0]
+
+
+@njit(cache=True, nogil=True)
+def _bucketed(exact, costs, beliefs):
+    """The stable counting sort of :func:`merge_layer` by state: ``(starts, order, scaled,
+    sorted_exact)`` -- bucket ``b`` holds positions ``starts[b]:starts[b + 1]``, ``order[p]`` is
+    the node at position ``p``, ``scaled[p]`` its coordinates in cells, ``sorted_exact[p]`` its
+    exact columns."""
+    n, d = beliefs.shape
     n_exact = exact.shape[1]
-    width = n_exact + d
     n_buckets = 1
     for k in range(n):
         n_buckets = max(n_buckets, exact[k, 0] + 1)
@@ -132,24 +170,37 @@ def merge_layer(exact, coords):
     for k in range(n):
         order[fill[exact[k, 0]]] = k
         fill[exact[k, 0]] += 1
-    scaled = np.empty((n, d))  # by position: coordinates in cells, the exact columns
+    scaled = np.empty((n, d))
     sorted_exact = np.empty((n, n_exact), dtype=np.int64)
     for p in range(n):
         k = order[p]
-        for c in range(d):
-            scaled[p, c] = coords[k, c] / MERGE_RESOLUTION
+        scaled[p, 0] = costs[k] / MERGE_RESOLUTION
+        for c in range(1, d):
+            scaled[p, c] = beliefs[k, c - 1] / MERGE_RESOLUTION
         for c in range(n_exact):
             sorted_exact[p, c] = exact[k, c]
-    parent = np.arange(n)  # union-find over positions; the smaller position (= node index) is the root
+    return starts, order, scaled, sorted_exact
+
+
+@njit(cache=True, nogil=True)
+def _merge_buckets(starts, b_lo, b_hi, scaled, sorted_exact, parent):
+    """Unite the nodes of buckets ``b_lo:b_hi`` that share a cell on one of the ``d + 1`` grids.
+
+    A node whose cell on a grid is its component root's cell is not looked up on that grid: the
+    root's entry already leads that cell to the component (the root, a smaller index, came
+    first and, being a root then, was looked up), so the components do not change."""
+    d = scaled.shape[1]
+    n_exact = sorted_exact.shape[1]
+    width = n_exact + d
     largest = 0
-    for b in range(n_buckets):
+    for b in range(b_lo, b_hi):
         largest = max(largest, starts[b + 1] - starts[b])
     size = 1
     while size < 2 * largest:
         size *= 2
     table = np.empty(size, dtype=np.int64)  # positions within the bucket, -1: empty slot
     cells = np.empty((largest, width), dtype=np.int64)  # the bucket's rows of grid_cells(...)[j]
-    for b in range(n_buckets):
+    for b in range(b_lo, b_hi):
         lo, m = starts[b], starts[b + 1] - starts[b]
         if m == 0:
             continue
@@ -186,6 +237,13 @@ def merge_layer(exact, coords):
                             parent[mine] = other
                         break
                     slot = (slot + np.uint64(1)) & mask
+
+
+@njit(cache=True, nogil=True)
+def _numbered(parent, order):
+    """``(inverse, first)`` of :func:`merge_layer` from the union-find over positions: groups
+    numbered in order of their representative, the smallest member."""
+    n = len(order)
     root = np.empty(n, dtype=np.int64)
     is_first = np.zeros(n, dtype=np.bool_)
     for p in range(n):
@@ -195,7 +253,7 @@ def merge_layer(exact, coords):
     group = np.empty(n, dtype=np.int64)
     first = np.empty(n, dtype=np.int64)
     groups = 0
-    for k in range(n):  # groups numbered in order of their representative, the smallest member
+    for k in range(n):
         if is_first[k]:
             group[k], first[groups] = groups, k
             groups += 1

@@ -198,8 +198,9 @@ class ClassificationProblem(ABC):
         """
         states = np.atleast_1d(states)
         n = len(states)
-        costs = np.broadcast_to(np.asarray(costs, dtype=float), (n,))
-        steps = np.broadcast_to(np.asarray(steps, dtype=np.int64), (n,))
+        costs, steps = np.asarray(costs, dtype=float), np.asarray(steps, dtype=np.int64)
+        costs = np.full(n, costs) if costs.ndim == 0 else costs  # (np.broadcast_to costs ~15 us a call)
+        steps = np.full(n, steps) if steps.ndim == 0 else steps
         return outcome_codes(np.asarray(self.unsafe_states(states), dtype=np.bool_),
                              np.ascontiguousarray(np.atleast_2d(beliefs), dtype=float), costs, steps,
                              np.asarray(self.action_costs(states), dtype=float), self.bound_matrix, self.bound_lower,
