@@ -38,6 +38,8 @@ from reference_stormpy import export_layers, stormpy_pmax  # noqa: E402
 LAMBDAS = {"a": (0.8, 0.7), "b": (0.9, 0.8), "c": (0.95, 0.9)}
 #: Targets of the issue: (lambda, safe, H) -> seconds of unfold + DP.
 TARGETS = {("c", True, 8): 0.020, ("c", True, 20): 0.020}
+#: ... and the speed-up over the plain-Python reference at lambda_c, safe, H = 20.
+PLAIN_PYTHON_TARGET = (("c", True, 20), 65.0)
 
 
 def best_of(repeat: int, function):
@@ -101,6 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     targets = [{"lambda": lam, "safe": safe, "horizon": h, "limit_seconds": limit,
                 "seconds": by_case[lam, safe, h]["seconds"], "met": by_case[lam, safe, h]["seconds"] < limit}
                for (lam, safe, h), limit in TARGETS.items() if (lam, safe, h) in by_case]
+    case, factor = PLAIN_PYTHON_TARGET
+    if case in by_case:
+        speedup = by_case[case]["speedup_over_plain_python"]
+        targets.append({"lambda": case[0], "safe": case[1], "horizon": case[2], "min_speedup_over_plain_python": factor,
+                        "speedup_over_plain_python": speedup, "met": speedup >= factor})
     print(json.dumps({
         "benchmark": "exact solver, medical example (Section 5.1), D = 10",
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),

@@ -101,7 +101,7 @@ class BeliefGraph:
     def add_nodes(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """Ids of the given nodes, adding those not in the graph (the merge rule of
         :class:`~activeclass_ros.core.node_merge.MergeIndex`, in compiled hash tables:
-        :class:`~activeclass_ros.core.expansion_kernel.HashedMergeIndex`; vectorised outcome tests)."""
+        :class:`~activeclass_ros.core.expansion_kernel.HashedMergeIndex`; the compiled outcome rule)."""
         ids, new = self._index.ids(grid_cells(np.column_stack([states, steps]), costs, beliefs), self.n_nodes)
         if new:
             self._register(states[new], beliefs[new], costs[new], steps[new])
