@@ -33,6 +33,8 @@ from timing import median_seconds
 def intruder(quick: bool) -> dict:
     problem = load_problem("intruder")
     solution = solve_exact(problem)
+    # first: the peak RSS growth it reports must not be hidden by the larger unfoldings below
+    h23 = intruder_h23(problem.with_task(horizon=23, cost_bound=math.inf), quick)
     out = {"H6_D8_seconds": median_seconds(lambda: solve_exact(problem), 3 if quick else 20), "H6_D8_value": solution.value,
            "H6_D8_nodes": solution.n_nodes}
     budget = 1.0 if quick else 10.0
@@ -50,7 +52,7 @@ def intruder(quick: bool) -> dict:
                 break
             horizon += 1 if cost_bound == math.inf else 2
         out[f"largest_H_within_{budget:g}s_{label}"] = reached[-1] if reached else None
-    out["H23_no_cost_bound"] = intruder_h23(problem.with_task(horizon=23, cost_bound=math.inf), quick)
+    out["H23_no_cost_bound"] = h23
     return out
 
 
