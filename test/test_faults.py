@@ -2,7 +2,7 @@
 targets, signals during the classifier's warm-up, a busy ROS domain (docs/ros.md, "Protocol").
 
 Every test runs on its own random ``ROS_DOMAIN_ID`` with discovery limited to this host (the
-``domain`` fixture of test_nodes).  The simulator re-sends after 0.5 s here (default 2 s), so
+``domain`` fixture of test_nodes).  The simulator re-sends after 1 s here (default 2 s), so
 a recovery takes a few seconds, most of it the restarted node's start-up.
 """
 
@@ -27,7 +27,7 @@ from test_nodes import Probe, domain  # noqa: F401 - the fixture
 
 pytestmark = pytest.mark.ros
 PARAMS = config_dir() / "params"
-RESEND = 0.5
+RESEND = 1.0
 
 
 class Watcher(Probe):
@@ -82,8 +82,10 @@ def kill9(node: NodeProcess) -> None:
 # min_subscribers: the classifier and the watcher (which must see every decision: a killed
 # classifier takes its latched ones with it)
 SIMULATOR = dict(scenario="intruder", n_targets=2, seed=4, resend_timeout=RESEND, min_subscribers=2)
-# each step plans for the whole deadline: a kill right after a report lands inside its episode
-CLASSIFIER = dict(scenario="intruder", planner="mcts", samples=10**6, deadline=0.3)
+# each step plans for the whole deadline (below RESEND: no report is re-sent while it plans), so
+# a kill right after a report lands inside its episode even when the test process is held up
+# for a few hundred milliseconds on a loaded machine (at 0.3 s that once missed)
+CLASSIFIER = dict(scenario="intruder", planner="mcts", samples=10**6, deadline=0.6)
 
 
 def mid_episode(watch: "Watcher") -> bool:

@@ -88,7 +88,7 @@ def explicit_layer(states, beliefs, costs, step_costs, cost_limit, indptr, next_
             out_cost[:m])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _root(parent, k):
     while parent[k] != k:
         parent[k] = parent[parent[k]]  # path halving
@@ -96,7 +96,7 @@ def _root(parent, k):
     return k
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _same_row(columns, k, r):
     for c in range(columns.shape[1]):
         if columns[k, c] != columns[r, c]:
@@ -149,7 +149,7 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL[0]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _bucketed(exact, costs, beliefs):
     """The stable counting sort of :func:`merge_layer` by state: ``(starts, order, scaled,
     sorted_exact)`` -- bucket ``b`` holds positions ``starts[b]:starts[b + 1]``, ``order[p]`` is
@@ -182,7 +182,7 @@ def _bucketed(exact, costs, beliefs):
     return starts, order, scaled, sorted_exact
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _merge_buckets(starts, b_lo, b_hi, scaled, sorted_exact, parent):
     """Unite the nodes of buckets ``b_lo:b_hi`` that share a cell on one of the ``d + 1`` grids.
 
@@ -239,7 +239,7 @@ def _merge_buckets(starts, b_lo, b_hi, scaled, sorted_exact, parent):
                     slot = (slot + np.uint64(1)) & mask
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _numbered(parent, order):
     """``(inverse, first)`` of :func:`merge_layer` from the union-find over positions: groups
     numbered in order of their representative, the smallest member."""
