@@ -313,7 +313,10 @@ def test_bag_player_publishes_clock_and_a_node_with_use_sim_time_follows_it(doma
         assert driver.spin_until(lambda: driver.node.count_publishers(ri.DECISION_TOPIC) > 0, 60.0)
         player = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
                                    "--topics", "/" + ri.OBSERVATION_TOPIC, "--rate", "0.05", "--clock", "50",
-                                   "--wait-for-subscribers", "30"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   # the classifier and this driver subscribe to both topics: wait for
+                                   # both, else the classifier's /clock subscription alone starts the play
+                                   "--wait-for-subscribers", "30", "--subscribers", "2"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                   text=True)
         driver.spin_until(lambda: player.poll() is not None, 60.0)
         out = player.communicate(timeout=10)[0]

@@ -1,7 +1,7 @@
 """Bag player node: republishes a bag's topics onto the live graph at the recorded timing.
 
-``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S] [--delay S] [--ack-timeout S]
-[--clock [HZ]] [--ros-args ...]``.  BAG is an .mcap file or a rosbag2 directory, streamed.  Messages go out
+``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S [--subscribers N]] [--delay S]
+[--ack-timeout S] [--clock [HZ]] [--ros-args ...]``.  BAG is an .mcap file or a rosbag2 directory, streamed.  Messages go out
 as recorded (serialized CDR, no decode), in log-time order, spaced by their recorded gaps
 divided by ``--rate`` (``inf``: as fast as they are delivered), with the QoS of
 :mod:`activeclass_ros.nodes.ros_interface` (latched topics stay transient local).  A topic whose
@@ -54,6 +54,8 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
                    help="only these recorded topics (default: every activeclass topic of the bag)")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
                    help="first wait (at most this long) until every republished topic (and /clock) has a subscriber")
+    p.add_argument("--subscribers", type=int, default=1, metavar="N",
+                   help="with --wait-for-subscribers: wait for N subscribers on every topic (default 1)")
     p.add_argument("--delay", type=float, default=0.5, help="then wait this long before the first message")
     p.add_argument("--ack-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="how long to wait for subscribers to acknowledge a window of messages")
@@ -124,12 +126,12 @@ class BagPlayerNode(Node):
         self.deliveries = {p.name: Delivery(self.publishers_by_topic[p.name], max(1, p.topic.qos.depth // 2),
                                             ack_timeout) for p in topics}
 
-    def wait_for_subscribers(self, timeout: float) -> bool:
-        """Until every publisher (``/clock``'s too, with ``--clock``) has a subscriber, at most
-        ``timeout`` seconds; whether they all do."""
+    def wait_for_subscribers(self, timeout: float, count: int = 1) -> bool:
+        """Until every publisher (``/clock``'s too, with ``--clock``) has ``count`` subscribers, at
+        most ``timeout`` seconds; whether they all do."""
         publishers = [*self.publishers_by_topic.values(), *([self.clock_pub] if self.clock_pub is not None else [])]
         end = time.monotonic() + timeout
-        while not all(p.get_subscription_count() for p in publishers):
+        while not all(p.get_subscription_count() >= count for p in publishers):
             if time.monotonic() >= end:
                 return False
             time.sleep(0.05)
@@ -206,8 +208,10 @@ def main(args: list[str] | None = None) -> int:
         return 2
     undelivered = 0
     try:
-        if options.wait_for_subscribers > 0 and not node.wait_for_subscribers(options.wait_for_subscribers):
-            logger.warning(f"not every topic has a subscriber after {options.wait_for_subscribers:g} s; playing anyway")
+        if options.wait_for_subscribers > 0 and not node.wait_for_subscribers(options.wait_for_subscribers,
+                                                                              options.subscribers):
+            logger.warning(f"not every topic has {options.subscribers} subscriber(s) after "
+                           f"{options.wait_for_subscribers:g} s; playing anyway")
         _, undelivered = node.play(options.rate, options.delay)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
