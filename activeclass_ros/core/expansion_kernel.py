@@ -114,23 +114,24 @@ def merge_layer(exact, costs, beliefs):
     Equal nodes have equal states, so the nodes are bucketed by state (a stable counting sort,
     which keeps the index order within a bucket, :func:`_bucketed`) and each bucket is merged
     alone (:func:`_merge_buckets`), with a hash table of its own size that stays in cache (2x
-    faster than one table for the layer).  Buckets share nothing, so a layer of at least
+    faster than one table for the layer) and keys without the state, which the bucket's nodes
+    share.  Buckets share nothing, so a layer of at least
     :data:`THREADED_MERGE_MIN` entries has its buckets split between :data:`MERGE_THREADS`
     threads (the kernels release the GIL); every bucket is still merged by one thread in index
     order, so the result does not depend on the threads.
     """
     exact = np.ascontiguousarray(exact, dtype=np.int64)
-    starts, order, scaled, sorted_exact = _bucketed(exact, np.ascontiguousarray(costs, dtype=float),
-                                                    np.ascontiguousarray(beliefs, dtype=float))
+    starts, order, scaled, others = _bucketed(exact, np.ascontiguousarray(costs, dtype=float),
+                                              np.ascontiguousarray(beliefs, dtype=float))
     parent = np.arange(len(order))  # union-find over positions; the smaller position (= node index) is the root
     n_buckets = len(starts) - 1
     threads = MERGE_THREADS if len(order) >= THREADED_MERGE_MIN else 1
     if threads == 1:
-        _merge_buckets(starts, 0, n_buckets, scaled, sorted_exact, parent)
+        _merge_buckets(starts, 0, n_buckets, scaled, others, parent)
     else:  # bucket ranges of about equal entries
         cuts = np.searchsorted(starts, np.linspace(0, len(order), threads + 1)[1:-1])
         bounds = [0, *cuts.tolist(), n_buckets]
-        list(_pool().map(lambda k: _merge_buckets(starts, bounds[k], bounds[k + 1], scaled, sorted_exact, parent),
+        list(_pool().map(lambda k: _merge_buckets(starts, bounds[k], bounds[k + 1], scaled, others, parent),
                          range(threads)))
     return _numbered(parent, order)
 
@@ -152,9 +153,9 @@ def _pool() -> ThreadPoolExecutor:
 @njit(cache=True)
 def _bucketed(exact, costs, beliefs):
     """The stable counting sort of :func:`merge_layer` by state: ``(starts, order, scaled,
-    sorted_exact)`` -- bucket ``b`` holds positions ``starts[b]:starts[b + 1]``, ``order[p]`` is
-    the node at position ``p``, ``scaled[p]`` its coordinates in cells, ``sorted_exact[p]`` its
-    exact columns."""
+    others)`` -- bucket ``b`` holds positions ``starts[b]:starts[b + 1]``, ``order[p]`` is the
+    node at position ``p``, ``scaled[p]`` its coordinates in cells, ``others[p]`` its exact
+    columns after the state (the state is the bucket's: no need to compare it)."""
     n, d = beliefs.shape
     n_exact = exact.shape[1]
     n_buckets = 1
@@ -171,26 +172,26 @@ def _bucketed(exact, costs, beliefs):
         order[fill[exact[k, 0]]] = k
         fill[exact[k, 0]] += 1
     scaled = np.empty((n, d))
-    sorted_exact = np.empty((n, n_exact), dtype=np.int64)
+    others = np.empty((n, n_exact - 1), dtype=np.int64)
     for p in range(n):
         k = order[p]
         scaled[p, 0] = costs[k] / MERGE_RESOLUTION
         for c in range(1, d):
             scaled[p, c] = beliefs[k, c - 1] / MERGE_RESOLUTION
-        for c in range(n_exact):
-            sorted_exact[p, c] = exact[k, c]
-    return starts, order, scaled, sorted_exact
+        for c in range(1, n_exact):
+            others[p, c - 1] = exact[k, c]
+    return starts, order, scaled, others
 
 
 @njit(cache=True)
-def _merge_buckets(starts, b_lo, b_hi, scaled, sorted_exact, parent):
+def _merge_buckets(starts, b_lo, b_hi, scaled, others, parent):
     """Unite the nodes of buckets ``b_lo:b_hi`` that share a cell on one of the ``d + 1`` grids.
 
     A node whose cell on a grid is its component root's cell is not looked up on that grid: the
     root's entry already leads that cell to the component (the root, a smaller index, came
     first and, being a root then, was looked up), so the components do not change."""
     d = scaled.shape[1]
-    n_exact = sorted_exact.shape[1]
+    n_exact = others.shape[1]  # exact columns but the state, which all of a bucket share
     width = n_exact + d
     largest = 0
     for b in range(b_lo, b_hi):
@@ -212,7 +213,7 @@ def _merge_buckets(starts, b_lo, b_hi, scaled, sorted_exact, parent):
             offset = j / (d + 1)
             for p in range(m):
                 for c in range(n_exact):
-                    cells[p, c] = sorted_exact[lo + p, c]
+                    cells[p, c] = others[lo + p, c]
                 for c in range(d):
                     cells[p, n_exact + c] = np.int64(np.floor(scaled[lo + p, c] + offset))
             table[:bucket_size] = -1
