@@ -110,21 +110,32 @@ def start_pair_mid_episode(watch: "Watcher", nodes, when: str):
 @pytest.mark.slow
 @pytest.mark.parametrize("when", ["episode 0", "later"])
 def test_classifier_killed_and_restarted_the_loop_resumes(domain, nodes, when):  # noqa: F811
+    """kill -9 of the classifier right after a report of an open episode, and a restart: the new
+    classifier answers the re-sent report of the episode it never saw start with ABORTED, and
+    the loop goes on by itself.  A kill that still falls between two episodes loses nothing
+    (nothing to abort): then the restarted classifier is killed again, at most three times."""
     with Watcher(domain) as watch:
         simulator, classifier, run = start_pair_mid_episode(watch, nodes, when)
-        kill9(classifier)
-        before = len(watch.decided(run))
-        killed = time.monotonic()
-        nodes.start("classifier", **CLASSIFIER)
-        # the restarted classifier answers the re-sent reports of the episode it never saw start
-        # with ABORTED, and the simulator goes on with its next episodes by itself
-        assert watch.spin_until(lambda: len(watch.decided(run)) >= before + 6, 60.0), simulator.tail()
-        recovery = time.monotonic() - killed
-        simulator.check_alive()
+        logs = []
+        for _ in range(3):
+            kill9(classifier)
+            before = len(watch.decided(run))
+            killed = time.monotonic()
+            logs.append(classifier.tail(40))
+            classifier = nodes.start("classifier", **CLASSIFIER)
+            # the simulator re-sends, and goes on with its next episodes by itself
+            assert watch.spin_until(lambda: len(watch.decided(run)) >= before + 6, 60.0), simulator.tail()
+            recovery = time.monotonic() - killed
+            assert recovery < 30.0
+            simulator.check_alive()
+            if any(d.outcome == ClassificationDecision.ABORTED for d in watch.decided(run)):
+                break
+            watch.last_observation = None  # again, right after a fresh report of an open episode
+            assert watch.spin_until(lambda: mid_episode(watch), 30.0)
     aborted = [d for d in watch.decided(run) if d.outcome == ClassificationDecision.ABORTED]
-    assert aborted and all("never arrived" in d.detail for d in aborted), [d.detail for d in aborted]
+    assert aborted and all("never arrived" in d.detail for d in aborted), (
+        [d.detail for d in aborted], logs, classifier.tail(40), simulator.tail(40))
     assert "re-sent the last report" in simulator.log_path.read_text()
-    assert recovery < 30.0
     episodes = sorted({d.episode for d in watch.decided(run)})
     assert episodes == list(range(len(episodes)))  # no episode left without a decision
 
