@@ -138,7 +138,7 @@ def merge_layer(exact, costs, beliefs):
 
 #: Threads that merge the buckets of a large layer (:func:`merge_layer`): the CPUs this
 #: process may use, at most 4.
-MERGE_THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+MERGE_THREADS = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 #: Entries from which a layer's merge is split between threads (below, one thread is faster).
 THREADED_MERGE_MIN = 200_000
 _POOL: list[ThreadPoolExecutor] = []
@@ -191,8 +191,8 @@ def _merge_buckets(starts, b_lo, b_hi, scaled, others, parent):
     root's entry already leads that cell to the component (the root, a smaller index, came
     first and, being a root then, was looked up), so the components do not change."""
     d = scaled.shape[1]
-    n_exact = others.shape[1]  # exact columns but the state, which all of a bucket share
-    width = n_exact + d
+    n_others = others.shape[1]  # the exact columns but the state, which all of a bucket share
+    width = n_others + d
     largest = 0
     for b in range(b_lo, b_hi):
         largest = max(largest, starts[b + 1] - starts[b])
@@ -212,10 +212,10 @@ def _merge_buckets(starts, b_lo, b_hi, scaled, others, parent):
         for j in range(d + 1):  # the d + 1 offset grids
             offset = j / (d + 1)
             for p in range(m):
-                for c in range(n_exact):
+                for c in range(n_others):
                     cells[p, c] = others[lo + p, c]
                 for c in range(d):
-                    cells[p, n_exact + c] = np.int64(np.floor(scaled[lo + p, c] + offset))
+                    cells[p, n_others + c] = np.int64(np.floor(scaled[lo + p, c] + offset))
             table[:bucket_size] = -1
             for p in range(m):
                 mine = _root(parent, lo + p)

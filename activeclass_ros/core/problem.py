@@ -191,10 +191,11 @@ class ClassificationProblem(ABC):
                  steps: np.ndarray | int = 0) -> np.ndarray:
         """The :class:`~activeclass_ros.core.outcome.Outcome` code (int8) of each node ``(s, b, e, k)``.
 
-        The one outcome rule, compiled (:func:`~activeclass_ros.core.outcome.outcome_codes`): unsafe (``B_safe``: unsafe state or a violated belief
-        bound), then the goal ``G`` (non-strict, within
-        :data:`~activeclass_ros.core.model.THRESHOLD_TOLERANCE`), then no step left, then no
-        affordable action; else open.  ``costs`` and ``steps`` default to those of the root.
+        The one outcome rule, compiled (:func:`~activeclass_ros.core.outcome.outcome_codes`):
+        unsafe (``B_safe``: unsafe state or a violated belief bound), then the goal ``G``
+        (non-strict, within :data:`~activeclass_ros.core.model.THRESHOLD_TOLERANCE`), then no step
+        left, then no affordable action; else open.  ``costs`` and ``steps`` default to those of
+        the root.
         """
         states = np.atleast_1d(states)
         n = len(states)

@@ -1,9 +1,9 @@
 """Bag player node: republishes a bag's topics onto the live graph at the recorded timing.
 
 ``bag_player BAG [--rate R] [--topics T ...] [--wait-for-subscribers S [--subscribers N]] [--delay S]
-[--ack-timeout S] [--clock [HZ]] [--ros-args ...]``.  BAG is an .mcap file or a rosbag2 directory, streamed.  Messages go out
-as recorded (serialized CDR, no decode), in log-time order, spaced by their recorded gaps
-divided by ``--rate`` (``inf``: as fast as they are delivered), with the QoS of
+[--ack-timeout S] [--clock [HZ]] [--ros-args ...]``.  BAG is an .mcap file or a rosbag2 directory,
+streamed.  Messages go out as recorded (serialized CDR, no decode), in log-time order, spaced by
+their recorded gaps divided by ``--rate`` (``inf``: as fast as they are delivered), with the QoS of
 :mod:`activeclass_ros.nodes.ros_interface` (latched topics stay transient local).  A topic whose
 recorded definition differs from the installed one is refused with one line, since
 subscribers would misread its bytes; a bag with no activeclass topic is an error.  With
