@@ -20,7 +20,8 @@ from reference_stormpy import OPEN, dense_transitions, export_layers, reference_
 
 from activeclass_ros.core.episode import ModelWorld, Step, play_episode
 from activeclass_ros.core.exact import solve_exact
-from activeclass_ros.core.expansion_kernel import HashedMergeIndex, merge_layer
+from activeclass_ros.core.expansion_kernel import merge_layer
+from activeclass_ros.core.merge_index_kernel import HashedMergeIndex
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model import THRESHOLD_TOLERANCE
 from activeclass_ros.core.model_file import parse_model_text

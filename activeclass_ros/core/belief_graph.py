@@ -9,7 +9,7 @@ graph is a belief node ``(s, b, e, k)`` and the pair ``(g, a)`` owns the edge bl
 cumulative probabilities.  Equal nodes reached
 along different paths are merged by the exact solver's rule (state and step exactly, cost and
 belief on the offset grids of :mod:`~activeclass_ros.core.node_merge`, in the compiled hash
-tables of :class:`~activeclass_ros.core.expansion_kernel.HashedMergeIndex`), so the graph of the
+tables of :class:`~activeclass_ros.core.merge_index_kernel.HashedMergeIndex`), so the graph of the
 medical example never exceeds the 1,280 nodes of its unfolding however many simulations
 run.  The compiled kernels of :mod:`~activeclass_ros.core.ams_kernel` and
 :mod:`~activeclass_ros.core.mcts_kernel` walk these arrays (one :class:`GraphArrays` record;
@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .expansion_kernel import HashedMergeIndex
+from .merge_index_kernel import HashedMergeIndex
 from .node_merge import grid_cells
 from .outcome import COST_CODE, GOAL_CODE, HORIZON_CODE, OPEN_CODE, UNSAFE_CODE
 from .problem import ClassificationProblem, LayerExpansion, Node, _cost_slack
@@ -101,7 +101,7 @@ class BeliefGraph:
     def add_nodes(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """Ids of the given nodes, adding those not in the graph (the merge rule of
         :class:`~activeclass_ros.core.node_merge.MergeIndex`, in compiled hash tables:
-        :class:`~activeclass_ros.core.expansion_kernel.HashedMergeIndex`; the compiled outcome rule)."""
+        :class:`~activeclass_ros.core.merge_index_kernel.HashedMergeIndex`; the compiled outcome rule)."""
         ids, new = self._index.ids(grid_cells(np.column_stack([states, steps]), costs, beliefs), self.n_nodes)
         if new:
             self._register(states[new], beliefs[new], costs[new], steps[new])

@@ -2,10 +2,11 @@
 
 The unfolding is layered: layer ``k`` holds the distinct nodes ``(s, b, e)`` reached after
 ``k`` actions (equal nodes merged, see :mod:`~activeclass_ros.core.node_merge`), so the DP
-index ``i`` of the paper is ``H - k``.  Each layer is expanded with one
-:meth:`~activeclass_ros.core.problem.ClassificationProblem.expand_layer` call (compiled for
-explicit models, :mod:`~activeclass_ros.core.expansion_kernel`) and merged by hashing; goal
-(``Q^yes``) and unsafe (``Q^no``) nodes are terminal and not expanded (Algorithm 1, line 14).
+index ``i`` of the paper is ``H - k``.  Each layer comes from the last by one
+:meth:`~activeclass_ros.core.problem.ClassificationProblem.successor_layer` call (expanded,
+merged by hashing and classified; fused compiled kernels for explicit models,
+:mod:`~activeclass_ros.core.expansion_kernel`); goal (``Q^yes``) and unsafe (``Q^no``) nodes
+are terminal and not expanded (Algorithm 1, line 14).
 
 The DP of Section 4.1 then runs backwards over the layers::
 
@@ -23,9 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .expansion_kernel import merge_layer
 from .jit import njit
-from .node_merge import MERGE_RESOLUTION, merge_labels
+from .node_merge import MERGE_RESOLUTION
 from .outcome import GOAL_CODE, OPEN_CODE, Outcome
 from .problem import ClassificationProblem, Node
 
@@ -116,8 +116,9 @@ class ExactSolution:
 def unfold(problem: ClassificationProblem, root: Node | None = None, compiled: bool = True) -> list[Layer]:
     """Algorithm 1, layered: the reachable nodes within ``H - root.step`` actions and cost ``D``.
 
-    Each layer is expanded by :meth:`~activeclass_ros.core.problem.ClassificationProblem.expand_layer`
-    and merged by :func:`~activeclass_ros.core.expansion_kernel.merge_layer` (hash tables);
+    Each layer comes from one :meth:`~activeclass_ros.core.problem.ClassificationProblem.successor_layer`
+    call: expanded, merged by hashing (:func:`~activeclass_ros.core.expansion_kernel.merge_layer`)
+    and classified by the outcome rule, in fused kernels for explicit models;
     ``compiled=False`` runs the numpy references instead (the problem's per-action
     :meth:`~activeclass_ros.core.problem.ClassificationProblem.expand` and
     :func:`~activeclass_ros.core.node_merge.merge_labels`), which give the same layers.
@@ -129,21 +130,13 @@ def unfold(problem: ClassificationProblem, root: Node | None = None, compiled: b
     layers = [Layer(states, beliefs, costs, problem.outcomes(states, beliefs, costs, root.step))]
     for step in range(root.step + 1, problem.horizon + 1):
         layer = layers[-1]
-        open_nodes = np.flatnonzero(layer.outcome == Outcome.OPEN)
-        if len(open_nodes) == 0:
+        succ = problem.successor_layer(layer.states, layer.beliefs, layer.costs, layer.outcome, step,
+                                       compiled=compiled)  # Algorithm 1, lines 5-14
+        if len(succ.edge_prob) == 0:  # no open node, or none with an affordable action
             break
-        succ = problem.expand_layer(layer.states[open_nodes], layer.beliefs[open_nodes], layer.costs[open_nodes],
-                                    compiled=compiled)  # Algorithm 1, lines 6-13
-        if len(succ.prob) == 0:
-            break
-        if compiled:
-            inverse, first = merge_layer(succ.next_state[:, None], succ.next_cost, succ.next_belief)
-        else:
-            inverse, first = merge_labels(succ.next_state, succ.next_cost, succ.next_belief)
-        layer.edge_parent, layer.edge_action = open_nodes[succ.parent], succ.action
-        layer.edge_prob, layer.edge_child = succ.prob, inverse
-        states, beliefs, costs = succ.next_state[first], succ.next_belief[first], succ.next_cost[first]
-        layers.append(Layer(states, beliefs, costs, problem.outcomes(states, beliefs, costs, step)))
+        layer.edge_parent, layer.edge_action = succ.edge_parent, succ.edge_action
+        layer.edge_prob, layer.edge_child = succ.edge_prob, succ.edge_child
+        layers.append(Layer(succ.states, succ.beliefs, succ.costs, succ.outcome))
     return layers
 
 

@@ -19,6 +19,14 @@ once per layer instead of one numpy call per action and a sort-based merge:
   is the root), which gives the same connected components, the same representatives (the
   lowest index) and the same numbering.  Cells are compared in full, so a hash collision
   costs a probe, never a wrong merge.
+
+For an explicit HMMDP the two run fused, two kernels a layer
+(:meth:`ExplicitProblem.successor_layer <activeclass_ros.core.explicit_problem.ExplicitProblem.
+successor_layer>`): :func:`explicit_open_successors` picks the open nodes, looks up ``C(s, a)``,
+expands and buckets; :func:`merged_buckets` merges; :func:`merged_explicit_layer` numbers the
+children, gathers the distinct nodes and applies the outcome rule -- the same calls as
+``expand_layer`` + ``merge_layer`` + ``outcomes``, without the numpy gathers and Python calls
+between them (a third of the medical example's time at H = 20).
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import numpy as np
 
 from .jit import njit
 from .node_merge import MERGE_RESOLUTION
+from .outcome import OPEN_CODE, outcome_codes
 
 #: Hash multiplier of the cell keys (the splitmix64 constant of :mod:`~activeclass_ros.core.node_merge`).
 _MIX = np.uint64(0x9E3779B97F4A7C15)
@@ -89,6 +98,69 @@ def explicit_layer(states, beliefs, costs, step_costs, cost_limit, indptr, next_
 
 
 @njit(cache=True)
+def explicit_open_successors(states, beliefs, costs, outcome, state_costs, cost_limit, indptr, next_state, prob,
+                             observation_prob, n_states):
+    """:func:`explicit_layer` on the open nodes of a whole layer, its children bucketed for the merge.
+
+    The first half of one layer of Algorithm 1 (lines 5-13) for an explicit HMMDP, in one
+    call: the nodes with ``outcome`` OPEN are expanded under every affordable action
+    (``state_costs`` is ``C(s, a)`` of every state, ``(S, A)``) and their children bucketed by
+    state (:func:`_bucketed`).  Returns ``(parent, action, prob, child_state, child_belief,
+    child_cost, starts, order, scaled, others)``: the entries of :func:`explicit_layer`, with
+    ``parent`` an index into the layer (``parent`` and ``action`` int32), then the buckets.
+    """
+    n_open = 0
+    for k in range(len(outcome)):
+        if outcome[k] == OPEN_CODE:
+            n_open += 1
+    open_nodes = np.empty(n_open, dtype=np.int64)
+    n_open = 0
+    for k in range(len(outcome)):
+        if outcome[k] == OPEN_CODE:
+            open_nodes[n_open] = k
+            n_open += 1
+    open_states = states[open_nodes]
+    parent, action, p, child_state, _, child_belief, child_cost = explicit_layer(
+        open_states, beliefs[open_nodes], costs[open_nodes], state_costs[open_states], cost_limit, indptr, next_state,
+        prob, observation_prob, n_states)
+    edge_parent = np.empty(len(parent), dtype=np.int32)  # the edges are kept: 4 bytes an index, not 8
+    edge_action = np.empty(len(parent), dtype=np.int32)
+    for e in range(len(parent)):
+        edge_parent[e], edge_action[e] = open_nodes[parent[e]], action[e]
+    starts, order, scaled, others = _bucketed(child_state, np.empty((len(child_state), 0), dtype=np.int64),
+                                              child_cost, child_belief)
+    return edge_parent, edge_action, p, child_state, child_belief, child_cost, starts, order, scaled, others
+
+
+@njit(cache=True)
+def merged_explicit_layer(parent, order, child_state, child_belief, child_cost, unsafe, state_costs, step,
+                          bound_matrix, bound_lower, bound_upper, goal_matrix, goal_thresholds, tolerance, horizon,
+                          cost_limit):
+    """The second half of a layer of Algorithm 1 (line 14) for an explicit HMMDP: the children
+    of :func:`explicit_open_successors` numbered by the merged forest ``parent``
+    (:func:`merged_buckets`), the distinct nodes and their outcome codes
+    (:func:`~activeclass_ros.core.outcome.outcome_codes`; ``unsafe`` (S,) marks the unsafe
+    states, ``state_costs`` is ``C(s, a)``, the rest are the rule's parameters).  Returns
+    ``(child, states, beliefs, costs, outcome)``: the node each child is (int32), then the nodes."""
+    child, first = _numbered(parent, order, np.empty(len(order), dtype=np.int32))
+    states, beliefs, costs = child_state[first], child_belief[first], child_cost[first]
+    outcome = outcome_codes(unsafe[states], beliefs, costs, np.full(len(first), step), state_costs[states],
+                            bound_matrix, bound_lower, bound_upper, goal_matrix, goal_thresholds, tolerance, horizon,
+                            cost_limit)
+    return child, states, beliefs, costs, outcome
+
+
+@njit(cache=True)
+def cell_slot(row, mask):
+    """The first slot of the cell key ``row`` (int64 columns) in an open-addressing table of
+    ``mask + 1`` slots: a splitmix64-style multiply-xor hash of the columns."""
+    h = np.uint64(0)
+    for c in range(len(row)):
+        h = (h ^ np.uint64(row[c])) * _MIX
+    return (h ^ (h >> np.uint64(31))) & mask
+
+
+@njit(cache=True)
 def _root(parent, k):
     while parent[k] != k:
         parent[k] = parent[parent[k]]  # path halving
@@ -121,19 +193,26 @@ def merge_layer(exact, costs, beliefs):
     order, so the result does not depend on the threads.
     """
     exact = np.ascontiguousarray(exact, dtype=np.int64)
-    starts, order, scaled, others = _bucketed(exact, np.ascontiguousarray(costs, dtype=float),
+    starts, order, scaled, others = _bucketed(exact[:, 0], exact[:, 1:], np.ascontiguousarray(costs, dtype=float),
                                               np.ascontiguousarray(beliefs, dtype=float))
-    parent = np.arange(len(order))  # union-find over positions; the smaller position (= node index) is the root
+    return _numbered(merged_buckets(starts, scaled, others), order, np.empty(len(order), dtype=np.int64))
+
+
+def merged_buckets(starts, scaled, others) -> np.ndarray:
+    """The union-find forest over positions (the smaller position, = node index, is each root)
+    after :func:`_merge_buckets` on every bucket of :func:`_bucketed`'s output -- split between
+    threads from :data:`THREADED_MERGE_MIN` entries (see :func:`merge_layer`)."""
+    parent = np.arange(len(scaled))
     n_buckets = len(starts) - 1
-    threads = MERGE_THREADS if len(order) >= THREADED_MERGE_MIN else 1
+    threads = MERGE_THREADS if len(scaled) >= THREADED_MERGE_MIN else 1
     if threads == 1:
         _merge_buckets(starts, 0, n_buckets, scaled, others, parent)
     else:  # bucket ranges of about equal entries
-        cuts = np.searchsorted(starts, np.linspace(0, len(order), threads + 1)[1:-1])
+        cuts = np.searchsorted(starts, np.linspace(0, len(scaled), threads + 1)[1:-1])
         bounds = [0, *cuts.tolist(), n_buckets]
         list(_pool().map(lambda k: _merge_buckets(starts, bounds[k], bounds[k + 1], scaled, others, parent),
                          range(threads)))
-    return _numbered(parent, order)
+    return parent
 
 
 #: Threads that merge the buckets of a large layer (:func:`merge_layer`): the CPUs this
@@ -151,35 +230,35 @@ def _pool() -> ThreadPoolExecutor:
 
 
 @njit(cache=True)
-def _bucketed(exact, costs, beliefs):
+def _bucketed(states, exact_others, costs, beliefs):
     """The stable counting sort of :func:`merge_layer` by state: ``(starts, order, scaled,
     others)`` -- bucket ``b`` holds positions ``starts[b]:starts[b + 1]``, ``order[p]`` is the
     node at position ``p``, ``scaled[p]`` its coordinates in cells, ``others[p]`` its exact
-    columns after the state (the state is the bucket's: no need to compare it)."""
+    columns after the state, ``exact_others[order[p]]`` (the state is the bucket's: no need to
+    compare it)."""
     n, d = beliefs.shape
-    n_exact = exact.shape[1]
     n_buckets = 1
     for k in range(n):
-        n_buckets = max(n_buckets, exact[k, 0] + 1)
+        n_buckets = max(n_buckets, states[k] + 1)
     starts = np.zeros(n_buckets + 1, dtype=np.int64)
     for k in range(n):
-        starts[exact[k, 0] + 1] += 1
+        starts[states[k] + 1] += 1
     for b in range(n_buckets):
         starts[b + 1] += starts[b]
     order = np.empty(n, dtype=np.int64)  # position -> node
     fill = starts[:-1].copy()
     for k in range(n):
-        order[fill[exact[k, 0]]] = k
-        fill[exact[k, 0]] += 1
+        order[fill[states[k]]] = k
+        fill[states[k]] += 1
     scaled = np.empty((n, d))
-    others = np.empty((n, n_exact - 1), dtype=np.int64)
+    others = np.empty((n, exact_others.shape[1]), dtype=np.int64)
     for p in range(n):
         k = order[p]
         scaled[p, 0] = costs[k] / MERGE_RESOLUTION
         for c in range(1, d):
             scaled[p, c] = beliefs[k, c - 1] / MERGE_RESOLUTION
-        for c in range(1, n_exact):
-            others[p, c - 1] = exact[k, c]
+        for c in range(exact_others.shape[1]):
+            others[p, c] = exact_others[k, c]
     return starts, order, scaled, others
 
 
@@ -221,10 +300,7 @@ def _merge_buckets(starts, b_lo, b_hi, scaled, others, parent):
                 mine = _root(parent, lo + p)
                 if mine != lo + p and _same_row(cells, p, mine - lo):
                     continue  # the root's entry already leads this cell to the component
-                h = np.uint64(0)
-                for c in range(width):
-                    h = (h ^ np.uint64(cells[p, c])) * _MIX
-                slot = (h ^ (h >> np.uint64(31))) & mask
+                slot = cell_slot(cells[p], mask)
                 while True:
                     q = table[slot]
                     if q < 0:
@@ -241,117 +317,23 @@ def _merge_buckets(starts, b_lo, b_hi, scaled, others, parent):
 
 
 @njit(cache=True)
-def _numbered(parent, order):
-    """``(inverse, first)`` of :func:`merge_layer` from the union-find over positions: groups
-    numbered in order of their representative, the smallest member."""
+def _numbered(parent, order, inverse):
+    """``(inverse, first)`` of :func:`merge_layer` from the union-find over positions ``parent``
+    (left flattened: each entry its root): groups numbered in order of their representative, the
+    smallest member.  ``inverse`` (n,) is filled and returned (its dtype is the caller's choice)."""
     n = len(order)
-    root = np.empty(n, dtype=np.int64)
     is_first = np.zeros(n, dtype=np.bool_)
     for p in range(n):
-        root[p] = _root(parent, p)
-        if root[p] == p:
+        parent[p] = _root(parent, p)
+        if parent[p] == p:
             is_first[order[p]] = True
-    group = np.empty(n, dtype=np.int64)
     first = np.empty(n, dtype=np.int64)
     groups = 0
     for k in range(n):
-        if is_first[k]:
-            group[k], first[groups] = groups, k
+        if is_first[k]:  # a representative: its own group's number
+            inverse[k], first[groups] = groups, k
             groups += 1
-    inverse = np.empty(n, dtype=np.int64)
     for p in range(n):
-        inverse[order[p]] = group[order[root[p]]]
+        if parent[p] != p:
+            inverse[order[p]] = inverse[order[parent[p]]]
     return inverse, first[:groups]
-
-
-class HashedMergeIndex:
-    """:class:`~activeclass_ros.core.node_merge.MergeIndex` with compiled open-addressing tables.
-
-    The same rule on the same cells (:func:`~activeclass_ros.core.node_merge.grid_cells`): a
-    node joins the first earlier node that shares a cell with it on some grid (grids in order),
-    and its cells on every grid then lead to that node; the same ids, also within a batch.
-    One table per grid holds each cell's key in full, so a hash collision costs a probe, never
-    a wrong merge.  Tables start with ``capacity`` slots (4096: the medical example's graph
-    fits without a rehash, which costs a cold decision ~0.3 ms) and double when half full.
-    """
-
-    def __init__(self, capacity: int = 4096):
-        self._capacity = capacity
-        self._keys: np.ndarray | None = None  # (grids, capacity, width), made at the first call
-        self._values: np.ndarray | None = None  # (grids, capacity): node id, -1 for an empty slot
-        self._counts: np.ndarray | None = None  # (grids,): occupied slots
-
-    def ids(self, cells: list[np.ndarray], next_id: int) -> tuple[np.ndarray, list[int]]:
-        """Ids of the nodes whose :func:`grid_cells` are ``cells`` and the rows that are new
-        (:meth:`MergeIndex.ids <activeclass_ros.core.node_merge.MergeIndex.ids>`)."""
-        stacked = np.ascontiguousarray(np.stack(cells), dtype=np.int64)  # (grids, n, width)
-        grids, n, width = stacked.shape
-        if self._keys is None:
-            self._keys = np.zeros((grids, self._capacity, width), dtype=np.int64)
-            self._values = np.full((grids, self._capacity), -1, dtype=np.int64)
-            self._counts = np.zeros(grids, dtype=np.int64)
-        while 2 * (int(self._counts.max()) + n) > self._values.shape[1]:
-            self._keys, self._values = _rehashed(self._keys, self._values, 2 * self._values.shape[1])
-        ids, is_new = _index_ids(self._keys, self._values, self._counts, stacked, next_id)
-        return ids, np.flatnonzero(is_new).tolist()
-
-
-@njit(cache=True)
-def _key_slot(keys, values, j, row, mask):
-    """The slot of grid ``j``'s table that holds ``row`` or, if none does, the empty slot it goes in."""
-    h = np.uint64(0)
-    for c in range(len(row)):
-        h = (h ^ np.uint64(row[c])) * _MIX
-    slot = (h ^ (h >> np.uint64(31))) & mask
-    while values[j, slot] >= 0:
-        same = True
-        for c in range(len(row)):
-            if keys[j, slot, c] != row[c]:
-                same = False
-                break
-        if same:
-            break
-        slot = (slot + np.uint64(1)) & mask
-    return slot
-
-
-@njit(cache=True)
-def _index_ids(keys, values, counts, cells, next_id):
-    grids, n, _ = cells.shape
-    mask = np.uint64(values.shape[1] - 1)
-    ids = np.empty(n, dtype=np.int64)
-    is_new = np.zeros(n, dtype=np.bool_)
-    slots = np.empty(grids, dtype=np.uint64)
-    fresh = 0
-    for k in range(n):
-        found = -1
-        for j in range(grids):
-            slots[j] = _key_slot(keys, values, j, cells[j, k], mask)
-            if found < 0 and values[j, slots[j]] >= 0:
-                found = values[j, slots[j]]
-        if found < 0:
-            found = next_id + fresh
-            fresh += 1
-            is_new[k] = True
-        for j in range(grids):  # setdefault on every grid
-            if values[j, slots[j]] < 0:
-                values[j, slots[j]] = found
-                keys[j, slots[j]] = cells[j, k]
-                counts[j] += 1
-        ids[k] = found
-    return ids, is_new
-
-
-@njit(cache=True)
-def _rehashed(keys, values, capacity):
-    grids, old, width = keys.shape
-    new_keys = np.zeros((grids, capacity, width), dtype=np.int64)
-    new_values = np.full((grids, capacity), -1, dtype=np.int64)
-    mask = np.uint64(capacity - 1)
-    for j in range(grids):
-        for s in range(old):
-            if values[j, s] >= 0:
-                slot = _key_slot(new_keys, new_values, j, keys[j, s], mask)
-                new_values[j, slot] = values[j, s]
-                new_keys[j, slot] = keys[j, s]
-    return new_keys, new_values

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .expansion_kernel import explicit_layer
+from .expansion_kernel import explicit_layer, explicit_open_successors, merged_buckets, merged_explicit_layer
 from .model import HMMDP, Task, validate_task
-from .problem import ClassificationProblem, Expansion, LayerExpansion, _cost_slack
+from .problem import ClassificationProblem, Expansion, LayerExpansion, SuccessorLayer, _cost_slack
 
 
 class ExplicitProblem(ClassificationProblem):
@@ -30,6 +30,11 @@ class ExplicitProblem(ClassificationProblem):
         self.initial_state = model.initial_state
         self._unsafe = np.zeros(model.n_states, dtype=bool)
         self._unsafe[[model.state_index[s] for s in task.unsafe_states]] = True
+        self._state_costs = np.ascontiguousarray(model.costs, dtype=float)  # C(s, a), (S, A)
+        observation_prob = model.observation_prob
+        if observation_prob is None:
+            observation_prob = np.zeros((model.n_models, model.n_states, 0))
+        self._observation_prob = np.ascontiguousarray(observation_prob, dtype=float)
         super().__init__(task)
 
     def with_task(self, **changes) -> "ExplicitProblem":
@@ -37,7 +42,7 @@ class ExplicitProblem(ClassificationProblem):
         return ExplicitProblem(self.model, self.task.replace(**changes))
 
     def action_costs(self, states: np.ndarray) -> np.ndarray:
-        return self.model.costs[states]
+        return self._state_costs[states]
 
     def unsafe_states(self, states: np.ndarray) -> np.ndarray:
         return self._unsafe[states]
@@ -104,17 +109,40 @@ class ExplicitProblem(ClassificationProblem):
         when ``compiled`` is false)."""
         if not compiled:
             return super().expand_layer(states, beliefs, costs)
-        model = self.model
-        table = model.transitions
-        observation_prob = model.observation_prob
-        if observation_prob is None:
-            observation_prob = np.zeros((model.n_models, model.n_states, 0))
-        limit = self.cost_bound + _cost_slack(self.cost_bound)
         states = np.asarray(states, dtype=np.int64)
         return LayerExpansion(*explicit_layer(
             states, np.ascontiguousarray(beliefs, dtype=float), np.asarray(costs, dtype=float),
-            np.ascontiguousarray(model.costs[states], dtype=float), float(limit), table.indptr, table.next_state,
-            table.prob, np.ascontiguousarray(observation_prob, dtype=float), model.n_states))
+            self._state_costs[states], *self._layer_tables()))
+
+    def _layer_tables(self) -> tuple:
+        """The cost limit and the model's tables, as :func:`~activeclass_ros.core.expansion_kernel.explicit_layer`
+        takes them after the nodes: limit, CSR transitions, ``O_i(z | s')`` (``Z = 0`` without
+        observations) and the number of states."""
+        table = self.model.transitions
+        return (float(self.cost_bound + _cost_slack(self.cost_bound)), table.indptr, table.next_state, table.prob,
+                self._observation_prob, self.model.n_states)
+
+    def successor_layer(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, outcome: np.ndarray,
+                        step: int, compiled: bool = True) -> SuccessorLayer:
+        """:meth:`ClassificationProblem.successor_layer` in two compiled calls and the merge
+        (:func:`~activeclass_ros.core.expansion_kernel.explicit_open_successors`,
+        :func:`~activeclass_ros.core.expansion_kernel.merged_buckets`,
+        :func:`~activeclass_ros.core.expansion_kernel.merged_explicit_layer`): the same layer as
+        the generic composition, which ``compiled=False`` runs with the numpy references.
+
+        It reads ``C(s, a)`` and the unsafe states from the model's arrays, which
+        :meth:`action_costs` and :meth:`unsafe_states` return.
+        """
+        if not compiled:
+            return super().successor_layer(states, beliefs, costs, outcome, step, compiled=False)
+        (parent, action, prob, child_state, child_belief, child_cost,
+         starts, order, scaled, others) = explicit_open_successors(
+            np.asarray(states, dtype=np.int64), np.ascontiguousarray(beliefs, dtype=float),
+            np.asarray(costs, dtype=float), outcome, self._state_costs, *self._layer_tables())
+        forest = merged_buckets(starts, scaled, others)
+        return SuccessorLayer(parent, action, prob, *merged_explicit_layer(
+            forest, order, child_state, child_belief, child_cost, self._unsafe, self._state_costs, step,
+            *self._outcome_rule()))
 
     def likelihood(self, state: int, action: int, next_state: int, observation: int) -> np.ndarray:
         model = self.model

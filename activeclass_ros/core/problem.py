@@ -28,7 +28,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .expansion_kernel import merge_layer
 from .model import THRESHOLD_TOLERANCE, Task
+from .node_merge import merge_labels
 from .outcome import Outcome, outcome_codes
 
 
@@ -78,6 +80,25 @@ class LayerExpansion(NamedTuple):
     observation: np.ndarray
     next_belief: np.ndarray
     next_cost: np.ndarray
+
+
+class SuccessorLayer(NamedTuple):
+    """The edges out of a layer's open nodes and the merged layer they lead to (Algorithm 1,
+    lines 5-14, for a whole layer).
+
+    Edge ``k`` goes from node ``edge_parent[k]`` of the layer under ``edge_action[k]`` with
+    probability ``edge_prob[k]`` (eq. (1)) to node ``edge_child[k]`` of the next layer, whose
+    distinct nodes are ``(states, beliefs, costs)`` with their :class:`Outcome` codes ``outcome``.
+    """
+
+    edge_parent: np.ndarray
+    edge_action: np.ndarray
+    edge_prob: np.ndarray
+    edge_child: np.ndarray
+    states: np.ndarray
+    beliefs: np.ndarray
+    costs: np.ndarray
+    outcome: np.ndarray
 
 
 class ClassificationProblem(ABC):
@@ -204,9 +225,13 @@ class ClassificationProblem(ABC):
         steps = np.full(n, steps) if steps.ndim == 0 else steps
         return outcome_codes(np.asarray(self.unsafe_states(states), dtype=np.bool_),
                              np.ascontiguousarray(np.atleast_2d(beliefs), dtype=float), costs, steps,
-                             np.asarray(self.action_costs(states), dtype=float), self.bound_matrix, self.bound_lower,
-                             self.bound_upper, self.goal_matrix, self.goal_thresholds, THRESHOLD_TOLERANCE,
-                             self.horizon, self.cost_bound + _cost_slack(self.cost_bound))
+                             np.asarray(self.action_costs(states), dtype=float), *self._outcome_rule())
+
+    def _outcome_rule(self) -> tuple:
+        """The task's parameters of :func:`~activeclass_ros.core.outcome.outcome_codes`, in its
+        order after the per-node arrays: belief bounds, goal, tolerance, horizon, cost limit."""
+        return (self.bound_matrix, self.bound_lower, self.bound_upper, self.goal_matrix, self.goal_thresholds,
+                THRESHOLD_TOLERANCE, self.horizon, self.cost_bound + _cost_slack(self.cost_bound))
 
     def outcome(self, node: Node) -> Outcome:
         """The :class:`~activeclass_ros.core.outcome.Outcome` of one node (see :meth:`outcomes`)."""
@@ -249,6 +274,27 @@ class ClassificationProblem(ABC):
             empty = np.zeros(0, dtype=np.int64)
             return LayerExpansion(empty, empty, np.zeros(0), empty, empty, np.zeros((0, self.n_models)), np.zeros(0))
         return LayerExpansion(*(np.concatenate(x) for x in zip(*parts)))
+
+    def successor_layer(self, states: np.ndarray, beliefs: np.ndarray, costs: np.ndarray, outcome: np.ndarray,
+                        step: int, compiled: bool = True) -> SuccessorLayer:
+        """One layer of Algorithm 1 (lines 5-14): the nodes ``(states[k], beliefs[k], costs[k])``
+        with ``outcome`` OPEN expanded under every affordable action (:meth:`expand_layer`), their
+        children merged (:func:`~activeclass_ros.core.expansion_kernel.merge_layer`; the
+        reference :func:`~activeclass_ros.core.node_merge.merge_labels` when ``compiled`` is
+        false) and the outcome rule applied to the merged nodes, ``step`` actions from the root.
+
+        This is the generic composition; :class:`~activeclass_ros.core.explicit_problem.ExplicitProblem`
+        fuses it into compiled kernels (the same layer).
+        """
+        open_nodes = np.flatnonzero(outcome == Outcome.OPEN)
+        succ = self.expand_layer(states[open_nodes], beliefs[open_nodes], costs[open_nodes], compiled=compiled)
+        if compiled:
+            child, first = merge_layer(succ.next_state[:, None], succ.next_cost, succ.next_belief)
+        else:
+            child, first = merge_labels(succ.next_state, succ.next_cost, succ.next_belief)
+        states, beliefs, costs = succ.next_state[first], succ.next_belief[first], succ.next_cost[first]
+        return SuccessorLayer(open_nodes[succ.parent], succ.action, succ.prob, child, states, beliefs, costs,
+                              self.outcomes(states, beliefs, costs, step))
 
     def successors(self, node: Node, action: int) -> Expansion:
         """Successors of one node (convenience wrapper of :meth:`expand`)."""
