@@ -382,8 +382,9 @@ def test_hashed_merge_index_is_merge_index():
         m = int(rng.integers(1, 200))
         coords = centres[rng.integers(0, len(centres), m)] + rng.uniform(-1.5, 1.5, size=(m, 2)) * delta
         exact = np.column_stack([rng.integers(0, 3, m), rng.integers(0, 2, m)])
-        cells = grid_cells(exact, coords[:, 0], np.column_stack([coords[:, 1], 1 - coords[:, 1]]))
-        want, got = reference.ids(cells, nodes), hashed.ids(cells, nodes)
+        beliefs = np.column_stack([coords[:, 1], 1 - coords[:, 1]])
+        want = reference.ids(grid_cells(exact, coords[:, 0], beliefs), nodes)
+        got = hashed.ids(exact, coords[:, 0], beliefs, nodes)
         np.testing.assert_array_equal(got[0], want[0])
         assert got[1] == want[1]
         nodes += len(want[1])

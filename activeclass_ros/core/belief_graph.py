@@ -22,8 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .jit import njit
 from .merge_index_kernel import HashedMergeIndex
-from .node_merge import grid_cells
 from .outcome import COST_CODE, GOAL_CODE, HORIZON_CODE, OPEN_CODE, UNSAFE_CODE
 from .problem import ClassificationProblem, LayerExpansion, Node, _cost_slack
 
@@ -102,7 +102,7 @@ class BeliefGraph:
         """Ids of the given nodes, adding those not in the graph (the merge rule of
         :class:`~activeclass_ros.core.node_merge.MergeIndex`, in compiled hash tables:
         :class:`~activeclass_ros.core.merge_index_kernel.HashedMergeIndex`; the compiled outcome rule)."""
-        ids, new = self._index.ids(grid_cells(np.column_stack([states, steps]), costs, beliefs), self.n_nodes)
+        ids, new = self._index.ids(np.column_stack([states, steps]), costs, beliefs, self.n_nodes)
         if new:
             self._register(states[new], beliefs[new], costs[new], steps[new])
         return ids
@@ -151,33 +151,18 @@ class BeliefGraph:
                                   single.observation, single.next_belief, next_cost[single.parent])
             wanted = np.zeros((len(parents), self.n_actions), dtype=bool)
             wanted[:, action] = True
-        pair = succ.parent * self.n_actions + succ.action  # (parent row, action) of each successor
-        keep = wanted.reshape(-1)[pair]
-        order = np.flatnonzero(keep)[np.argsort(pair[keep], kind="stable")]
-        pair, prob = pair[order], succ.prob[order]
-        counts = np.bincount(pair, minlength=wanted.size)
-        missing = np.flatnonzero(wanted.reshape(-1) & (counts == 0))
-        if len(missing):
-            row, a = divmod(int(missing[0]), self.n_actions)
+        wanted = wanted.reshape(-1)  # by (parent row, action)
+        order, starts, counts, missing = _edge_blocks(succ.parent, succ.action, wanted, self.n_actions)
+        if missing >= 0:
+            row, a = divmod(missing, self.n_actions)
             raise ValueError(f"action {self.problem.action_names[a]} has no successor from "
                              f"{self.problem.state_name(int(self.state[parents[row]]))}")
         children = self.add_nodes(succ.next_state[order], succ.next_belief[order], succ.next_cost[order],
                                   self.step[parents][succ.parent[order]] + 1)
-        n = len(prob)
-        self._grow_edges(self.n_edges + n)
-        ends = np.cumsum(counts)
-        column = np.arange(n) - np.repeat(ends - counts, counts)
-        rows = np.zeros((wanted.size, max(int(counts.max()), 1)))  # one row per (parent, action): each
-        rows[pair, column] = prob  # block's cumsum is computed alone, so it does not depend on its batch
-        cumulative = np.cumsum(rows, axis=1)
-        block = slice(self.n_edges, self.n_edges + n)
-        self.child[block] = children
-        self.cumprob[block] = cumulative[pair, column] / cumulative[pair, counts[pair] - 1]  # ends at 1
-        filled = np.flatnonzero(wanted.reshape(-1))
-        row, a = np.divmod(filled, self.n_actions)
-        self.first_edge[parents[row], a] = self.n_edges + ends[filled] - counts[filled]
-        self.edge_count[parents[row], a] = counts[filled]
-        self.n_edges += n
+        self._grow_edges(self.n_edges + len(order))
+        _fill_edge_blocks(succ.prob[order], children, starts, counts, wanted, parents, self.n_edges, self.child,
+                          self.cumprob, self.first_edge, self.edge_count)
+        self.n_edges += len(order)
 
     def _prefetch_batch(self, g: int, action: int) -> np.ndarray:
         """``g`` and up to ``PREFETCH - 1`` recent nodes of its step still lacking ``action``."""
@@ -239,3 +224,60 @@ def resized(array: np.ndarray, rows: int, fill) -> np.ndarray:
     out = np.full((rows,) + array.shape[1:], fill, dtype=array.dtype)
     out[: len(array)] = array
     return out
+
+
+@njit(cache=True)
+def _edge_blocks(parent, action, wanted, n_actions):
+    """The successors of :meth:`BeliefGraph.expand` grouped into edge blocks.
+
+    ``wanted`` (parents x actions, flat) marks the blocks to fill.  Returns ``(order, starts,
+    counts, missing)``: ``order`` lists the wanted entries block by block (blocks in
+    ``(parent row, action)`` order, entries in their order within a block: a stable counting
+    sort), block ``f`` holds ``order[starts[f]:starts[f] + counts[f]]``, and ``missing`` is the
+    first wanted block without a successor (-1: none).
+    """
+    counts = np.zeros(len(wanted), dtype=np.int64)
+    for e in range(len(parent)):
+        f = parent[e] * n_actions + action[e]
+        if wanted[f]:
+            counts[f] += 1
+    starts = np.zeros(len(wanted), dtype=np.int64)
+    missing = -1
+    total = 0
+    for f in range(len(wanted)):
+        starts[f] = total
+        total += counts[f]
+        if missing < 0 and wanted[f] and counts[f] == 0:
+            missing = f
+    order = np.empty(total, dtype=np.int64)
+    fill = starts.copy()
+    for e in range(len(parent)):
+        f = parent[e] * n_actions + action[e]
+        if wanted[f]:
+            order[fill[f]] = e
+            fill[f] += 1
+    return order, starts, counts, missing
+
+
+@njit(cache=True)
+def _fill_edge_blocks(prob, children, starts, counts, wanted, parents, n_edges, child, cumprob, first_edge,
+                      edge_count):
+    """Write the blocks of :func:`_edge_blocks` from edge ``n_edges`` on: the children, the
+    cumulative probabilities of eq. (1) within each block (summed in entry order, divided by the
+    block's total so that it ends at 1: a block does not depend on the batch it came in) and
+    ``first_edge`` / ``edge_count`` of each wanted ``(parent, action)``."""
+    n_actions = first_edge.shape[1]
+    for k in range(len(children)):
+        child[n_edges + k] = children[k]
+    for f in range(len(wanted)):
+        if not wanted[f]:
+            continue
+        g, a = parents[f // n_actions], f % n_actions
+        first_edge[g, a], edge_count[g, a] = n_edges + starts[f], counts[f]
+        lo, hi = starts[f], starts[f] + counts[f]
+        running = 0.0
+        for k in range(lo, hi):
+            running += prob[k]
+            cumprob[n_edges + k] = running
+        for k in range(lo, hi):
+            cumprob[n_edges + k] /= running
