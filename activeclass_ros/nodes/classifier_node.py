@@ -18,8 +18,9 @@ observation it receives and every message it publishes to rerun
 Timing: the subscription callback only stamps each report with its arrival (the middleware's
 reception time) and queues it; one planning thread takes every queued report, updates the
 beliefs, and plans the open targets earliest deadline first, each within an equal share of
-the time left before its deadline (``deadline`` seconds from arrival), so more targets at once
-mean fewer simulations each, not later actions.  ``PlannedAction.simulations`` says how many ran.
+the time left before its deadline (``deadline`` seconds from arrival;
+:mod:`~activeclass_ros.online.deadlines`), so more targets at once mean fewer simulations
+each, not later actions.  ``PlannedAction.simulations`` says how many ran.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from ..core.problem import ClassificationProblem
 from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..online.reports import report_from_msg
 from ..domains.scenarios import parse_overrides
+from ..online.deadlines import PlanQueue
 from ..online.planner_settings import PlannerSettings
 from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, Tracker, Update
 from . import diagnostics, messages
@@ -171,11 +173,10 @@ class Arrival:
 
 @dataclass
 class PendingPlan:
-    """An open target waiting for its action: the update of its report and the deadline (``perf_counter``)."""
+    """An open target waiting for its action: its report and the update of its report."""
 
     arrival: Arrival
     update: Update
-    deadline: float | None
 
 
 @dataclass
@@ -409,7 +410,7 @@ class ClassifierNode(ManagedNode):
     # ------------------------------------------------------------------ planning thread
     def work(self) -> None:
         """Take the queued reports, answer them, plan the open targets earliest deadline first."""
-        pending: dict[str, PendingPlan] = {}
+        pending: PlanQueue[PendingPlan] = PlanQueue()
         next_expiry = time.monotonic() + EXPIRE_PERIOD
         while True:
             with self.wakeup:
@@ -431,7 +432,7 @@ class ClassifierNode(ManagedNode):
                 if time.monotonic() >= next_expiry:
                     next_expiry = time.monotonic() + EXPIRE_PERIOD
                     for decision in self.tracker.expire():
-                        pending.pop(decision.target_id, None)
+                        pending.pop(decision.target_id)
                         self._publish_decision(decision, self.get_clock().now().to_msg())
                 open_targets = sum(session.is_open for session in self.tracker.sessions.values())
                 with self.stats_lock:
@@ -441,7 +442,7 @@ class ClassifierNode(ManagedNode):
                     return
                 self.get_logger().error(f"classifier step failed: {type(err).__name__}: {err}")
 
-    def receive(self, arrival: Arrival, pending: dict[str, PendingPlan]) -> None:
+    def receive(self, arrival: Arrival, pending: PlanQueue[PendingPlan]) -> None:
         """Update the belief of one report; answer it now unless its target is to be planned."""
         report = report_from_msg(arrival.msg)
         update = self.tracker.observe(report)
@@ -456,30 +457,25 @@ class ClassifierNode(ManagedNode):
                 self.stats.rejected += 1
             self.get_logger().warning(f"rejected observation (target {report.target_id[:64]!r}, episode "
                                       f"{report.episode}, step {report.step}): {update.detail}")
-        moot = pending.pop(report.target_id, None) if update.status != BeliefStatus.REJECTED else None
+        moot = pending.pop(report.target_id) if update.status != BeliefStatus.REJECTED else None
         if moot is not None:  # a newer report of the target came first: answer the older one unplanned
             self.answer(moot.arrival, moot.update, None)
         if update.plan_next:
             deadline = None if self.deadline is None else arrival.perf + self.deadline - PUBLISH_MARGIN
-            pending[report.target_id] = PendingPlan(arrival, update, deadline)
+            pending.push(report.target_id, PendingPlan(arrival, update), deadline)
         else:
             self.answer(arrival, update, None)
 
-    def plan_one(self, pending: dict[str, PendingPlan]) -> None:
-        """Plan the target with the earliest deadline in its share of the time left: the time to its
-        deadline divided among the targets waiting (all of whose deadlines are later)."""
-        first = min(pending.values(), key=lambda p: (p.deadline is None, p.deadline or 0.0))
-        del pending[first.update.target_id]
-        deadline = first.deadline
-        if deadline is not None:
-            now = time.perf_counter()
-            deadline = now + max(0.0, deadline - now) / (1 + len(pending))
+    def plan_one(self, pending: PlanQueue[PendingPlan]) -> None:
+        """Plan the target with the earliest deadline in its share of the time left
+        (:meth:`~activeclass_ros.online.deadlines.PlanQueue.next`)."""
+        target_id, first, deadline = pending.next(time.perf_counter())
         try:
-            result = self.tracker.plan(first.update.target_id, deadline)
+            result = self.tracker.plan(target_id, deadline)
         except Exception as err:  # noqa: BLE001 - a failed plan must not stop the node or other targets
             with self.stats_lock:
                 self.stats.failures += 1
-            self.get_logger().error(f"planning failed for target {first.update.target_id!r}: {err}")
+            self.get_logger().error(f"planning failed for target {target_id!r}: {err}")
             self.answer(first.arrival, first.update, None)
             return
         action = self._action(first.update, first.arrival.msg.run_id, result)
