@@ -367,6 +367,19 @@ def _listening_addresses(port: int) -> set[str]:
 
 
 @pytest.mark.slow
+def _processes_with(argument_bytes: str) -> list[int]:
+    """Pids whose NUL-separated command line contains ``argument_bytes``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if argument_bytes.encode() in (entry / "cmdline").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:  # exited meanwhile
+                pass
+    return found
+
+
 def test_headless_screenshot_shows_grid_colours_and_plots(intruder_rrd, tmp_path, monkeypatch):
     if not vulkan_available():
         pytest.skip("no Vulkan driver for the headless rerun viewer: install mesa-vulkan-drivers "
@@ -379,16 +392,20 @@ def test_headless_screenshot_shows_grid_colours_and_plots(intruder_rrd, tmp_path
     from activeclass_ros.viz import screenshot
 
     listening: list[set[str]] = []
+    ports: list[int] = []
     spawn = screenshot.spawn_headless_viewer
 
     def spawn_and_look(port: int):
         process = spawn(port)
         listening.append(_listening_addresses(port))
+        ports.append(port)
         return process
 
     monkeypatch.setattr(screenshot, "spawn_headless_viewer", spawn_and_look)
     png = screenshot_rrd(intruder_rrd, tmp_path / "view.png")
     assert listening == [{"0100007F"}], listening  # 127.0.0.1 only, not 0.0.0.0 or ::
+    # the viewer is gone, the binary the venv's `rerun` launcher started included (it used to outlive it)
+    assert _processes_with(f"--port\0{ports[0]}\0") == [], "the headless viewer was left running"
     image = np.asarray(Image.open(png).convert("RGB"))
     height, width, _ = image.shape
     left, right = image[:, : width // 2], image[:, width // 2:]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -54,22 +55,26 @@ def _free_port() -> int:
 
 
 def spawn_headless_viewer(port: int) -> subprocess.Popen:
-    """A headless viewer listening on ``LOOPBACK:port`` only, once it accepts connections.
+    """A headless viewer listening on ``LOOPBACK:port`` only, once it accepts connections; end it
+    with :func:`stop_viewer`.
 
-    (``ViewerClient.spawn`` binds every interface, so the viewer is started here.)"""
+    (``ViewerClient.spawn`` binds every interface, so the viewer is started here.)  It runs in a
+    session of its own: the ``rerun`` of a virtual environment is a Python launcher that starts
+    the viewer binary as its child, and stopping the launcher alone left the viewer running."""
     viewer = subprocess.Popen([viewer_executable(), "--headless", "--bind", LOOPBACK, "--port", str(port),
-                               "--hide-welcome-screen"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                               "--hide-welcome-screen"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              start_new_session=True)
     deadline = time.monotonic() + START_SECONDS
     while time.monotonic() < deadline:
         if viewer.poll() is not None:
+            stop_viewer(viewer)
             raise ScreenshotUnavailable(f"the headless viewer exited with status {viewer.returncode}: "
                                         + viewer.stderr.read().decode(errors="replace").strip()[-300:])
         with socket.socket() as probe:
             if probe.connect_ex((LOOPBACK, port)) == 0:
                 return viewer
         time.sleep(0.1)
-    viewer.kill()
-    viewer.wait()
+    stop_viewer(viewer)
     raise ScreenshotUnavailable(f"the headless viewer did not listen on {LOOPBACK}:{port} within {START_SECONDS:g} s")
 
 
@@ -93,10 +98,31 @@ def screenshot_rrd(rrd_path: str | Path, png_path: str | Path, *, at_ns: int | N
         time.sleep(settle)
         viewer.save_screenshot(str(png_path))
     finally:
-        process.terminate()
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        stop_viewer(process)
     return png_path
+
+
+def stop_viewer(process: subprocess.Popen, grace: float = 10.0) -> None:
+    """End a viewer of :func:`spawn_headless_viewer` and every process of its session: SIGTERM,
+    then SIGKILL to what is left after ``grace`` seconds."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(process.pid, sig)
+        except ProcessLookupError:
+            break  # the whole session is gone
+        ends = time.monotonic() + grace
+        while time.monotonic() < ends and _session_alive(process):
+            time.sleep(0.05)
+        if not _session_alive(process):
+            break
+    process.wait()
+
+
+def _session_alive(process: subprocess.Popen) -> bool:
+    """Whether any process of ``process``'s session (the launcher reaped, its children) still runs."""
+    process.poll()  # reap the launcher when it has exited
+    try:
+        os.killpg(process.pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
