@@ -24,7 +24,8 @@ from activeclass_ros.online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_
 from activeclass_ros.cli import main
 from activeclass_ros.viz.convert import bag_to_rrd
 from activeclass_ros.viz.scene import HIDING_COLOUR, OBSTACLE_COLOUR, SENSITIVE_COLOUR
-from activeclass_ros.viz.screenshot import ScreenshotUnavailable, screenshot_rrd, viewer_executable, vulkan_available
+from activeclass_ros.viz.screenshot import screenshot_rrd, vulkan_available
+from activeclass_ros.viz.viewer import ViewerUnavailable, viewer_executable
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 TIMELINES = {"time", "episode", "step"}
@@ -386,7 +387,7 @@ def test_headless_screenshot_shows_grid_colours_and_plots(intruder_rrd, tmp_path
                     "(scripts/system_deps.sh)")
     try:
         viewer_executable()
-    except ScreenshotUnavailable as err:
+    except ViewerUnavailable as err:
         pytest.skip(str(err))
     from PIL import Image
     from activeclass_ros.viz import screenshot
@@ -484,3 +485,42 @@ def test_decoded_columns_become_messages_with_attributes():
         assert [m.position.x for m in messages] == [s + 1.0 for s in expected]
         assert [[d.id for d in m.detections] for m in messages] == [{1: ["a", "b"], 3: [], 5: ["c"]}[s] for s in expected]
         assert not any(hasattr(m, "header") for m in messages)
+
+
+def test_an_interactive_viewer_listens_on_loopback_and_without_a_display_says_why(monkeypatch):
+    """rerun's own spawn() binds every interface; ours passes --bind 127.0.0.1, and where no
+    display is (here) it reports that instead of logging into a viewer that is gone."""
+    try:
+        viewer_executable()
+    except ViewerUnavailable as err:
+        pytest.skip(str(err))
+    from activeclass_ros.viz import viewer
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    commands = []
+    start = viewer._start
+
+    def start_and_note(command):
+        commands.append(command)
+        return start(command)
+
+    monkeypatch.setattr(viewer, "_start", start_and_note)
+    port = viewer.free_port()
+    with pytest.raises(ViewerUnavailable, match="neither DISPLAY nor WAYLAND_DISPLAY"):
+        viewer.spawn_viewer(port)
+    assert commands and commands[0][1:] == ["--bind", "127.0.0.1", "--port", str(port)], commands
+    assert _processes_with(f"--port\0{port}\0") == [], "the failed viewer was left running"
+
+
+def test_a_viewer_already_listening_is_used_not_started_again(monkeypatch):
+    import socket
+
+    from activeclass_ros.viz import viewer
+
+    monkeypatch.setattr(viewer, "_start", lambda command: pytest.fail(f"started {command}"))
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        assert viewer.spawn_viewer(port) == f"rerun+http://127.0.0.1:{port}/proxy"

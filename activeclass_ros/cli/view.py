@@ -37,7 +37,8 @@ def has_display() -> bool:
 def run(args: argparse.Namespace) -> int:
     from ..bag.reader import read_bag  # rerun only for this command
     from ..viz.convert import bag_to_rrd, log_bag, new_recording, viewable_problem
-    from ..viz.screenshot import ScreenshotUnavailable, screenshot_rrd, viewer_executable
+    from ..viz.screenshot import screenshot_rrd
+    from ..viz.viewer import ViewerUnavailable, spawn_viewer
     from .outputs import check_output, safe_output
 
     rrd = args.rrd or (None if has_display() and not args.screenshot else str(Path(args.bag).with_suffix(".rrd")))
@@ -50,9 +51,10 @@ def run(args: argparse.Namespace) -> int:
     if rrd is None:
         problem = viewable_problem(bag)  # a bad bag fails before a viewer opens
         recording = new_recording(bag)
-        viewer_dir = str(Path(viewer_executable()).parent)  # spawn() looks for `rerun` on PATH
-        os.environ["PATH"] = viewer_dir + os.pathsep + os.environ.get("PATH", "")
-        recording.spawn()
+        try:
+            recording.connect_grpc(spawn_viewer())  # a viewer on 127.0.0.1 only (rerun's spawn() binds all)
+        except ViewerUnavailable as err:
+            raise CommandError(f"no viewer: {err}; write a file with --rrd instead") from None
         result = log_bag(bag, recording, problem, args.episode)
         recording.flush()
         print(f"{bag.path}: {result.messages} messages of {result.targets} target(s) sent to the viewer")
@@ -71,6 +73,6 @@ def run(args: argparse.Namespace) -> int:
             with safe_output(args.screenshot, inputs=[args.bag, rrd], force=args.force) as temporary:
                 screenshot_rrd(rrd, temporary, at_ns=at_ns)
             print(f"{args.screenshot}: screenshot")
-        except ScreenshotUnavailable as err:
+        except ViewerUnavailable as err:
             raise CommandError(f"--screenshot: {err}") from None
     return 0

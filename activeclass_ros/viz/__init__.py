@@ -5,5 +5,6 @@
 * :mod:`.blueprint` -- the viewer layout;
 * :mod:`.convert` -- bag to recording / ``.rrd``;
 * :mod:`.live` -- the classifier's live logger;
-* :mod:`.screenshot` -- headless screenshots (docs, tests).
+* :mod:`.screenshot` -- headless screenshots (docs, tests);
+* :mod:`.viewer` -- starting viewers that listen on the loopback interface only.
 """

@@ -1,6 +1,7 @@
 """Live rerun logging of a running classifier (its ``rerun`` parameter).
 
-``LiveRerunLogger.open(problem, "spawn")`` starts a viewer, ``"rerun+http://host:9876/proxy"``
+``LiveRerunLogger.open(problem, "spawn")`` starts a viewer listening on 127.0.0.1
+(:func:`~activeclass_ros.viz.viewer.spawn_viewer`), ``"rerun+http://host:9876/proxy"``
 connects to a running one and ``"run.rrd"`` saves to a file.  The classifier calls
 :meth:`LiveRerunLogger.log` with each message it receives or publishes (an rclpy message of
 ``activeclass_msgs``) *after* publishing, so the loop does not wait for logging; rows are
@@ -22,6 +23,7 @@ from ..core.problem import ClassificationProblem
 from .blueprint import activeclass_blueprint
 from .convert import APPLICATION_ID
 from .rerun_log import RerunLog
+from .viewer import spawn_viewer
 
 DEFAULT_SEND_PERIOD = 0.2  # seconds
 
@@ -51,7 +53,7 @@ class LiveRerunLogger:
             raise ValueError(f"rerun sink {sink!r}: expected 'spawn', a rerun+http:// URL or a .rrd path")
         recording = rr.RecordingStream(APPLICATION_ID)
         if sink == "spawn":
-            recording.spawn()
+            recording.connect_grpc(spawn_viewer())  # on 127.0.0.1 only: rerun's spawn() binds every interface
         elif is_url:
             recording.connect_grpc(sink)
         else:
