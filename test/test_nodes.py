@@ -282,6 +282,19 @@ def test_invalid_parameters_are_refused(context, node_class, name, value, messag
     assert message in str(err.value) and name.split("_")[0] in str(err.value)
 
 
+def test_rerun_spawn_without_a_display_is_refused_with_the_reason(context, monkeypatch):
+    """``rerun:=spawn`` where no viewer can open: a start-up error that says why, not a
+    classifier logging into a viewer that exited."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    from activeclass_ros.viz import viewer
+
+    monkeypatch.setattr(viewer, "DEFAULT_PORT", viewer.free_port())  # not a viewer someone runs on 9876
+    with pytest.raises(ParameterError, match="parameter rerun: .*neither DISPLAY nor WAYLAND_DISPLAY"):
+        ClassifierNode(context=context, parameter_overrides=[Parameter("planner", value="exact"),
+                                                             Parameter("rerun", value="spawn")])
+
+
 def test_valid_parameters_configure_the_task(context):
     node = ClassifierNode(context=context, parameter_overrides=[
         Parameter("planner", value="exact"), Parameter("thresholds", value=[0.95]), Parameter("horizon", value=4),

@@ -55,11 +55,13 @@ def grpc_url(port: int) -> str:
     return f"rerun+http://{LOOPBACK}:{port}/proxy"
 
 
-def spawn_viewer(port: int = DEFAULT_PORT) -> str:
-    """An interactive viewer on ``LOOPBACK:port`` (an existing one, or a new detached one); its URL.
+def spawn_viewer(port: int | None = None) -> str:
+    """An interactive viewer on ``LOOPBACK:port`` (default :data:`DEFAULT_PORT`; an existing
+    one, or a new detached one); its URL.
 
     Raises :class:`ViewerUnavailable` when a new viewer does not start: without a display it
     exits right after it starts listening."""
+    port = DEFAULT_PORT if port is None else port
     if _listening(port):
         return grpc_url(port)
     display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
