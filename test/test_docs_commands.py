@@ -273,7 +273,7 @@ def _launch_arguments(path: Path) -> list[str]:
 
 def _node_parameters(name: str, command: Command) -> tuple[str, dict]:
     """The node a ``ros2`` command names (``/classifier``, ``/r2/simulator``) and its parameter specs."""
-    from activeclass_ros.nodes.classifier_node import CLASSIFIER_SPECS
+    from activeclass_ros.nodes.classifier_params import CLASSIFIER_SPECS
     from activeclass_ros.nodes.lifecycle import LIFECYCLE_SPECS
     from activeclass_ros.nodes.simulator_node import SIMULATOR_SPECS
 

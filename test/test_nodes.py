@@ -320,7 +320,7 @@ def test_rerun_is_imported_only_when_asked_for(domain):
 
 
 def test_launch_overrides_are_the_params_file_and_command_line_settings(tmp_path):
-    from activeclass_ros.nodes.classifier_node import launch_overrides
+    from activeclass_ros.nodes.classifier_params import launch_overrides
 
     params_file = tmp_path / "classifier.yaml"
     params_file.write_text("classifier:\n  ros__parameters:\n    horizon: 5\n    thresholds: [0.95]\n")

@@ -383,7 +383,7 @@ def test_every_launch_argument_and_parameter_exists_and_the_launched_nodes_run(d
 
     import yaml
 
-    from activeclass_ros.nodes.classifier_node import CLASSIFIER_SPECS
+    from activeclass_ros.nodes.classifier_params import CLASSIFIER_SPECS
     from activeclass_ros.nodes.lifecycle import LIFECYCLE_SPECS
     from activeclass_ros.nodes.simulator_node import SIMULATOR_SPECS
 

@@ -188,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
             args.rerun = str(Path(args.rerun).resolve())  # the node runs in another directory
         classifier["rerun"] = args.rerun
     if args.record:  # the recorded metadata describes the classifier's actual settings
-        from ..nodes.classifier_node import launch_overrides
+        from ..nodes.classifier_params import launch_overrides
         from ..nodes.recorder_node import recorder_parameters
         from .outputs import check_output
         check_output(args.record, force=args.force)  # before any node starts

@@ -13,7 +13,7 @@ observation it receives and every message it publishes to rerun
 ``/diagnostics`` (:meth:`ClassifierNode.publish_diagnostics`).  ``planner``, ``samples``,
 ``deadline``, ``thresholds`` and the planner options can be set at runtime
 (:meth:`ClassifierNode.on_set_parameters`).  Parameters: ``config/params/classifier.yaml``,
-``docs/ros.md``.
+``docs/ros.md``, :mod:`~activeclass_ros.nodes.classifier_params`.
 
 Timing: the subscription callback only stamps each report with its arrival (the middleware's
 reception time) and queues it; one planning thread takes every queued report, updates the
@@ -29,13 +29,11 @@ if __name__ == "__main__":  # a signal during the imports below is a clean stop 
     from . import stop_quietly_on_signals
     stop_quietly_on_signals()
 
-import math
 import sys
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -48,107 +46,22 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from . import ros_interface as ri
 from ..core.problem import ClassificationProblem
-from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..online.reports import report_from_msg
-from ..domains.scenarios import parse_overrides
 from ..online.deadlines import PlanQueue
-from ..online.planner_settings import PlannerSettings
-from ..online.tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, Tracker, Update
+from ..online.tracking import BeliefStatus, Decision, Tracker, Update
 from . import diagnostics, messages
+from .classifier_params import (CLASSIFIER_SPECS, NODE_NAME, effective_overrides, open_rerun_logger,
+                                planner_settings)
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
-from .params import (PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem, params_file_values,
-                     spec_defaults, validated)
+from .params import ParameterError, declare, load_selected_problem, validated
 
 if TYPE_CHECKING:
     from ..viz.live import LiveRerunLogger
 
-NODE_NAME = "classifier"
-
-CLASSIFIER_SPECS = PROBLEM_SPECS + (
-    Spec("planner", "mcts", "planner: exact policy, CB-AMS, MCTS or the domain's heuristic", choices=PLANNER_NAMES,
-         dynamic=True),
-    Spec("samples", 1000, "samples per decision: MCTS simulations, CB-AMS N_i", low=1, high=10**9, dynamic=True),
-    Spec("deadline", 0.1, "seconds per step from observation received to action published; 0: none",
-         low=0.0, high=3600.0, dynamic=True),
-    Spec("thresholds", Parameter.Type.DOUBLE_ARRAY,
-         "lambda per value in (0.5, 1]: empty = the scenario's, one = every value, else one per value", dynamic=True),
-    Spec("horizon", -1, "step bound H; -1: the scenario's", low=-1, high=10**6),
-    Spec("cost_bound", -1.0, "cost bound D (.inf: none); -1: the scenario's", low=-1.0, high=math.inf),
-    Spec("seed", 0, "random seed of the planners (each target's planner derives its own)", low=0, high=2**31 - 1),
-    Spec("exploration", 1.0, "UCB1 exploration constant of ams/mcts (1: the paper's sqrt(2 ln n / N))",
-         low=0.0, high=1e6, dynamic=True),
-    Spec("estimator", "max", "CB-AMS: value a finished node stores (max; paper: as printed; backup: the Bellman "
-         "backup over the memoised children)", choices=ESTIMATORS, dynamic=True),
-    Spec("backup", "bellman", "MCTS: Q backup (bellman: partial Bellman backup, mean: Algorithm 3)",
-         choices=BACKUPS, dynamic=True),
-    Spec("keep_statistics", True, "MCTS: keep the node statistics across episodes (warm first decisions)",
-         dynamic=True),
-    Spec("target_ids", Parameter.Type.STRING_ARRAY, "accepted target ids; empty: any target announced at step 0"),
-    Spec("max_targets", DEFAULT_MAX_TARGETS, "targets tracked at once, each with a planner: a new one evicts the "
-         "least recently heard decided one and is refused when all are open", low=1, high=100_000),
-    Spec("session_timeout", 30.0, "seconds without a report after which an open episode ends ABORTED; 0: never",
-         low=0.0, high=1e6),
-    Spec("rerun", "", "live rerun logging: empty = off; 'spawn' (a new viewer), a rerun+http:// URL or a .rrd path"),
-)
-
-
-def task_overrides(values: dict[str, Any], problem: ClassificationProblem) -> dict[str, Any]:
-    """The ``horizon``/``cost_bound``/``thresholds`` parameters as scenario overrides."""
-    overrides: dict[str, Any] = {}
-    if values["horizon"] >= 0:
-        overrides["horizon"] = values["horizon"]
-    if values["cost_bound"] >= 0:
-        overrides["cost_bound"] = None if math.isinf(values["cost_bound"]) else values["cost_bound"]
-    thresholds, goal_values = values["thresholds"], problem.goal_values
-    if thresholds:
-        if len(thresholds) not in (1, len(goal_values)):
-            raise ParameterError(f"parameter thresholds: give 1 or {len(goal_values)} values "
-                                 f"(for {', '.join(goal_values)}), got {len(thresholds)}")
-        for value, threshold in zip(goal_values, thresholds * len(goal_values) if len(thresholds) == 1 else thresholds):
-            if not 0.5 < threshold <= 1.0:
-                raise ParameterError(f"parameter thresholds: {threshold!r} for {value!r} is outside (0.5, 1]")
-            overrides[f"thresholds.{value}"] = threshold
-    return overrides
-
-
-def effective_overrides(values: dict[str, Any]) -> dict[str, Any]:
-    """The scenario overrides the classifier runs with: its ``overrides`` with the ``horizon``,
-    ``cost_bound`` and ``thresholds`` parameters on top (what a recording of it must hold)."""
-    base = load_selected_problem(values)  # validates the overrides
-    return {**parse_overrides(list(values["overrides"])), **task_overrides(values, base)}
-
-
-def launch_overrides(params_file: Path, parameters: dict[str, Any]) -> dict[str, Any]:
-    """:func:`effective_overrides` of a classifier started with ``--params-file params_file`` and
-    ``-p name:=value`` for each of ``parameters`` (plain values; the later ones win)."""
-    return effective_overrides({**spec_defaults(CLASSIFIER_SPECS), **params_file_values(params_file, NODE_NAME),
-                                **parameters})
-
-
 def _shown(value: Any) -> str:
     """A parameter value as ``ros2 param`` writes it (arrays as lists)."""
     return repr(list(value) if isinstance(value, tuple) else value)
-
-
-def planner_settings(values: dict[str, Any]) -> PlannerSettings:
-    """The :class:`PlannerSettings` of the classifier's parameter values."""
-    return PlannerSettings(values["planner"], values["samples"], values["seed"], values["deadline"],
-                           values["exploration"], values["estimator"], values["backup"], values["keep_statistics"])
-
-
-def open_rerun_logger(problem: ClassificationProblem, sink: str) -> LiveRerunLogger | None:
-    """The live logger of the ``rerun`` parameter (``None`` when empty); rerun is imported only here."""
-    if not sink:
-        return None
-    try:
-        from ..viz.live import LiveRerunLogger
-    except ImportError as err:
-        raise ParameterError(f"parameter rerun: rerun-sdk is not installed ({err})") from None
-    try:
-        return LiveRerunLogger.open(problem, sink)
-    except (ValueError, RuntimeError) as err:  # a bad sink, no viewer to spawn, an unwritable file
-        raise ParameterError(f"parameter rerun: {str(err).strip().splitlines()[0]}") from None
 
 
 #: Seconds before the deadline that planning stops, for the belief update and publishing.
