@@ -26,7 +26,7 @@ successor_layer>`): :func:`explicit_open_successors` picks the open nodes, looks
 expands and buckets; :func:`merged_buckets` merges; :func:`merged_explicit_layer` numbers the
 children, gathers the distinct nodes and applies the outcome rule -- the same calls as
 ``expand_layer`` + ``merge_layer`` + ``outcomes``, without the numpy gathers and Python calls
-between them (a third of the medical example's time at H = 20).
+between them (a sixth of the medical example's unfolding time at H = 20: 8.4 -> 7.0 ms).
 """
 
 from __future__ import annotations
