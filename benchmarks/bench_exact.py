@@ -6,14 +6,14 @@ D = 10 and H in 6, 8, 12, 16, 20: seconds of the unfolding (Algorithm 1) and the
 second (nodes / fastest unfold + DP).  The compiled unfolding (``solve_exact``) is timed beside
 the numpy reference (``solve_exact(..., compiled=False)``: one ``expand`` call per action,
 sort-based ``merge_labels``) in the same run: ``reference_seconds`` and ``speedup_over_reference``,
-and beside the plain-Python node-by-node reference (``core/reference_exact.py``, one run):
-``plain_python_seconds`` and ``speedup_over_plain_python``.
+and beside the plain-Python node-by-node reference (``core/reference_exact.py``, the fastest of
+``--plain-repeat`` runs): ``plain_python_seconds`` and ``speedup_over_plain_python``.
 
 Each case also exports *our* unfolded MDP to stormpy (``test/reference_stormpy.py``) and
 times stormpy building it and checking ``Pmax=? [ !"unsafe" U<=H "goal" ]`` on it, in the
 same run; ``stormpy_over_exact`` is (build + check) / (unfold + DP) and the values must agree.
 
-Usage: ``python benchmarks/bench_exact.py [--repeat 5] [--horizons 6 8 12 16 20] [--no-stormpy]``
+Usage: ``python benchmarks/bench_exact.py [--repeat 5] [--plain-repeat 3] [--horizons 6 8 12 16 20] [--no-stormpy]``
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def best_of(repeat: int, function):
     return best, result
 
 
-def bench_case(lam: str, safe: bool, horizon: int, repeat: int, with_stormpy: bool) -> dict:
+def bench_case(lam: str, safe: bool, horizon: int, repeat: int, plain_repeat: int, with_stormpy: bool) -> dict:
     first, second = LAMBDAS[lam]
     overrides = {"horizon": horizon, "thresholds.1": first, "thresholds.2": second}
     if not safe:
@@ -64,9 +64,7 @@ def bench_case(lam: str, safe: bool, horizon: int, repeat: int, with_stormpy: bo
     seconds = min(run.seconds for run in runs)
     seconds_dp = min(run.seconds_dp for run in runs)
     reference_seconds = min(run.seconds for run in references)
-    start = time.perf_counter()
-    plain_value, _ = solve_plain(problem)
-    plain_seconds = time.perf_counter() - start
+    plain_seconds, (plain_value, _) = best_of(plain_repeat, lambda: solve_plain(problem))
     record = {
         "lambda": lam, "safe": safe, "horizon": horizon, "value": solution.value,
         "seconds": seconds, "seconds_unfold": min(run.seconds_unfold for run in runs), "seconds_dp": seconds_dp,
@@ -92,12 +90,14 @@ def bench_case(lam: str, safe: bool, horizon: int, repeat: int, with_stormpy: bo
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="runs per case; the fastest counts")
+    parser.add_argument("--plain-repeat", type=int, default=3,
+                        help="runs of the plain-Python reference per case; the fastest counts")
     parser.add_argument("--horizons", type=int, nargs="+", default=[6, 8, 12, 16, 20])
     parser.add_argument("--no-stormpy", action="store_true", help="skip the stormpy comparison")
     parser.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
     args = parser.parse_args(argv)
     cases = [(lam, safe, h) for lam in LAMBDAS for safe in (True, False) for h in args.horizons]
-    records = [bench_case(lam, safe, h, args.repeat, not args.no_stormpy)
+    records = [bench_case(lam, safe, h, args.repeat, args.plain_repeat, not args.no_stormpy)
                for lam, safe, h in tqdm(cases, disable=not (args.progress or sys.stderr.isatty()))]
     by_case = {(r["lambda"], r["safe"], r["horizon"]): r for r in records}
     targets = [{"lambda": lam, "safe": safe, "horizon": h, "limit_seconds": limit,
