@@ -80,6 +80,13 @@ def _grown(array: np.ndarray, rows: int) -> np.ndarray:
 
 
 @njit(cache=True)
+def _cell(x, offset):
+    """The cell of coordinate ``x`` on the grid shifted by ``offset`` cells: the one formula of
+    a node's keys and of the keys computed again from a source, so both give the same integers."""
+    return np.int64(np.floor(x / MERGE_RESOLUTION + offset))
+
+
+@njit(cache=True)
 def _index_ids(slots, counts, source_exact, source_coords, n_sources, exact, costs, beliefs, next_id):
     """The ids of :meth:`HashedMergeIndex.ids` (and whether each is new), the tables updated.
 
@@ -103,9 +110,9 @@ def _index_ids(slots, counts, source_exact, source_coords, n_sources, exact, cos
             offset = j / grids
             for c in range(n_exact):
                 keys[j, c] = exact[k, c]
-            keys[j, n_exact] = np.int64(np.floor(costs[k] / MERGE_RESOLUTION + offset))
+            keys[j, n_exact] = _cell(costs[k], offset)
             for c in range(1, d):
-                keys[j, n_exact + c] = np.int64(np.floor(beliefs[k, c - 1] / MERGE_RESOLUTION + offset))
+                keys[j, n_exact + c] = _cell(beliefs[k, c - 1], offset)
             slot = cell_slot(keys[j], mask)  # probe for the key, or the empty slot it goes in
             while slots[j, slot, 0] >= 0:  # (written out here: as a function taking the table, 4x slower)
                 s = slots[j, slot, 1]
@@ -116,7 +123,7 @@ def _index_ids(slots, counts, source_exact, source_coords, n_sources, exact, cos
                         break
                 if same:
                     for c in range(d):
-                        if np.int64(np.floor(source_coords[s, c] / MERGE_RESOLUTION + offset)) != keys[j, n_exact + c]:
+                        if _cell(source_coords[s, c], offset) != keys[j, n_exact + c]:
                             same = False
                             break
                 if same:
@@ -163,7 +170,7 @@ def _rehashed(slots, source_exact, source_coords, capacity):
                 for c in range(n_exact):
                     key[c] = source_exact[s, c]
                 for c in range(d):
-                    key[n_exact + c] = np.int64(np.floor(source_coords[s, c] / MERGE_RESOLUTION + offset))
+                    key[n_exact + c] = _cell(source_coords[s, c], offset)
                 slot = cell_slot(key, mask)
                 while new_slots[j, slot, 0] >= 0:
                     slot = (slot + np.uint64(1)) & mask

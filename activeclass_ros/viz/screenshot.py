@@ -49,4 +49,3 @@ def screenshot_rrd(rrd_path: str | Path, png_path: str | Path, *, at_ns: int | N
     finally:
         stop_viewer(process)
     return png_path
-

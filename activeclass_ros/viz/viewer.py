@@ -83,7 +83,7 @@ def spawn_viewer(port: int | None = None) -> str:
 def spawn_headless_viewer(port: int) -> subprocess.Popen:
     """A headless viewer on ``LOOPBACK:port``, once it accepts connections; end it with :func:`stop_viewer`."""
     viewer = _start([viewer_executable(), "--headless", "--bind", LOOPBACK, "--port", str(port),
-                     "--hide-welcome-screen"])
+                     "--hide-welcome-screen"], errors=subprocess.PIPE)  # short-lived: its errors go in the message
     _wait_listening(viewer, port, "the headless viewer")
     return viewer
 
@@ -111,9 +111,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def _start(command: list[str]) -> subprocess.Popen:
-    return subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+def _start(command: list[str], errors=subprocess.DEVNULL) -> subprocess.Popen:
+    """``command`` in a session of its own; its stderr to ``errors`` (a detached, long-lived viewer
+    must not write into a pipe nobody reads)."""
+    return subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=errors,
+                            start_new_session=True)
 
 
 def _wait_listening(viewer: subprocess.Popen, port: int, what: str) -> None:
@@ -121,8 +123,9 @@ def _wait_listening(viewer: subprocess.Popen, port: int, what: str) -> None:
     while time.monotonic() < ends:
         if viewer.poll() is not None:
             stop_viewer(viewer)
+            said = "" if viewer.stderr is None else viewer.stderr.read().decode(errors="replace").strip()[-300:]
             raise ViewerUnavailable(f"{what} exited with status {viewer.returncode} before it listened on "
-                                    f"{LOOPBACK}:{port}")
+                                    f"{LOOPBACK}:{port}" + (f": {said}" if said else ""))
         if _listening(port):
             return
         time.sleep(0.1)
