@@ -25,7 +25,7 @@ from statistics import median
 import numpy as np
 
 from activeclass_ros.core.exact import solve_exact
-from activeclass_ros.core.solvers import make_planner
+from activeclass_ros.core.solvers import PlannerSettings, make_planner
 from activeclass_ros.domains.scenarios import load_problem
 from timing import median_seconds
 
@@ -78,11 +78,11 @@ def intruder_h23(problem, quick: bool) -> dict:
 
 def wildlife(quick: bool) -> dict:
     warm = load_problem("wildlife", {"grid_size": 10, "horizon": 5})
-    make_planner("mcts", warm, samples=10).plan(warm.root())  # load the compiled kernels
+    make_planner(PlannerSettings("mcts", samples=10), warm).plan(warm.root())  # load the compiled kernels
     decisions = []
     for seed in range(2 if quick else 10):
         problem = load_problem("wildlife", {"grid_size": 100, "horizon": 20, "seed": seed})
-        result = make_planner("mcts", problem, samples=1000, seed=seed).plan(problem.root())  # a cold graph
+        result = make_planner(PlannerSettings("mcts", samples=1000, seed=seed), problem).plan(problem.root())  # a cold graph
         decisions.append({"seed": seed, "seconds": result.seconds, "simulations": result.simulations,
                           "graph_nodes": result.stats.get("graph_nodes")})
     problem = load_problem("wildlife", {"grid_size": 100, "horizon": 20, "seed": 1})

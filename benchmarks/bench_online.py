@@ -29,7 +29,7 @@ from pathlib import Path
 from activeclass_ros.cli.demo import NodeProcess, claim_domain, isolated_environment
 from activeclass_ros.domains.scenarios import config_dir, load_problem
 from activeclass_ros.online.simulation import SimulatedTarget
-from activeclass_ros.online.planner_settings import PlannerSettings
+from activeclass_ros.core.solvers import PlannerSettings, target_planners
 from activeclass_ros.online.tracking import DEFAULT_MAX_TARGETS, Tracker
 
 PARAMS = config_dir() / "params"
@@ -73,12 +73,12 @@ def loop(scenario: str, targets: int, episodes: int, deadline: float) -> dict:
 def many_ids(scenario: str, ids: int, deadline: float) -> dict:
     """RSS growth of one tracker fed ``ids`` distinct targets (one planned step and an end each)."""
     problem = load_problem(scenario)
-    settings = PlannerSettings("mcts", 1000, 0, deadline)
-    tracker = Tracker(problem, lambda target_id: settings.make(problem, target_id), max_targets=DEFAULT_MAX_TARGETS)
+    planners = target_planners(PlannerSettings("mcts", 1000, 0, deadline), problem)
+    tracker = Tracker(problem, planners, max_targets=DEFAULT_MAX_TARGETS)
     world = SimulatedTarget(problem, "w", problem.horizon)
     start = world.reset(0, seed=1, true_model=0)
     step = dataclasses.replace(world.step(0), terminal=True)
-    settings.make(problem, "warm-up").plan(problem.root(), time.perf_counter() + deadline)  # as the node does
+    planners("warm-up").plan(problem.root(), time.perf_counter() + deadline)  # as the node does
     gc.collect()
     before = rss_mib()
     after_bound = before

@@ -55,8 +55,9 @@ import pomdp_py
 from tqdm import tqdm
 
 from activeclass_ros.core.ams import ESTIMATORS, CBAMSPlanner
-from activeclass_ros.core.episode import EpisodeResult, ModelWorld, play_episode
-from activeclass_ros.core.evaluation import episode_streams, evaluate
+from activeclass_ros.core.episode import EpisodeResult, ModelWorld, episode_streams, play_episode
+from activeclass_ros.core.solvers import PlannerSettings
+from activeclass_ros.scaleout.evaluate import evaluate
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.mcts import MCTSPlanner
 from activeclass_ros.core.model import THRESHOLD_TOLERANCE
@@ -369,10 +370,9 @@ def main() -> None:
         return
     result["pomdp_py_tiger_per_second"] = tiger_rate()
     result["cb_ams"] = cb_ams_estimates(problem, exact.value, args.ams_seeds)
-    mcts = evaluate(problem, "mcts", samples=args.samples, episodes=args.episodes, seed=args.seed, jobs=args.jobs)
+    mcts = evaluate(problem, PlannerSettings("mcts", samples=args.samples), episodes=args.episodes, seed=args.seed, jobs=args.jobs)
     pomcp = pomcp_closed_loop(problem, args.samples, args.particles, args.episodes, args.seed, args.jobs)
-    long = evaluate(problem, "mcts", samples=args.samples, episodes=args.long_episodes, seed=args.seed + 1,
-                    jobs=args.jobs)
+    long = evaluate(problem, PlannerSettings("mcts", samples=args.samples), episodes=args.long_episodes, seed=args.seed + 1, jobs=args.jobs)
     result["closed_loop"] = {"samples": args.samples, "jobs": args.jobs, "mcts": mcts, "pomcp": pomcp,
                              "mcts_long": long}
     result["targets"] = {

@@ -23,7 +23,8 @@ import time
 from activeclass_ros.experiments.wildlife import TIME_LIMIT, episode_jobs
 from activeclass_ros.scaleout.cluster import Cluster
 from activeclass_ros.scaleout.engine import EpisodeRunner
-from activeclass_ros.scaleout.jobs import PlannerSpec, Task, run_task
+from activeclass_ros.core.solvers import PlannerSettings
+from activeclass_ros.scaleout.jobs import Task, run_task
 
 
 def measure(cluster: Cluster, jobs) -> dict:
@@ -53,7 +54,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=200, help="MCTS simulations per decision")
     parser.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster")
     args = parser.parse_args()
-    planner = PlannerSpec("mcts", args.samples, TIME_LIMIT)
+    planner = PlannerSettings("mcts", args.samples, time_limit=TIME_LIMIT)
     jobs = [j for n in args.sizes for h in args.horizons for j in episode_jobs("mcts", planner, n, h, range(args.seeds))]
     with Cluster() as here, Cluster(args.workers) as local:
         one, many = measure(here, jobs), measure(local, jobs)

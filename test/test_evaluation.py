@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from activeclass_ros.cli import main
-from activeclass_ros.core.evaluation import evaluate
+from activeclass_ros.core.solvers import PlannerSettings
+from activeclass_ros.scaleout.evaluate import evaluate
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model_file import load_model_file, model_from_dict
@@ -45,7 +46,7 @@ def per_model_success(solution, model: int) -> float:
 
 def test_exact_policy_succeeds_with_probability_mu_star(medical):
     exact = solve_exact(medical)
-    report = evaluate(medical, "exact", episodes=3000, seed=1)
+    report = evaluate(medical, PlannerSettings("exact"), episodes=3000, seed=1)
     sigma = math.sqrt(exact.value * (1 - exact.value) / report["episodes"])
     assert abs(report["classified_rate"] - exact.value) < 3.5 * sigma
     assert sum(report["outcomes"].values()) == report["episodes"] == 3000
@@ -55,7 +56,7 @@ def test_exact_policy_succeeds_with_probability_mu_star(medical):
 @pytest.mark.parametrize("model", [0, 1])
 def test_exact_policy_per_true_model_matches_forward_propagation(medical, model):
     expected = per_model_success(solve_exact(medical), model)
-    report = evaluate(medical, "exact", episodes=1500, seed=2, true_model=model)
+    report = evaluate(medical, PlannerSettings("exact"), episodes=1500, seed=2, true_model=model)
     assert abs(report["classified_rate"] - expected) < 3.5 * math.sqrt(expected * (1 - expected) / 1500)
     assert set(report["per_model"]) == {medical.model_names[model]}
 
@@ -68,11 +69,11 @@ def test_forward_propagation_reference_averages_to_mu_star(medical):
 
 def test_same_seed_same_report_for_any_number_of_jobs(medical):
     # 6 blocks of 4 episodes: the local Dask cluster runs them as several tasks on two workers
-    runs = [evaluate(medical, "mcts", samples=200, episodes=24, seed=5, jobs=jobs, batch=4) for jobs in (1, 2)]
+    runs = [evaluate(medical, PlannerSettings("mcts", samples=200), episodes=24, seed=5, jobs=jobs, batch=4) for jobs in (1, 2)]
     timing = ("latency_p50", "latency_p95", "latency_max", "planning_time_p50", "planning_time_p95", "seconds")
     assert [{k: v for k, v in r.items() if k not in timing} for r in runs][0] == \
            [{k: v for k, v in r.items() if k not in timing} for r in runs][1]
-    other = evaluate(medical, "mcts", samples=200, episodes=24, seed=6, batch=4)
+    other = evaluate(medical, PlannerSettings("mcts", samples=200), episodes=24, seed=6, batch=4)
     assert (other["classified"], other["mean_cost"]) != (runs[0]["classified"], runs[0]["mean_cost"])
 
 
@@ -82,7 +83,7 @@ def test_a_tight_cost_bound_fails_by_cost_not_by_horizon():
     data["costs"] = {s: {a: 1.0 for a in data["actions"]} for s in data["states"]}
     data["task"].update(horizon=6, cost_bound=2.0, unsafe_states=[])
     problem = ExplicitProblem(*model_from_dict(data))
-    report = evaluate(problem, "exact", episodes=300, seed=0)
+    report = evaluate(problem, PlannerSettings("exact"), episodes=300, seed=0)
     failures = report["outcomes"]
     assert failures["COST_EXHAUSTED"] > 0 and failures["HORIZON_REACHED"] == 0 and failures["UNSAFE"] == 0
     assert report["mean_steps"] <= 2.0 and report["mean_cost"] <= 2.0
@@ -98,9 +99,9 @@ def test_wilson_interval_matches_scipy():
 
 def test_bad_arguments_are_rejected(medical):
     with pytest.raises(ValueError, match="episode"):
-        evaluate(medical, "exact", episodes=0)
+        evaluate(medical, PlannerSettings("exact"), episodes=0)
     with pytest.raises(ValueError, match="true model"):
-        evaluate(medical, "exact", episodes=5, true_model=7)
+        evaluate(medical, PlannerSettings("exact"), episodes=5, true_model=7)
 
 
 # ---------------------------------------------------------------------- CLI

@@ -11,7 +11,7 @@ from activeclass_ros.core.episode import ModelWorld, play_episode
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.model import ModelError
 from activeclass_ros.core.outcome import Outcome
-from activeclass_ros.core.solvers import make_planner
+from activeclass_ros.core.solvers import PlannerSettings, make_planner
 from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import MOVE_DELTAS, line_cells
 from activeclass_ros.domains.scenarios import load_problem
@@ -185,7 +185,7 @@ def test_env_rejects_unknown_options_and_actions():
 def test_closed_loop_classified_rate_of_mu_star_matches_its_value():
     """The one episode loop (simulated true class + eq. (2) + the exact policy): classified ~ P_max."""
     problem = intruder()
-    planner = make_planner("exact", problem)
+    planner = make_planner(PlannerSettings("exact"), problem)
     n = 1500
     wins = sum(play_episode(problem, planner, ModelWorld(problem, np.random.default_rng(k))).classified
                for k in range(n))

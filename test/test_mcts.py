@@ -13,7 +13,7 @@ from activeclass_ros.core.belief_graph import NOT_EXPANDED
 from activeclass_ros.core.mcts import MCTSPlanner
 from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.core.problem import Node
-from activeclass_ros.core.solvers import PLANNER_NAMES, make_planner
+from activeclass_ros.core.solvers import PLANNER_NAMES, PlannerSettings, make_planner
 from activeclass_ros.domains.scenarios import load_problem
 from random_models import random_problem
 from test_ams import RANDOM_CASES
@@ -146,7 +146,7 @@ def terminal_nodes(problem) -> dict[Outcome, Node]:
 @pytest.mark.parametrize("outcome", [Outcome.CLASSIFIED, Outcome.UNSAFE, Outcome.HORIZON_REACHED,
                                      Outcome.COST_EXHAUSTED])
 def test_planner_at_a_terminal_or_action_less_node_answers_clearly(medical, name, outcome):
-    planner = make_planner(name, medical, samples=50, seed=0)
+    planner = make_planner(PlannerSettings(name, samples=50, seed=0), medical)
     result = planner.plan(terminal_nodes(medical)[outcome])
     assert result.action is None
     assert result.outcome == outcome and result.reason.startswith(outcome.name.split("_")[0].lower())
@@ -155,7 +155,7 @@ def test_planner_at_a_terminal_or_action_less_node_answers_clearly(medical, name
 
 @pytest.mark.parametrize("name", SEARCH_PLANNERS)
 def test_every_planner_returns_an_available_action_and_a_probability(medical, medical_exact, name):
-    result = make_planner(name, medical, samples=300, seed=0).plan(medical.root())
+    result = make_planner(PlannerSettings(name, samples=300, seed=0), medical).plan(medical.root())
     assert result.action in medical.available_actions(medical.root())
     assert result.seconds > 0.0
     assert abs(result.value - medical_exact.value) < 0.05

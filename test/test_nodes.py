@@ -300,9 +300,9 @@ def test_valid_parameters_configure_the_task(context):
         Parameter("planner", value="exact"), Parameter("thresholds", value=[0.95]), Parameter("horizon", value=4),
         Parameter("cost_bound", value=math.inf), Parameter("deadline", value=1)])
     try:
-        task = node.problem.task
+        task = node.loop.problem.task
         assert task.thresholds == {"human": 0.95, "animal": 0.95} and task.horizon == 4
-        assert math.isinf(task.cost_bound) and node.deadline == 1.0
+        assert math.isinf(task.cost_bound) and node.loop.deadline == 1.0
     finally:
         node.destroy_node()
 

@@ -1,6 +1,6 @@
 """No tool destroys data (issue 13): outputs that are inputs, existing outputs, failures half-way.
 
-The rule lives in :mod:`activeclass_ros.cli.outputs`; ``view --rrd``, ``bag recover -o`` and the
+The rule lives in :mod:`activeclass_ros.files.outputs`; ``view --rrd``, ``bag recover -o`` and the
 recorder apply it.  Each CLI case below is one of the issue's defects.
 """
 
@@ -13,7 +13,7 @@ import pytest
 
 from activeclass_ros.bag import BagWriter, read_bag
 from activeclass_ros.cli import main
-from activeclass_ros.cli.outputs import OutputError, check_output, safe_output
+from activeclass_ros.files.outputs import OutputError, check_output, safe_output
 from test_bag import OBS_TOPIC, write_bag
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"

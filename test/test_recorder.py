@@ -30,7 +30,7 @@ from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
 from activeclass_ros.bag import read_bag  # noqa: E402
 from activeclass_ros.bag.metadata import ROSBAG2_RECORD  # noqa: E402
 from activeclass_ros.bag.recovery import recover_bag  # noqa: E402
-from activeclass_ros.cli.outputs import partial_path  # noqa: E402
+from activeclass_ros.files.outputs import partial_path  # noqa: E402
 from activeclass_ros.bag.replay import replay_bag  # noqa: E402
 from activeclass_ros.nodes.recorder_node import message_class, recorder_arguments  # noqa: E402
 

@@ -14,7 +14,7 @@ from activeclass_ros.bag.metadata import RUN_RECORD
 from activeclass_ros.bag.replay import UNDECIDED, recorded_settings, replay_bag
 from activeclass_ros.online.interface import BELIEF_TYPE, DECISION_TYPE
 from activeclass_ros.cli import main
-from activeclass_ros.online.planner_settings import PlannerSettings
+from activeclass_ros.core.solvers import PlannerSettings
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 

@@ -20,11 +20,12 @@ import pytest
 
 from activeclass_ros.cli import main
 from activeclass_ros.core.episode import EpisodeResult
-from activeclass_ros.core.evaluation import evaluate
+from activeclass_ros.scaleout.evaluate import evaluate
 from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.scaleout import jobs as tasks
 from activeclass_ros.scaleout.engine import EpisodeRunner, Interrupted
-from activeclass_ros.scaleout.jobs import EpisodeJob, PlannerSpec, ScenarioRef, plan_tasks, run_task
+from activeclass_ros.core.solvers import PlannerSettings
+from activeclass_ros.scaleout.jobs import EpisodeJob, ScenarioRef, plan_tasks, run_task
 from activeclass_ros.scaleout.results_file import ResultsFile
 
 BIN = Path(sys.executable).parent
@@ -41,7 +42,7 @@ def outcome_of(record: dict) -> dict:
 
 
 def medical_job(episodes: int, batch: int, name: str = "m") -> EpisodeJob:
-    return EpisodeJob(name, ScenarioRef("medical"), PlannerSpec("mcts", 100), seed=3, episodes=episodes, batch=batch)
+    return EpisodeJob(name, ScenarioRef("medical"), PlannerSettings("mcts", 100), seed=3, episodes=episodes, batch=batch)
 
 
 # ---------------------------------------------------------------------- blocks and tasks
@@ -99,7 +100,7 @@ def test_results_file_is_never_replaced_or_mixed_up(tmp_path):
         file.declare([job])
     with pytest.raises(ValueError, match="exists; give --force"):
         ResultsFile(path)
-    other = EpisodeJob("m", ScenarioRef("medical"), PlannerSpec("mcts", 200), seed=3, episodes=3, batch=3)
+    other = EpisodeJob("m", ScenarioRef("medical"), PlannerSettings("mcts", 200), seed=3, episodes=3, batch=3)
     with pytest.raises(ValueError, match=r"job 'm' was run with other settings \(planner\)"):
         ResultsFile(path, resume=True).declare([other])
     before = path.read_text()
@@ -114,17 +115,17 @@ def test_results_file_is_never_replaced_or_mixed_up(tmp_path):
 
 # ---------------------------------------------------------------------- resume and Ctrl-C in process
 def test_resume_gives_the_uninterrupted_result(tmp_path, medical):
-    kwargs = dict(samples=100, episodes=40, seed=8, batch=6)
-    reference = evaluate(medical, "mcts", **kwargs)
+    kwargs = dict(episodes=40, seed=8, batch=6)
+    reference = evaluate(medical, PlannerSettings("mcts", samples=100), **kwargs)
     path = tmp_path / "r.jsonl"
     with ResultsFile(path) as file:
-        evaluate(medical, "mcts", runner=EpisodeRunner(results=file, progress=False), **kwargs)
+        evaluate(medical, PlannerSettings("mcts", samples=100), runner=EpisodeRunner(results=file, progress=False), **kwargs)
     lines = path.read_text().splitlines()
     # keep the header, the job and 17 episodes (two whole blocks and part of a third), then a torn line
     path.write_text("\n".join(lines[:19]) + "\n" + lines[19][:25])
     with ResultsFile(path, resume=True) as file:
         runner = EpisodeRunner(results=file, progress=False)
-        resumed = evaluate(medical, "mcts", runner=runner, **kwargs)
+        resumed = evaluate(medical, PlannerSettings("mcts", samples=100), runner=runner, **kwargs)
     assert outcome_of(resumed) == outcome_of(reference)
     episodes = [json.loads(line)["episode"] for line in path.read_text().splitlines()[2:]]
     assert sorted(episodes) == list(range(40))
@@ -143,8 +144,7 @@ def test_ctrl_c_raises_with_the_completed_part(tmp_path, medical, monkeypatch):
     monkeypatch.setattr(tasks, "MAX_TASK_EPISODES", 5)  # one block per task
     path = tmp_path / "r.jsonl"
     with ResultsFile(path) as file, pytest.raises(Interrupted) as stop:
-        evaluate(medical, "mcts", samples=100, episodes=20, seed=1, batch=5,
-                 runner=EpisodeRunner(results=file, progress=False))
+        evaluate(medical, PlannerSettings("mcts", samples=100), episodes=20, seed=1, batch=5, runner=EpisodeRunner(results=file, progress=False))
     summary = stop.value.summary
     assert summary["interrupted"] is True and summary["episodes"] == 5 == sum(summary["outcomes"].values())
     assert [json.loads(line)["episode"] for line in path.read_text().splitlines()[2:]] == [0, 1, 2, 3, 4]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from activeclass_ros.core.problem import Node
-from activeclass_ros.core.solvers import make_planner
+from activeclass_ros.core.solvers import PlannerSettings, make_planner
 from activeclass_ros.online.reports import InvalidReport, ReportDecoder, TargetReport
 from activeclass_ros.online.simulation import RejectedAction, Simulation, SimulatedTarget
 from activeclass_ros.domains.scenarios import load_problem
@@ -34,7 +34,7 @@ def wildlife():
 
 
 def exact_tracker(problem, expected=()):
-    return Tracker(problem, lambda target_id: make_planner("exact", problem), expected)
+    return Tracker(problem, lambda target_id: make_planner(PlannerSettings("exact"), problem), expected)
 
 
 def play(problem, tracker, sim, episodes):
@@ -190,7 +190,7 @@ def test_a_resent_report_gets_the_last_action_again(intruder):
 
 def test_silent_open_episodes_expire(intruder):
     now = [0.0]
-    tracker = Tracker(intruder, lambda target_id: make_planner("exact", intruder), session_timeout=5.0,
+    tracker = Tracker(intruder, lambda target_id: make_planner(PlannerSettings("exact"), intruder), session_timeout=5.0,
                       clock=lambda: now[0])
     world = SimulatedTarget(intruder, "t", intruder.horizon)
     tracker.observe(world.reset(0, seed=5, true_model=0))
@@ -203,7 +203,7 @@ def test_silent_open_episodes_expire(intruder):
 
 
 def test_sessions_are_bounded_and_evicted(intruder):
-    tracker = Tracker(intruder, lambda target_id: make_planner("exact", intruder), max_targets=2)
+    tracker = Tracker(intruder, lambda target_id: make_planner(PlannerSettings("exact"), intruder), max_targets=2)
     world = SimulatedTarget(intruder, "t", intruder.horizon)
     first = world.reset(0, seed=5, true_model=0)
     for target in ("a", "b"):
@@ -426,7 +426,7 @@ def test_only_a_few_decided_sessions_keep_their_planner(intruder, monkeypatch):
     import activeclass_ros.online.tracking as tracking
     monkeypatch.setattr(tracking, "IDLE_PLANNERS", 2)
     built = []
-    tracker = Tracker(intruder, lambda target_id: built.append(target_id) or make_planner("exact", intruder))
+    tracker = Tracker(intruder, lambda target_id: built.append(target_id) or make_planner(PlannerSettings("exact"), intruder))
     world = SimulatedTarget(intruder, "w", intruder.horizon)
     start = world.reset(0, seed=5, true_model=0)
     end = dataclasses.replace(world.step(0), terminal=True)
@@ -448,7 +448,7 @@ def test_retune_applies_new_thresholds_and_planners_from_the_next_step(intruder)
 
     def planner_of(target_id):
         built.append(target_id)
-        return make_planner("exact", tracker.problem)
+        return make_planner(PlannerSettings("exact"), tracker.problem)
 
     tracker = Tracker(intruder, planner_of)
     sim = Simulation(intruder, ("open", "done"), intruder.horizon, seed=2, true_model="human")

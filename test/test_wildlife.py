@@ -15,7 +15,7 @@ from activeclass_ros.domains.env import ClassificationEnv
 from activeclass_ros.domains.grid import Grid, line_of_sight
 from activeclass_ros.domains.wildlife import DetectionModel, WildlifeLayout, WildlifeProblem
 from activeclass_ros.domains.scenarios import load_problem
-from activeclass_ros.core.solvers import make_planner
+from activeclass_ros.core.solvers import PlannerSettings, make_planner
 
 JOINT = ("kangaroo+kangaroo", "kangaroo+other", "other+kangaroo", "other+other")
 
@@ -110,7 +110,7 @@ def test_closed_form_animal_cell_agrees_with_the_step_table():
 def shadowing(size=30, seed=1, steps=60):
     """A heuristic episode's UAV and animal cells (``heuristic`` planner, true model 0, no obstacles)."""
     problem = load_problem("wildlife", {"grid_size": size, "seed": seed, "horizon": steps, "obstacle_density": 0.0})
-    planner = make_planner("heuristic", problem, seed=0)
+    planner = make_planner(PlannerSettings("heuristic", seed=0), problem)
     world = ModelWorld(problem, np.random.default_rng(seed), true_model=0)
     trail = []
     play_episode(problem, planner, world, 0, on_step=lambda s: trail.append(
@@ -175,7 +175,7 @@ def test_the_distance_field_cache_changes_no_move(monkeypatch):
 
 def test_heuristic_planner_needs_a_default_policy(medical):
     with pytest.raises(ValueError, match="no default policy"):
-        make_planner("heuristic", medical)
+        make_planner(PlannerSettings("heuristic"), medical)
 
 
 def test_uav_moves_and_blocked_moves_stay():
@@ -350,7 +350,7 @@ def test_heuristic_planner_answers_terminal_nodes_and_is_seeded(outcome):
     root = problem.root()
     belief = np.array([0.95, 0.05, 0.0, 0.0]) if outcome == Outcome.CLASSIFIED else root.belief
     terminal = Node(root.state, belief, 0.0, 0 if outcome == Outcome.CLASSIFIED else problem.horizon)
-    planner = make_planner("heuristic", problem, seed=3)
+    planner = make_planner(PlannerSettings("heuristic", seed=3), problem)
     assert planner.plan(terminal).action is None and planner.plan(terminal).outcome == outcome
-    first = [make_planner("heuristic", problem, seed=3).plan(root).action for _ in range(3)]
+    first = [make_planner(PlannerSettings("heuristic", seed=3), problem).plan(root).action for _ in range(3)]
     assert len(set(first)) == 1 and first[0] == problem.default_action(root, np.random.default_rng(3))

@@ -3,7 +3,7 @@
 The recorded observations are played, in log-time order, through the same
 :class:`~activeclass_ros.online.tracking.Tracker` (belief update, receding-horizon planner,
 episode ends) as the classifier node, with the problem rebuilt from the bag's metadata and
-each target's planner built by the same :class:`~activeclass_ros.online.planner_settings.PlannerSettings`;
+each target's planner built from the same :class:`~activeclass_ros.core.solvers.PlannerSettings`;
 no ROS is involved (the messages are decoded by rosbags, never rclpy).  Each step's replayed
 belief and action, and each episode's decision, are compared with what the classifier
 published at the time.
@@ -25,8 +25,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from ..core.solvers import PlannerSettings, target_planners
 from ..online.reports import report_from_msg
-from ..online.planner_settings import PlannerSettings
 from ..online.tracking import Tracker
 from .errors import BagError
 from .reader import Bag
@@ -40,14 +40,12 @@ UNDECIDED = "UNDECIDED"
 
 def recorded_settings(bag: Bag) -> PlannerSettings:
     """The planner settings the recorded classifier ran with (from the bag's run metadata)."""
-    run = bag.run
-    params = run.parameters
-    defaults = PlannerSettings(run.planner)
-    return PlannerSettings(run.planner, int(params.get("samples", 1000)), run.seed,
-                           float(params.get("deadline") or 0.0),
-                           float(params.get("exploration", defaults.exploration)),
-                           str(params.get("estimator", defaults.estimator)), str(params.get("backup", defaults.backup)),
-                           bool(params.get("keep_statistics", defaults.keep_statistics)))
+    return PlannerSettings.from_parameters(recorded_parameters(bag))
+
+
+def recorded_parameters(bag: Bag) -> dict[str, Any]:
+    """The recorded classifier's parameter values, with the run's planner and seed."""
+    return {**bag.run.parameters, "planner": bag.run.planner, "seed": bag.run.seed}
 
 
 @dataclass(frozen=True)
@@ -143,7 +141,7 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
     settings = settings or recorded
     problem = rebuild_problem(bag.run, overrides)
     outputs = _recorded_outputs(bag)
-    tracker = Tracker(problem, lambda target_id: settings.make(problem, target_id))
+    tracker = Tracker(problem, target_planners(settings, problem))
     report = ReplayReport(settings, recorded, dict(overrides or {}))
     replayed_decisions: dict[tuple[str, int], str] = {}
     episode_order: list[tuple[str, int]] = []

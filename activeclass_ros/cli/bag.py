@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from ..bag.reader import read_bag
     from ..bag.recovery import bag_summary, default_recovery_path, recover_bag
     from ..bag.writer import is_directory_form
-    from .outputs import check_output, safe_output
+    from ..files.outputs import check_output, safe_output
 
     if args.bag_command == "recover":
         output = Path(args.output) if args.output else default_recovery_path(Path(args.bag))

@@ -183,14 +183,14 @@ def run(args: argparse.Namespace) -> int:
                   **options}
     if args.rerun:
         if args.rerun.endswith(".rrd"):
-            from .outputs import check_output
+            from ..files.outputs import check_output
             check_output(args.rerun, force=args.force)
             args.rerun = str(Path(args.rerun).resolve())  # the node runs in another directory
         classifier["rerun"] = args.rerun
     if args.record:  # the recorded metadata describes the classifier's actual settings
         from ..nodes.classifier_params import launch_overrides
         from ..nodes.recorder_node import recorder_parameters
-        from .outputs import check_output
+        from ..files.outputs import check_output
         check_output(args.record, force=args.force)  # before any node starts
         run_parameters = {"samples": args.samples, "deadline": float(args.deadline), "episodes": args.episodes,
                           "targets": args.targets, **options, **true_model}

@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..core.evaluation import evaluate
+from ..scaleout.evaluate import evaluate
+from ..core.solvers import PlannerSettings
 from ..core.summary import summary_text
 from ..scaleout.cluster import Cluster
 from ..scaleout.engine import Interrupted
@@ -46,9 +47,7 @@ def run(args: argparse.Namespace) -> int:
     with Cluster(args.jobs, args.scheduler) as cluster, \
             episode_runner(cluster, args.out, args, progress=False if args.json else None) as runner:
         try:
-            summary = evaluate(problem, args.solver, episodes=args.episodes, samples=args.samples, seed=args.seed,
-                               true_model=true_model, time_limit=args.time_limit, runner=runner, identity=identity,
-                               batch=args.batch, **options)
+            summary = evaluate(problem, PlannerSettings(args.solver, samples=args.samples, time_limit=args.time_limit, **options), episodes=args.episodes, seed=args.seed, true_model=true_model, runner=runner, identity=identity, batch=args.batch)
         except Interrupted as stop:
             summary, status = stop.summary, 130
     record = {"model": problem.name, "solver": args.solver,

@@ -23,7 +23,7 @@ from ..experiments.common import ExperimentOptions
 from ..scaleout.cluster import Cluster
 from ..scaleout.engine import Interrupted
 from .common import add_scaleout_arguments, episode_runner, print_json
-from .outputs import check_output
+from ..files.outputs import check_output
 
 #: Default output folder: docs/results/ of the source tree (the committed full runs).
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"

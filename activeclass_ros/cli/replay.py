@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 
-from ..core.solvers import PLANNER_NAMES
+from ..core.solvers import PLANNER_NAMES, PlannerSettings
 from ..domains.scenarios import parse_overrides
 from .common import add_planner_option_arguments, planner_options, print_json
 
@@ -33,13 +32,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..bag.reader import read_bag  # the bag and planner stack only for this command
-    from ..bag.replay import recorded_settings, replay_bag
+    from ..bag.replay import recorded_parameters, replay_bag
 
     bag = read_bag(args.bag)
-    recorded = recorded_settings(bag)
-    changes = {k: getattr(args, k) for k in ("planner", "samples", "seed", "deadline") if getattr(args, k) is not None}
-    settings = replace(recorded, **changes)
-    settings = replace(settings, **planner_options(args, settings.planner))
+    values = recorded_parameters(bag)
+    values.update({k: getattr(args, k) for k in ("planner", "samples", "seed", "deadline") if getattr(args, k) is not None})
+    values.update(planner_options(args, values["planner"]))
+    settings = PlannerSettings.from_parameters(values)
     report = replay_bag(bag, settings, parse_overrides(args.set))
     if args.json:
         print_json({"bag": str(bag.path), "complete": bag.complete, **report.to_json()})
@@ -53,7 +52,7 @@ def print_report(path: str, scenario: str, damage: str, report) -> None:
 
     def describe(x) -> str:
         options = "".join(f", {k} {v}" for k, v in x.options.items())
-        return f"{x.planner} (seed {x.seed}, {x.samples} samples, deadline {x.deadline:g} s{options})"
+        return f"{x.planner} (seed {x.seed}, {x.samples} samples, deadline {x.time_limit or 0:g} s{options})"
 
     print(f"{path}: {scenario}, recorded with {describe(r)}")
     print(f"  replayed with {describe(s)}" + (f", --set {report.overrides}" if report.overrides else ""))

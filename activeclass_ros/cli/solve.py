@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from ..core.solvers import make_planner
+from ..core.solvers import PlannerSettings, make_planner
 from .common import add_planner_arguments, add_problem_arguments, planner_options, print_json, problem_from_args
 
 
@@ -21,8 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     problem = problem_from_args(args)
-    planner = make_planner(args.solver, problem, samples=args.samples, seed=args.seed, time_limit=args.time_limit,
-                           **planner_options(args))
+    planner = make_planner(PlannerSettings(args.solver, samples=args.samples, seed=args.seed, time_limit=args.time_limit, **planner_options(args)), problem)
     start = time.perf_counter()
     deadline = None if args.time_limit is None else start + args.time_limit
     result = planner.plan(problem.root(), deadline)

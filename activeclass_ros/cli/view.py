@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from ..viz.convert import bag_to_rrd, log_bag, new_recording, viewable_problem
     from ..viz.screenshot import screenshot_rrd
     from ..viz.viewer import ViewerUnavailable, spawn_viewer
-    from .outputs import check_output, safe_output
+    from ..files.outputs import check_output, safe_output
 
     rrd = args.rrd or (None if has_display() and not args.screenshot else str(Path(args.bag).with_suffix(".rrd")))
     for output in (rrd, args.screenshot):  # refused before anything is read or written

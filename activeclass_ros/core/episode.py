@@ -11,6 +11,11 @@ The true system is a :class:`ModelWorld`: the hidden model ``i`` is drawn from t
 (:meth:`~activeclass_ros.core.problem.ClassificationProblem.sample_world`).  With the model
 drawn from the prior, the probability that an episode is classified is exactly the policy's
 value ``P_mu(B_safe U^{<=H} G)`` (eq. (7)), so the classified rate of ``mu*`` estimates it.
+
+Episodes are independent and seeded: episode ``k`` of seed ``s`` (:func:`seeded_episode`) takes
+its randomness from ``SeedSequence(s, spawn_key=(k,))`` -- one stream for the world (the true
+model and its moves), one for the planner (which is reset with it) -- so its result depends
+on neither where it runs nor the order episodes finish in (:mod:`activeclass_ros.scaleout`).
 """
 
 from __future__ import annotations
@@ -125,3 +130,16 @@ def play_episode(problem: ClassificationProblem, planner: Planner, world: ModelW
     return EpisodeResult(end.outcome, problem.model_names[world.true_model],
                          problem.model_values[world.true_model][attribute], value, node.cost, node.step,
                          tuple(latencies), tuple(latencies), simulations)
+
+
+def episode_streams(seed: int, index: int) -> tuple[np.random.Generator, int]:
+    """The world's random generator and the planner's seed for episode ``index`` of ``seed``."""
+    world, planner = np.random.SeedSequence(seed, spawn_key=(index,)).spawn(2)
+    return np.random.default_rng(world), int(planner.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def seeded_episode(problem: ClassificationProblem, planner: Planner, seed: int, index: int,
+                   true_model: int | None = None) -> EpisodeResult:
+    """Episode ``index`` of ``seed`` (:func:`episode_streams`) with ``planner``."""
+    world_rng, planner_seed = episode_streams(seed, index)
+    return play_episode(problem, planner, ModelWorld(problem, world_rng, true_model), planner_seed)

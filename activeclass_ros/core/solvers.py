@@ -1,8 +1,17 @@
-"""Planner registry: ``make_planner(name, problem, ...)`` for the CLI, evaluation and nodes."""
+"""The one planner description and the registry: ``make_planner(PlannerSettings(...), problem)``.
+
+Every caller describes the planner it wants with a :class:`PlannerSettings` -- the command
+line, the evaluation jobs (:mod:`~activeclass_ros.scaleout.jobs`), the classifier node's
+parameters (:meth:`PlannerSettings.from_parameters`), a bag's recorded run -- and
+:func:`make_planner` builds it, in the spirit of POMDPs.jl's ``solve(solver, problem)``.
+"""
 
 from __future__ import annotations
 
 import importlib
+import zlib
+from dataclasses import dataclass, fields, replace
+from typing import Any, Callable, Mapping
 
 from .planner import ExactPlanner, Planner
 from .problem import ClassificationProblem
@@ -11,7 +20,7 @@ from .problem import ClassificationProblem
 PLANNER_NAMES = ("exact", "ams", "mcts", "heuristic")
 
 #: Sampling planners: name -> (module under ``core``, class, default ``samples``).  They are
-#: imported on first use, so that the exact solver's users never import numba.
+#: imported on first use, so that the exact solver's users never import their kernels.
 _SAMPLING = {"ams": ("ams", "CBAMSPlanner", 300), "mcts": ("mcts", "MCTSPlanner", 1000)}
 
 #: The options each sampling planner takes beside ``samples``, ``seed`` and ``time_limit``:
@@ -28,31 +37,85 @@ ESTIMATORS = ("max", "paper", "backup")
 BACKUPS = ("bellman", "mean")
 
 
-def make_planner(name: str, problem: ClassificationProblem, *, samples: int | None = None,
-                 seed: int | None = None, time_limit: float | None = None, **options) -> Planner:
-    """Build the named planner for ``problem``.
+#: Multiplier of the run seed in :meth:`PlannerSettings.for_target` (a prime: runs and targets do not collide).
+PLANNER_SEED_STRIDE = 1_000_003
 
-    ``samples`` is CB-AMS's ``N_i`` (default 300) or MCTS's simulations per decision (default
-    1000); ``time_limit`` is the per-decision wall-clock limit used when ``plan`` gets no
-    deadline.  ``exact`` ignores all three; ``heuristic`` (the problem's ``default_action``,
-    :mod:`~activeclass_ros.core.heuristic`) takes only ``seed``.  ``options`` are those of
-    :data:`PLANNER_OPTIONS` (``None`` values mean the planner's default); another option is a
-    ``ValueError``.
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Which planner, with what budget, seed, time limit and options: the one planner description.
+
+    ``samples`` is CB-AMS's ``N_i`` or MCTS's simulations per decision (``None``: the planner's
+    default, 300 or 1000); ``time_limit`` is the per-decision wall-clock limit in seconds used
+    when ``plan`` gets no deadline (``None``: none).  ``exact`` ignores all three;
+    ``heuristic`` (:mod:`~activeclass_ros.core.heuristic`) takes only ``seed``.  The options
+    (``None``: the planner's default) are those of :data:`PLANNER_OPTIONS`; an unknown planner,
+    or an option the planner does not take, is a ``ValueError`` here, when it is described.
     """
-    if name not in PLANNER_OPTIONS:
-        raise ValueError(f"unknown planner {name!r} (choose from {', '.join(PLANNER_NAMES)})")
-    options = {k: v for k, v in options.items() if v is not None}
-    unknown = sorted(set(options) - set(PLANNER_OPTIONS[name]))
-    if unknown:
-        allowed = ", ".join(PLANNER_OPTIONS[name]) or "none"
-        raise ValueError(f"planner {name!r} has no option {unknown[0]!r} (options: {allowed})")
-    if name == "exact":
+
+    planner: str
+    samples: int | None = None
+    seed: int | None = 0
+    time_limit: float | None = None
+    exploration: float | None = None
+    estimator: str | None = None
+    backup: str | None = None
+    keep_statistics: bool | None = None
+
+    def __post_init__(self):
+        if self.planner not in PLANNER_OPTIONS:
+            raise ValueError(f"unknown planner {self.planner!r} (choose from {', '.join(PLANNER_NAMES)})")
+        given = [name for name in OPTION_NAMES if getattr(self, name) is not None]
+        unknown = [name for name in given if name not in PLANNER_OPTIONS[self.planner]]
+        if unknown:
+            allowed = ", ".join(PLANNER_OPTIONS[self.planner]) or "none"
+            raise ValueError(f"planner {self.planner!r} has no option {unknown[0]!r} (options: {allowed})")
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> PlannerSettings:
+        """The settings of a classifier's parameter values (``planner``, ``samples``, ``seed``,
+        ``deadline`` in seconds, 0 for none, and the options the planner takes; absent ones
+        take their defaults): the node's parameters, or those a bag recorded."""
+        planner = str(values["planner"])
+        deadline = float(values.get("deadline") or 0.0)
+        return cls(planner, int(values.get("samples", 1000)), int(values.get("seed", 0)), deadline or None,
+                   **{name: values[name] for name in PLANNER_OPTIONS.get(planner, ()) if name in values})
+
+    @property
+    def options(self) -> dict[str, Any]:
+        """The options given (not ``None``), by name."""
+        return {name: getattr(self, name) for name in OPTION_NAMES if getattr(self, name) is not None}
+
+    def for_target(self, target_id: str) -> PlannerSettings:
+        """The same settings with a per-target seed, stable across runs (two targets' planners differ)."""
+        seed = ((self.seed or 0) * PLANNER_SEED_STRIDE + zlib.crc32(target_id.encode())) % 2**31
+        return replace(self, seed=seed)
+
+    def describe(self) -> dict[str, Any]:
+        """The settings as a results file records them (``seed`` apart: a job has its own)."""
+        return {"solver": self.planner, "samples": None if self.planner == "exact" else self.samples,
+                "time_limit": self.time_limit, "options": self.options}
+
+
+#: The planner options, by name (the fields of :class:`PlannerSettings` after ``time_limit``).
+OPTION_NAMES = tuple(f.name for f in fields(PlannerSettings))[4:]
+
+
+def make_planner(settings: PlannerSettings, problem: ClassificationProblem) -> Planner:
+    """Build the planner ``settings`` describe for ``problem``."""
+    if settings.planner == "exact":
         return ExactPlanner(problem)
-    if name == "heuristic":
+    if settings.planner == "heuristic":
         from .heuristic import HeuristicPlanner
 
-        return HeuristicPlanner(problem, seed=seed)
-    module, cls, default_samples = _SAMPLING[name]
+        return HeuristicPlanner(problem, seed=settings.seed)
+    module, cls, default_samples = _SAMPLING[settings.planner]
     planner = getattr(importlib.import_module(f"{__package__}.{module}"), cls)
-    return planner(problem, samples=default_samples if samples is None else samples, seed=seed,
-                   time_limit=time_limit, **options)
+    return planner(problem, samples=default_samples if settings.samples is None else settings.samples,
+                   seed=settings.seed, time_limit=settings.time_limit, **settings.options)
+
+
+def target_planners(settings: PlannerSettings, problem: ClassificationProblem) -> Callable[[str], Planner]:
+    """The per-target planner factory of an online loop: target ``t``'s planner is
+    ``make_planner(settings.for_target(t), problem)`` (each target its own stable seed)."""
+    return lambda target_id: make_planner(settings.for_target(target_id), problem)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-from ..cli.outputs import check_output
+from ..files.outputs import check_output
 
 #: Experiment name -> module under ``activeclass_ros.experiments``.
 EXPERIMENTS = {

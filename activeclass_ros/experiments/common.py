@@ -1,7 +1,7 @@
 """Shared plumbing of the experiments: options, progress bars, timing, intervals, JSON output.
 
 Every file an experiment writes replaces its target atomically (a temporary file beside it,
-renamed into place: :func:`~activeclass_ros.cli.outputs.safe_output`);
+renamed into place: :func:`~activeclass_ros.files.outputs.safe_output`);
 :func:`~activeclass_ros.experiments.run_experiment` has checked before the run that
 replacing is allowed (``--force``).
 """
@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterable, TypeVar
 
 import numpy as np
 
-from ..cli.outputs import safe_output
+from ..files.outputs import safe_output
 from ..core.summary import Z90, wilson_interval
 from ..scaleout.engine import EpisodeRunner
 

@@ -19,7 +19,7 @@ from statistics import median
 import numpy as np
 
 from ..core.exact import solve_exact
-from ..core.solvers import make_planner
+from ..core.solvers import PlannerSettings, make_planner
 from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, machine, progress, write_json
 from .plots import plt, save
@@ -52,7 +52,7 @@ def run(options: ExperimentOptions) -> dict:
             exact[problem_name] = solve_exact(problem)
         solution = exact[problem_name]
         planner_name, planner_options = VARIANTS[variant]
-        results = [make_planner(planner_name, problem, samples=budget, seed=options.seed + k, **planner_options)
+        results = [make_planner(PlannerSettings(planner_name, samples=budget, seed=options.seed + k, **planner_options), problem)
                    .plan(problem.root()) for k in range(seeds)]
         rows.append(summarise(problem_name, variant, budget, results, solution))
     record = {"experiment": "convergence", "machine": machine(), "quick": options.quick, "seeds": seeds,

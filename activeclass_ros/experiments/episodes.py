@@ -23,7 +23,7 @@ from ..core.episode import ModelWorld, Step, play_episode
 from ..core.planner import Planner
 from ..core.outcome import Outcome
 from ..core.problem import ClassificationProblem
-from ..core.solvers import make_planner
+from ..core.solvers import PlannerSettings, make_planner
 from ..domains.env import GridObservation, grid_observation
 from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, machine, write_json
@@ -77,7 +77,7 @@ def first_episode(problem, planner, true_model, accept, start: int) -> tuple[int
 
 def run(options: ExperimentOptions) -> dict:
     intruder = load_problem("intruder")
-    exact = make_planner("exact", intruder)
+    exact = make_planner(PlannerSettings("exact"), intruder)
     shown = {}
     for cls in intruder.model_names:
         seed, frames = first_episode(intruder, exact, cls, lambda f: f[-1].outcome == Outcome.CLASSIFIED.name and any(
@@ -88,7 +88,7 @@ def run(options: ExperimentOptions) -> dict:
     for layout_seed in range(options.seed, options.seed + SEARCH):
         wild = load_problem("wildlife", {"grid_size": 10, "horizon": horizon, "seed": layout_seed})
         truth = wild.model_names[int(np.random.default_rng(layout_seed).integers(wild.n_models))]
-        wild_frames = record_episode(wild, make_planner("mcts", wild, samples=samples), layout_seed, truth)
+        wild_frames = record_episode(wild, make_planner(PlannerSettings("mcts", samples=samples), wild), layout_seed, truth)
         if (wild_frames[-1].outcome == Outcome.CLASSIFIED.name and len(wild_frames) > MIN_WILDLIFE_STEPS) or options.quick:
             break
     json_file, intruder_png, wildlife_png = (options.out_dir / f for f in FILES)

@@ -14,9 +14,9 @@ from statistics import median
 
 import numpy as np
 
-from ..core.evaluation import evaluate
+from ..scaleout.evaluate import evaluate
 from ..core.exact import solve_exact
-from ..core.solvers import make_planner
+from ..core.solvers import PlannerSettings, make_planner
 from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, interval90, machine, progress, timed, write_json
 from .plots import GREEN, HIDING, START, draw_cells, plt, save
@@ -60,7 +60,7 @@ def compare_algorithms(problem, options: ExperimentOptions) -> dict:
     for name, (samples, runs) in settings.items():
         values, seconds = [], []
         for seed in progress(range(runs), options, f"intruder {name}"):
-            planner = make_planner(name, problem, samples=samples, seed=options.seed + seed)
+            planner = make_planner(PlannerSettings(name, samples=samples, seed=options.seed + seed), problem)
             result = planner.plan(problem.root())
             values.append(result.value)
             seconds.append(result.seconds)
@@ -76,8 +76,7 @@ def closed_loop(problem, options: ExperimentOptions) -> dict:
                 "mcts": 5 if options.quick else 2000}
     samples = {"exact": None, "ams": 300, "mcts": 100}
     return {name: {"samples": samples[name],
-                   **evaluate(problem, name, episodes=n, samples=samples[name], seed=options.seed,
-                              runner=options.episodes())}
+                   **evaluate(problem, PlannerSettings(name, samples=samples[name]), episodes=n, seed=options.seed, runner=options.episodes())}
             for name, n in episodes.items()}
 
 

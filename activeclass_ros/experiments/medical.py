@@ -12,7 +12,7 @@ from __future__ import annotations
 from statistics import median
 
 from ..core.exact import solve_exact
-from ..core.solvers import make_planner
+from ..core.solvers import PlannerSettings, make_planner
 from ..domains.scenarios import load_problem
 from .common import ExperimentOptions, interval90, machine, progress, timed, write_json
 from .plots import plt, save
@@ -46,7 +46,7 @@ def run(options: ExperimentOptions) -> dict:
         row = {"thresholds": key, "horizon": horizon, "safety": safe, "exact": {
             "value": exact[0][0].value, "seconds_median": median(t for _, t in exact), "nodes": exact[0][0].n_nodes}}
         for name, samples in SAMPLES.items():
-            results = [make_planner(name, problem, samples=samples, seed=options.seed + k).plan(problem.root())
+            results = [make_planner(PlannerSettings(name, samples=samples, seed=options.seed + k), problem).plan(problem.root())
                        for k in range(runs)]
             row[name] = {"samples": samples, "value": interval90(r.value for r in results),
                          "seconds_median": median(r.seconds for r in results)}

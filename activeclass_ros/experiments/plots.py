@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from ..cli.outputs import safe_output  # noqa: E402
+from ..files.outputs import safe_output  # noqa: E402
 from ..domains.grid import Cell, Grid  # noqa: E402
 
 FREE, OBSTACLE, GREEN, HIDING, START = range(5)

@@ -22,7 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.summary import summarise
-from ..scaleout.jobs import EpisodeJob, PlannerSpec, ScenarioRef
+from ..core.solvers import PlannerSettings
+from ..scaleout.jobs import EpisodeJob, ScenarioRef
 from .common import ExperimentOptions, binomial90, machine, write_json
 from .plots import plt, save
 
@@ -34,15 +35,15 @@ SEEDS = 100
 #: The wall-clock budget of one decision (seconds): 50 ms, the issue's online target.
 TIME_LIMIT = 0.05
 #: Planners by label: MCTS with the paper's N = 100 and with 1000 simulations, and the baseline.
-PLANNERS = {"mcts-100": PlannerSpec("mcts", 100, TIME_LIMIT), "mcts-1000": PlannerSpec("mcts", 1000, TIME_LIMIT),
-            "heuristic": PlannerSpec("heuristic")}
+PLANNERS = {"mcts-100": PlannerSettings("mcts", 100, time_limit=TIME_LIMIT), "mcts-1000": PlannerSettings("mcts", 1000, time_limit=TIME_LIMIT),
+            "heuristic": PlannerSettings("heuristic")}
 #: The planner the plots show.
 PLOTTED = "mcts-1000"
 #: What the experiment writes under the output folder.
 FILES = ("wildlife.json", "wildlife_time.png", "wildlife_classified.png")
 
 
-def episode_jobs(label: str, planner: PlannerSpec, size: int, horizon: int, seeds: range) -> list[EpisodeJob]:
+def episode_jobs(label: str, planner: PlannerSettings, size: int, horizon: int, seeds: range) -> list[EpisodeJob]:
     """One job per seed on the N x N grid with horizon H: the layout of ``seed`` and its episode 0."""
     return [EpisodeJob(f"{label} N={size} H={horizon} seed={seed}",
                        ScenarioRef("wildlife", (("grid_size", size), ("horizon", horizon), ("seed", seed))),
@@ -53,7 +54,7 @@ def episode_jobs(label: str, planner: PlannerSpec, size: int, horizon: int, seed
 def run(options: ExperimentOptions) -> dict:
     if options.quick:
         cases, seeds = [(10, 3), (10, 5), (25, 10)], 2
-        planners = {"mcts-50": PlannerSpec("mcts", 50, TIME_LIMIT), "heuristic": PlannerSpec("heuristic")}
+        planners = {"mcts-50": PlannerSettings("mcts", 50, time_limit=TIME_LIMIT), "heuristic": PlannerSettings("heuristic")}
         plotted = "mcts-50"
     else:
         cases, seeds, planners, plotted = [(n, h) for n in SIZES for h in HORIZONS] + list(LARGE), SEEDS, PLANNERS, PLOTTED

@@ -2,9 +2,10 @@
 
 :data:`CLASSIFIER_SPECS` declares every parameter (``config/params/classifier.yaml``,
 ``docs/ros.md``); :func:`effective_overrides` turns the task parameters (``horizon``,
-``cost_bound``, ``thresholds``) into scenario overrides, :func:`planner_settings` the planner
-parameters into the per-target planner factory, and :func:`open_rerun_logger` the ``rerun``
-parameter into the live logger.  A bad value raises :class:`~activeclass_ros.nodes.params.ParameterError`
+``cost_bound``, ``thresholds``) into scenario overrides
+(:meth:`~activeclass_ros.core.solvers.PlannerSettings.from_parameters` the planner parameters
+into the planner description), and :func:`open_rerun_logger` the ``rerun`` parameter into the
+live logger.  A bad value raises :class:`~activeclass_ros.nodes.params.ParameterError`
 with the parameter's name.  ``activeclass demo`` reads what a launched classifier will run with
 through :func:`launch_overrides`.
 """
@@ -20,7 +21,6 @@ from rclpy.parameter import Parameter
 from ..core.problem import ClassificationProblem
 from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..domains.scenarios import parse_overrides
-from ..online.planner_settings import PlannerSettings
 from ..online.tracking import DEFAULT_MAX_TARGETS
 from .params import PROBLEM_SPECS, ParameterError, Spec, load_selected_problem, params_file_values, spec_defaults
 
@@ -88,12 +88,6 @@ def launch_overrides(params_file: Path, parameters: dict[str, Any]) -> dict[str,
     ``-p name:=value`` for each of ``parameters`` (plain values; the later ones win)."""
     return effective_overrides({**spec_defaults(CLASSIFIER_SPECS), **params_file_values(params_file, NODE_NAME),
                                 **parameters})
-
-
-def planner_settings(values: dict[str, Any]) -> PlannerSettings:
-    """The :class:`PlannerSettings` of the classifier's parameter values."""
-    return PlannerSettings(values["planner"], values["samples"], values["seed"], values["deadline"],
-                           values["exploration"], values["estimator"], values["backup"], values["keep_statistics"])
 
 
 def open_rerun_logger(problem: ClassificationProblem, sink: str) -> LiveRerunLogger | None:

@@ -41,7 +41,7 @@ from ..bag.errors import BagError
 from ..bag.metadata import RUN_RECORD
 from ..bag.scenario import run_metadata
 from ..bag.writer import DEFAULT_FLUSH_INTERVAL, is_directory_form, offered_qos_profiles, open_writer
-from ..cli.outputs import check_output, partial_path, replace_output
+from ..files.outputs import check_output, partial_path, replace_output
 from ..core.model import ModelError
 from ..domains.scenarios import parse_overrides
 from .entry import parse_node_arguments

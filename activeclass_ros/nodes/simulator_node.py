@@ -30,7 +30,6 @@ if __name__ == "__main__":  # a signal during the imports below is a clean stop 
     stop_quietly_on_signals()
 
 import sys
-import time
 import uuid
 
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
@@ -44,6 +43,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import ros_interface as ri
 from ..online.reports import TargetReport
+from ..online.resend import ResendClock
 from ..online.simulation import RejectedAction, Simulation
 from . import diagnostics, markers, messages
 from ..viz.scene import grid_scene
@@ -110,9 +110,7 @@ class SimulatorNode(ManagedNode):
         self.auto_episodes_left = values["auto_episodes"]
         self.min_subscribers = values["min_subscribers"]
         self.unsent: list[TargetReport] = []  # step-0 reports waiting for a classifier
-        self.resend_timeout = values["resend_timeout"]
-        self.sent_at: dict[str, float] = {}  # target -> monotonic time of its last report (or answer)
-        self.resent = 0
+        self.resend = ResendClock(values["resend_timeout"])
         self.sent = self.ignored = self.episodes_started = 0  # reports published, actions ignored
         self.reported = (0, 0)  # (re-sent, ignored) at the last diagnostics
         self.lockstep = values["mode"] == "lockstep"
@@ -169,7 +167,7 @@ class SimulatorNode(ManagedNode):
     # ------------------------------------------------------------------ episodes
     def start_episode(self, episode: int = 0, seed: int = -1, true_model: str = "") -> int:
         reports = self.sim.start_episode(episode, seed, true_model)
-        self.sent_at.clear()
+        self.resend.clear()
         stamp = self.get_clock().now().to_msg()
         for truth in self.sim.ground_truth():
             self.truth_pub.publish(messages.ground_truth_msg(truth.target_id, truth.episode, truth.model_name,
@@ -193,7 +191,7 @@ class SimulatorNode(ManagedNode):
                 self.publish(report)
             if self.step_timer is not None:
                 self.step_timer.reset()  # a full step_period for the first action
-        if not self.unsent and self.resend_timeout > 0:
+        if not self.unsent:
             self.resend_unanswered()
         if not self.unsent and not self.sim.undecided and self.auto_episodes_left > 0:
             self.auto_episodes_left -= 1
@@ -213,14 +211,12 @@ class SimulatorNode(ManagedNode):
 
     def resend_unanswered(self) -> None:
         """Publish again the last report of every undecided target unanswered for ``resend_timeout``."""
-        now = time.monotonic()
-        late = [t for t in sorted(self.sim.undecided) if now - self.sent_at.get(t, now) > self.resend_timeout]
+        late = self.resend.due(self.sim.undecided)
         for target_id in late:
             self.publish(self.sim.last_reports[target_id])
         if late:
-            self.resent += len(late)
-            self.get_logger().warning(f"no answer for {self.resend_timeout:g} s: re-sent the last report of "
-                                      f"{len(late)} target(s) ({self.resent} re-sent in all)",
+            self.get_logger().warning(f"no answer for {self.resend.timeout:g} s: re-sent the last report of "
+                                      f"{len(late)} target(s) ({self.resend.resent} re-sent in all)",
                                       throttle_duration_sec=5.0)
 
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
@@ -235,7 +231,7 @@ class SimulatorNode(ManagedNode):
             self.ignored += 1
             self.get_logger().warning(f"ignored action: {err}", throttle_duration_sec=1.0)
             return
-        self.sent_at[msg.target_id] = time.monotonic()  # answered (timer mode: until the next tick)
+        self.resend.touch(msg.target_id)  # answered (timer mode: until the next tick)
         if self.lockstep:
             self.publish(self.sim.step(msg.target_id, action))
         else:
@@ -251,7 +247,7 @@ class SimulatorNode(ManagedNode):
         if msg.run_id != self.run_id:
             return  # of another run (latched from before this simulator started)
         if self.sim.end_target(msg.target_id, msg.episode):
-            self.sent_at.pop(msg.target_id, None)
+            self.resend.forget(msg.target_id)
             self.get_logger().info(f"target {msg.target_id!r} episode {msg.episode}: {msg.outcome_name} {msg.value}"
                                    + (f" ({msg.detail})" if msg.detail else ""))
 
@@ -263,15 +259,15 @@ class SimulatorNode(ManagedNode):
         if self.unsent:
             health.warn(f"{len(self.unsent)} step-0 report(s) wait for a classifier (min_subscribers "
                         f"{self.min_subscribers})")
-        resent, ignored = self.resent - self.reported[0], self.ignored - self.reported[1]
-        self.reported = (self.resent, self.ignored)
+        resent, ignored = self.resend.resent - self.reported[0], self.ignored - self.reported[1]
+        self.reported = (self.resend.resent, self.ignored)
         if resent:
-            health.warn(f"{resent} report(s) re-sent {period}: no answer within {self.resend_timeout:g} s")
+            health.warn(f"{resent} report(s) re-sent {period}: no answer within {self.resend.timeout:g} s")
         if ignored:
             health.warn(f"{ignored} action(s) ignored {period}")
         values = {"episode": self.sim.episode, "episodes started": self.episodes_started,
                   "targets undecided": len(self.sim.undecided), "reports sent": self.sent,
-                  "reports re-sent": self.resent, "actions ignored": self.ignored,
+                  "reports re-sent": self.resend.resent, "actions ignored": self.ignored,
                   "automatic episodes left": self.auto_episodes_left, "run": self.run_id}
         ok = f"{len(self.sim.undecided)} target(s) in play" if self.sim.undecided else "waiting for an episode"
         self.diagnostics_pub.publish(diagnostics.diagnostic_array(
@@ -285,7 +281,7 @@ class SimulatorNode(ManagedNode):
     def publish(self, report: TargetReport) -> None:
         """The report on the observation topic, then its scene markers (grid problems)."""
         self.sent += 1
-        self.sent_at[report.target_id] = time.monotonic()
+        self.resend.touch(report.target_id)
         stamp = self.get_clock().now().to_msg()
         self.observation_pub.publish(messages.observation_msg(report, stamp))
         if self.scene is not None:

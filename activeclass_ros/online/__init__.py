@@ -5,6 +5,6 @@
 * :mod:`.simulation` -- simulated targets and episodes (what the simulator node plays);
 * :mod:`.tracking` -- per-target beliefs and receding-horizon planning (what the classifier runs);
 * :mod:`.deadlines` -- which target the classifier plans next, and until when;
-* :mod:`.planner_settings` -- how each target's planner is built and seeded;
+* :mod:`.planning_loop` -- the classifier's scheduler: inbox, updates, planning, expiry, retuning;
 * :mod:`.episode_log` -- what an evaluator sees of a run (the demo's summary).
 """

@@ -2,8 +2,8 @@
 
 The classifier node is a thin adapter over :class:`Tracker`; the offline replay tool feeds it
 the same :class:`~activeclass_ros.online.reports.TargetReport` values read from a recording, with
-each target's planner built by the same
-:class:`~activeclass_ros.online.planner_settings.PlannerSettings`.
+each target's planner built from the same
+:class:`~activeclass_ros.core.solvers.PlannerSettings`.
 For every target id the tracker keeps one :class:`TargetSession`: the simulator run and
 episode it follows, the belief node ``(s, b, e, k)`` of that episode, its planner and, once the
 episode is over, its :class:`Decision`.

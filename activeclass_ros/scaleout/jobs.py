@@ -3,7 +3,7 @@
 An :class:`EpisodeJob` is ``episodes`` closed-loop episodes of one planner on one problem,
 cut into fixed *blocks* of ``batch`` consecutive episode indices.  Each block runs with a
 planner of its own, built fresh for it, and episode ``k`` is
-:func:`~activeclass_ros.core.evaluation.seeded_episode` ``(seed, k)``.  The sampling
+:func:`~activeclass_ros.core.episode.seeded_episode` ``(seed, k)``.  The sampling
 planners keep their belief graph from one episode to the next (that reuse makes them several
 times faster), and the graph's node merging lets an episode depend on the episodes before it
 in its block -- so the blocks are part of a job's definition: a result depends on the job,
@@ -12,7 +12,8 @@ tasks finish in.  (A planner stopped by a wall-clock ``time_limit`` rather than 
 ``samples`` is the exception: how many simulations fit depends on the machine.)
 
 Everything a task needs travels with it, pickled: the jobs (each its problem, or a
-:class:`ScenarioRef` that the worker loads, and its :class:`PlannerSpec`) and the blocks.  A
+:class:`ScenarioRef` that the worker loads, and its
+:class:`~activeclass_ros.core.solvers.PlannerSettings`) and the blocks.  A
 worker loads a referenced problem once (:func:`problem_of`, keyed by the job's ``token``) and
 warms a planner up once per kind of problem and planner (:func:`fresh_planner`: the compiled
 kernels' first call happens outside any timed decision), so start-up is paid once per worker,
@@ -28,11 +29,10 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Container, Sequence
 
-from ..core.episode import EpisodeResult
-from ..core.evaluation import seeded_episode
+from ..core.episode import EpisodeResult, seeded_episode
 from ..core.planner import Planner
 from ..core.problem import ClassificationProblem
-from ..core.solvers import make_planner
+from ..core.solvers import PlannerSettings, make_planner
 from ..domains.scenarios import load_problem
 
 #: Episodes per block (one planner each) unless a job says otherwise.
@@ -43,24 +43,6 @@ TASKS_PER_WORKER = 8
 MAX_TASK_EPISODES = 250
 #: Loaded problems a worker keeps.
 KEPT = 4
-
-
-@dataclass(frozen=True)
-class PlannerSpec:
-    """The arguments of :func:`~activeclass_ros.core.solvers.make_planner` (besides the problem)."""
-
-    solver: str
-    samples: int | None = None
-    time_limit: float | None = None
-    options: tuple[tuple[str, Any], ...] = ()
-
-    def build(self, problem: ClassificationProblem) -> Planner:
-        return make_planner(self.solver, problem, samples=None if self.solver == "exact" else self.samples,
-                            seed=0, time_limit=self.time_limit, **dict(self.options))
-
-    def describe(self) -> dict:
-        return {"solver": self.solver, "samples": None if self.solver == "exact" else self.samples,
-                "time_limit": self.time_limit, "options": dict(self.options)}
 
 
 @dataclass(frozen=True)
@@ -88,7 +70,7 @@ class EpisodeJob:
 
     name: str
     problem: ClassificationProblem | ScenarioRef
-    planner: PlannerSpec
+    planner: PlannerSettings
     seed: int
     episodes: int
     true_model: int | None = None
@@ -180,11 +162,11 @@ def fresh_planner(job: EpisodeJob, problem: ClassificationProblem) -> Planner:
     """A new planner for a block; the first of its kind in this process is preceded by a
     throw-away decision at the root, which compiles the kernels (so a wall-clock
     ``time_limit`` never counts compilation, and results do not depend on the worker)."""
-    kind = (type(problem).__qualname__, job.planner.solver)
+    kind = (type(problem).__qualname__, job.planner.planner)
     if kind not in _warmed:
-        job.planner.build(problem).plan(problem.root())
+        make_planner(job.planner, problem).plan(problem.root())
         _warmed.add(kind)
-    return job.planner.build(problem)
+    return make_planner(job.planner, problem)
 
 
 def run_task(task: Task) -> TaskResult:

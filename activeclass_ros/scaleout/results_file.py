@@ -14,7 +14,7 @@ Lines, in the order they were written:
 Each line is appended with one ``write`` of the whole line on a file opened for appending,
 as the episode's task completes, so an interrupted run leaves only whole lines (a torn last
 line, from a crash during that write, is dropped when the file is resumed).  A new file is
-created with its first line atomically (:func:`~activeclass_ros.cli.outputs.safe_output`);
+created with its first line atomically (:func:`~activeclass_ros.files.outputs.safe_output`);
 an existing one is never replaced without ``force`` and is continued with ``resume``, which
 refuses a file whose jobs were run with other settings.
 """
@@ -26,7 +26,7 @@ import os
 from pathlib import Path
 from typing import Iterable
 
-from ..cli.outputs import check_output, safe_output
+from ..files.outputs import check_output, safe_output
 from ..core.episode import EpisodeResult
 from ..core.outcome import Outcome
 from .jobs import EpisodeJob

@@ -1,0 +1,331 @@
+"""The classifier's planning loop, without ROS: every report answered within its deadline, for all targets.
+
+The classifier node (:mod:`activeclass_ros.nodes.classifier_node`) is an adapter over
+:class:`PlanningLoop`: its subscription callback stamps each report with its arrival (the
+middleware's reception time, :func:`arrival_of`) and hands it to :meth:`PlanningLoop.submit`;
+everything else happens on the loop's one planning thread:
+
+* the inbox is bounded (:data:`INBOX_PER_TARGET` reports per tracked target); what overflows is
+  dropped oldest first, counted and logged (the simulator re-sends what goes unanswered);
+* each report updates its target's belief (eq. (2)) through the
+  :class:`~activeclass_ros.online.tracking.Tracker`; a report that needs no plan (rejected,
+  re-sent, terminal) is answered at once;
+* the open targets are planned earliest deadline first, each within its share of the time left
+  (:class:`~activeclass_ros.online.deadlines.PlanQueue`); the deadline is ``time_limit``
+  seconds from the report's *arrival*, less :data:`PUBLISH_MARGIN` for the update and publishing;
+* every :data:`EXPIRE_PERIOD` seconds the sessions silent for ``session_timeout`` end ``ABORTED``;
+* a retune (new planner settings or thresholds, :meth:`PlanningLoop.retune`) applies between
+  two decisions;
+* latencies (arrival -> action), simulations and counts go to :class:`PlanningStats`.
+
+What the loop produces goes to a :class:`LoopOutput` (the node publishes it as messages); the
+loop itself never touches ROS, so it runs and is tested in plain Python.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any, Generic, Protocol, TypeVar
+
+from ..core.planner import PlanResult
+from ..core.problem import ClassificationProblem
+from ..core.solvers import PlannerSettings, make_planner
+from .deadlines import PlanQueue
+from .reports import TargetReport
+from .tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, Tracker, Update
+
+#: Seconds before the deadline that planning stops, for the belief update and publishing.
+PUBLISH_MARGIN = 0.005
+#: Seconds between two looks for silent open episodes (``session_timeout``).
+EXPIRE_PERIOD = 0.5
+#: Decisions over which the statistics give the latency p95 and the simulations per decision.
+STATS_WINDOW = 1000
+#: Reports queued per tracked target before the oldest are dropped (counted, logged; the
+#: simulator re-sends what goes unanswered).
+INBOX_PER_TARGET = 20
+
+Message = TypeVar("Message")
+
+
+@dataclass
+class Arrival(Generic[Message]):
+    """One report as it arrived: what it says, its reception time (``perf_counter``, and ns since
+    the epoch) and the message it came in (kept for the output, e.g. to log it)."""
+
+    report: TargetReport
+    perf: float
+    received_ns: int
+    msg: Message | None = None
+
+
+def arrival_of(report: TargetReport, msg: Message, info: Any) -> Arrival[Message]:
+    """When ``msg`` (carrying ``report``) arrived: the middleware's reception stamp
+    (``info["received_timestamp"]``, ns), mapped onto ``perf_counter``; now when the middleware
+    gives none (or one from the future)."""
+    perf, now_ns = time.perf_counter(), time.time_ns()
+    received = info.get("received_timestamp") or 0 if isinstance(info, dict) else 0
+    waited = (now_ns - received) * 1e-9 if 0 < received <= now_ns else 0.0
+    return Arrival(report, perf - min(waited, 60.0), received if waited else now_ns, msg)
+
+
+@dataclass
+class PendingPlan:
+    """An open target waiting for its action: its report and the update of its report."""
+
+    arrival: Arrival
+    update: Update
+
+
+@dataclass
+class PlanningStats:
+    """What the loop counts since it was built (read with :meth:`PlanningLoop.stats_copy`)."""
+
+    open_targets: int = 0
+    decisions: int = 0  # actions planned and published
+    decided: int = 0  # episodes ended (decision messages)
+    rejected: int = 0  # reports rejected
+    dropped: int = 0  # reports dropped: inbox overflow, and what the middleware says it lost
+    deadline_misses: int = 0  # actions published after their deadline
+    failures: int = 0  # plans that raised
+    latencies: deque = field(default_factory=lambda: deque(maxlen=STATS_WINDOW))  # arrival -> action, s
+    simulations: deque = field(default_factory=lambda: deque(maxlen=STATS_WINDOW))
+
+    def copy(self) -> PlanningStats:
+        return replace(self, latencies=deque(self.latencies, STATS_WINDOW),
+                       simulations=deque(self.simulations, STATS_WINDOW))
+
+
+class LoopOutput(Protocol):
+    """Where the loop's answers go (the classifier node publishes them; a test records them).
+
+    Called from the planning thread only.  The message-building methods return what they
+    published, so that :meth:`answered` can log the whole answer of one report.
+    """
+
+    def action(self, update: Update, run_id: str, result: PlanResult) -> Any:
+        """Publish the planned action of ``update``'s target."""
+
+    def belief(self, arrival: Arrival, update: Update) -> Any:
+        """Publish the belief after a report (or, ``update.belief`` being ``None``, its rejection)."""
+
+    def decision(self, decision: Decision) -> Any:
+        """Publish the end of an episode."""
+
+    def answered(self, arrival: Arrival, published: list) -> None:
+        """Everything published for one report, after publishing (e.g. to log it to rerun)."""
+
+    def log(self, level: str, text: str, throttle: float = 0.0) -> None:
+        """Log ``text`` at ``level`` (``info``, ``warning``, ``error``); a warning with ``throttle`` at most
+        once per ``throttle`` seconds."""
+
+
+class PlanningLoop:
+    """The classifier's scheduler: inbox, belief updates, earliest-deadline planning, expiry, retuning.
+
+    ``settings`` describes every target's planner (each with its own seed,
+    :meth:`~activeclass_ros.core.solvers.PlannerSettings.for_target`); its ``time_limit`` is the
+    per-report deadline.  ``target_ids``, ``max_targets`` and ``session_timeout`` go to the
+    :class:`~activeclass_ros.online.tracking.Tracker`.  :meth:`start` runs the planning thread,
+    :meth:`stop` ends it; :meth:`submit`, :meth:`clear`, :meth:`retune`, :meth:`count_dropped`
+    and :meth:`stats_copy` may be called from any thread.
+    """
+
+    def __init__(self, problem: ClassificationProblem, settings: PlannerSettings, output: LoopOutput, *,
+                 target_ids: tuple[str, ...] = (), max_targets: int = DEFAULT_MAX_TARGETS,
+                 session_timeout: float | None = None):
+        self.problem, self.settings, self.output = problem, settings, output
+        self.tracker = Tracker(problem, self._planner_of, target_ids, max_targets, session_timeout)
+        self.inbox_limit = INBOX_PER_TARGET * max_targets
+        self._wakeup = threading.Condition()
+        self._inbox: deque[Arrival] = deque()
+        self._retuned: tuple[PlannerSettings, ClassificationProblem] | None = None
+        self._stopping = False
+        self._thread: threading.Thread | None = None
+        self._stats_lock = threading.Lock()
+        self.stats = PlanningStats()
+
+    @property
+    def deadline(self) -> float | None:
+        """Seconds from a report's arrival to its action (``None``: none)."""
+        return self.settings.time_limit
+
+    def _planner_of(self, target_id: str):
+        return make_planner(self.settings.for_target(target_id), self.problem)
+
+    # ------------------------------------------------------------------ any thread
+    def warm_up(self) -> float:
+        """One throw-away decision at the root, so compilation and caches do not delay the first
+        target; its seconds."""
+        started = time.perf_counter()
+        planner = self._planner_of("")
+        planner.plan(self.problem.root(), None if self.deadline is None else started + self.deadline)
+        return time.perf_counter() - started
+
+    def start(self) -> None:
+        """Run the planning thread."""
+        self._stopping = False
+        self._thread = threading.Thread(target=self.run, name="classifier-planning", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """End the planning thread (after the decision in progress)."""
+        with self._wakeup:
+            self._stopping = True
+            self._wakeup.notify()
+        if self._thread is not None:
+            self._thread.join(timeout=timeout)
+            self._thread = None
+
+    def submit(self, arrival: Arrival) -> None:
+        """Queue one report; the oldest are dropped (counted) when the inbox is full."""
+        with self._wakeup:
+            self._inbox.append(arrival)
+            overflow = len(self._inbox) - self.inbox_limit
+            for _ in range(max(0, overflow)):
+                self._inbox.popleft()
+            self._wakeup.notify()
+        if overflow > 0:
+            self.count_dropped(overflow, "the planning queue is full")
+
+    def clear(self) -> None:
+        """Drop the reports not yet taken (the node was deactivated; the simulator re-sends them)."""
+        with self._wakeup:
+            self._inbox.clear()
+
+    def count_dropped(self, count: int, why: str) -> None:
+        """``count`` reports were lost before the loop saw them (``why``): counted and logged."""
+        with self._stats_lock:
+            self.stats.dropped += count
+            dropped = self.stats.dropped
+        self.output.log("warning", f"{count} observation(s) dropped ({why}); {dropped} in all; the simulator "
+                        "re-sends what goes unanswered", throttle=1.0)
+
+    def retune(self, settings: PlannerSettings, problem: ClassificationProblem) -> None:
+        """Plan with ``settings`` and ``problem`` (the same models, perhaps other thresholds) from the
+        next decision on."""
+        with self._wakeup:
+            self._retuned = settings, problem
+            self._wakeup.notify()
+
+    def stats_copy(self) -> PlanningStats:
+        with self._stats_lock:
+            return self.stats.copy()
+
+    # ------------------------------------------------------------------ planning thread
+    def run(self) -> None:
+        """The planning thread: take the queued reports, answer them, plan the open targets
+        earliest deadline first, expire silent sessions; until :meth:`stop`."""
+        pending: PlanQueue[PendingPlan] = PlanQueue()
+        next_expiry = time.monotonic() + EXPIRE_PERIOD
+        while True:
+            with self._wakeup:
+                while (not self._inbox and not pending and not self._stopping and self._retuned is None
+                       and time.monotonic() < next_expiry):
+                    self._wakeup.wait(timeout=max(0.0, next_expiry - time.monotonic()))
+                if self._stopping:
+                    return
+                arrivals = list(self._inbox)
+                self._inbox.clear()
+                retuned, self._retuned = self._retuned, None
+            if retuned is not None:
+                self._safely(self._apply, *retuned)
+            for arrival in arrivals:  # one at a time: a failure loses no other report
+                self._safely(self._receive, arrival, pending)
+            if pending:
+                self._safely(self._plan_one, pending)
+            if time.monotonic() >= next_expiry:
+                next_expiry = time.monotonic() + EXPIRE_PERIOD
+                self._safely(self._expire, pending)
+            open_targets = sum(session.is_open for session in self.tracker.sessions.values())
+            with self._stats_lock:
+                self.stats.open_targets = open_targets
+
+    def _safely(self, step, *args) -> None:
+        """Run one step of the loop; an exception is logged, never the end of the loop."""
+        try:
+            step(*args)
+        except Exception as err:  # noqa: BLE001 - one bad message must not stop the classifier
+            if not self._stopping:
+                self.output.log("error", f"classifier step failed: {type(err).__name__}: {err}")
+
+    def _expire(self, pending: PlanQueue[PendingPlan]) -> None:
+        for decision in self.tracker.expire():
+            pending.pop(decision.target_id)
+            self._decide(decision)
+
+    def _apply(self, settings: PlannerSettings, problem: ClassificationProblem) -> None:
+        """Take a retune, unless its planner cannot be built for ``problem`` (refused, logged)."""
+        try:
+            make_planner(settings.for_target(""), problem)
+        except ValueError as err:
+            self.output.log("error", f"retune refused, still planning with {self.settings.planner}: {err}")
+            return
+        self.settings, self.problem = settings, problem
+        self.tracker.retune(problem)
+        thresholds = ", ".join(f"{v} >= {t:g}" for v, t in problem.task.thresholds.items())
+        self.output.log("info", f"planning with {settings.planner}, {settings.samples} samples, deadline "
+                        f"{settings.time_limit or 0:g} s, thresholds {thresholds}")
+
+    def _receive(self, arrival: Arrival, pending: PlanQueue[PendingPlan]) -> None:
+        """Update the belief of one report; answer it now unless its target is to be planned."""
+        report = arrival.report
+        update = self.tracker.observe(report)
+        if update.superseded is not None:
+            self._decide(update.superseded)
+        if update.resend is not None:
+            self.output.action(update, report.run_id, update.resend)
+            self.output.log("info", f"re-sent the action of target {report.target_id!r} step {report.step}")
+        elif update.status == BeliefStatus.REJECTED:
+            with self._stats_lock:
+                self.stats.rejected += 1
+            self.output.log("warning", f"rejected observation (target {report.target_id[:64]!r}, episode "
+                            f"{report.episode}, step {report.step}): {update.detail}")
+        moot = pending.pop(report.target_id) if update.status != BeliefStatus.REJECTED else None
+        if moot is not None:  # a newer report of the target came first: answer the older one unplanned
+            self._answer(moot.arrival, moot.update, None)
+        if update.plan_next:
+            deadline = None if self.deadline is None else arrival.perf + self.deadline - PUBLISH_MARGIN
+            pending.push(report.target_id, PendingPlan(arrival, update), deadline)
+        else:
+            self._answer(arrival, update, None)
+
+    def _plan_one(self, pending: PlanQueue[PendingPlan]) -> None:
+        """Plan the target with the earliest deadline in its share of the time left."""
+        target_id, first, deadline = pending.next(time.perf_counter())
+        try:
+            result = self.tracker.plan(target_id, deadline)
+        except Exception as err:  # noqa: BLE001 - a failed plan must not stop the node or other targets
+            with self._stats_lock:
+                self.stats.failures += 1
+            self.output.log("error", f"planning failed for target {target_id!r}: {err}")
+            self._answer(first.arrival, first.update, None)
+            return
+        action = self.output.action(first.update, first.arrival.report.run_id, result)
+        latency = time.perf_counter() - first.arrival.perf
+        with self._stats_lock:
+            stats = self.stats
+            stats.decisions += 1
+            stats.deadline_misses += self.deadline is not None and latency > self.deadline
+            stats.latencies.append(latency)
+            stats.simulations.append(result.simulations)
+        self._answer(first.arrival, first.update, action)
+
+    def _answer(self, arrival: Arrival, update: Update, action: Any | None) -> None:
+        """The belief (after the action) and the decision of one report."""
+        published = [] if action is None else [action]
+        published.append(self.output.belief(arrival, update))
+        if update.decision is not None:
+            published.append(self._decide(update.decision))
+        self.output.answered(arrival, published)
+
+    def _decide(self, d: Decision) -> Any:
+        msg = self.output.decision(d)
+        with self._stats_lock:
+            self.stats.decided += 1
+        self.output.log("info", f"target {d.target_id!r} episode {d.episode}: {d.outcome.name}"
+                        + (f" {d.value} ({d.confidence:.3f})" if d.value else "")
+                        + f" after {d.steps} steps, cost {d.cost:g}" + (f": {d.detail}" if d.detail else ""))
+        return msg

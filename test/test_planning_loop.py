@@ -1,0 +1,197 @@
+"""The classifier's planning loop (online/planning_loop.py) and the simulator's re-send clock, without ROS."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+
+import pytest
+
+from activeclass_ros.core.outcome import Outcome
+from activeclass_ros.core.solvers import PlannerSettings
+from activeclass_ros.domains.scenarios import load_problem
+from activeclass_ros.online.planning_loop import Arrival, PlanningLoop, arrival_of
+from activeclass_ros.online.resend import ResendClock
+from activeclass_ros.online.simulation import SimulatedTarget
+from activeclass_ros.online.tracking import BeliefStatus
+
+
+class Recorder:
+    """A :class:`~activeclass_ros.online.planning_loop.LoopOutput` that keeps what the loop publishes."""
+
+    def __init__(self):
+        self.loop: PlanningLoop | None = None
+        self.actions, self.beliefs, self.decisions, self.answers, self.logs = [], [], [], [], []
+        self.changed = threading.Condition()
+
+    def _keep(self, where: list, item):
+        with self.changed:
+            where.append(item)
+            self.changed.notify_all()
+        return item
+
+    def action(self, update, run_id, result):
+        return self._keep(self.actions, (update.target_id, update.belief.step, result.action, self.loop.settings.planner,
+                                         time.perf_counter()))
+
+    def belief(self, arrival, update):
+        return self._keep(self.beliefs, (arrival.report.target_id, update.status, update.detail))
+
+    def decision(self, decision):
+        return self._keep(self.decisions, decision)
+
+    def answered(self, arrival, published):
+        self._keep(self.answers, (arrival, published))
+
+    def log(self, level, text, throttle=0.0):
+        self._keep(self.logs, (level, text))
+
+    def wait(self, condition, timeout=30.0) -> bool:
+        with self.changed:
+            return self.changed.wait_for(condition, timeout)
+
+
+@pytest.fixture(scope="module")
+def intruder():
+    return load_problem("intruder")
+
+
+@pytest.fixture
+def running(intruder):
+    """A started loop over the intruder problem (exact planner unless retuned) and its recorder."""
+    loops = []
+
+    def start(settings=PlannerSettings("exact"), **kwargs):
+        out = Recorder()
+        loop = PlanningLoop(intruder, settings, out, **kwargs)
+        out.loop = loop
+        loop.start()
+        loops.append(loop)
+        return loop, out
+
+    yield start
+    for loop in loops:
+        loop.stop()
+
+
+def now_arrival(report) -> Arrival:
+    return Arrival(report, time.perf_counter(), time.time_ns())
+
+
+def test_every_target_of_a_burst_gets_its_action_by_the_shared_deadline(running, intruder):
+    """Twenty step-0 reports at once, each plan wanting far more simulations than the deadline
+    allows: earliest deadline first (here: arrival order) in shares of the time left, so every
+    action is out by about the deadline counted from its report's arrival, not 20 deadlines later."""
+    deadline, slack = 0.5, 0.25  # slack: a loaded machine's scheduling, not the planner's budget
+    loop, out = running(PlannerSettings("mcts", samples=10**7, seed=3, time_limit=deadline), max_targets=40)
+    loop.warm_up()
+    arrivals = [now_arrival(SimulatedTarget(intruder, f"t{k}", intruder.horizon).reset(0, seed=k, true_model=k % 2))
+                for k in range(20)]
+    for arrival in arrivals:
+        loop.submit(arrival)
+    assert out.wait(lambda: len(out.answers) == 20), out.logs
+    assert [a[0] for a in out.actions] == [f"t{k}" for k in range(20)]
+    sent = {a.report.target_id: a.perf for a in arrivals}
+    for target_id, step, action, planner, at in out.actions:
+        assert step == 0 and action is not None and planner == "mcts"
+        assert 0 < at - sent[target_id] <= deadline + slack
+    stats = loop.stats_copy()
+    assert stats.decisions == 20 and stats.open_targets == 20 and len(stats.latencies) == 20
+    assert min(stats.simulations) > 0 and max(stats.simulations) < 10**7
+
+
+def test_a_rejected_report_is_answered_counted_and_changes_nothing(running, intruder):
+    loop, out = running()
+    world = SimulatedTarget(intruder, "t0", intruder.horizon)
+    loop.submit(now_arrival(world.reset(0, seed=1, true_model=0)))
+    assert out.wait(lambda: out.actions)
+    belief_before = loop.tracker.sessions["t0"].node
+    loop.submit(now_arrival(dataclasses.replace(world.step(out.actions[-1][2]), step=5)))  # a skipped step
+    assert out.wait(lambda: len(out.beliefs) == 2)
+    assert out.beliefs[-1][1] == BeliefStatus.REJECTED and "skips" in out.beliefs[-1][2]
+    assert loop.tracker.sessions["t0"].node is belief_before
+    assert loop.stats_copy().rejected == 1 and len(out.actions) == 1
+    assert any(level == "warning" and "rejected observation" in text for level, text in out.logs)
+
+
+def test_the_inbox_drops_the_oldest_when_full_and_counts_them(intruder):
+    out = Recorder()
+    loop = PlanningLoop(intruder, PlannerSettings("exact"), out, max_targets=1)  # not started: nothing is taken
+    out.loop = loop
+    report = SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)
+    for k in range(loop.inbox_limit + 7):
+        loop.submit(now_arrival(dataclasses.replace(report, episode=k)))
+    assert loop.stats_copy().dropped == 7
+    assert sum("observation(s) dropped (the planning queue is full)" in text for _, text in out.logs) == 7
+    loop.start()
+    try:  # what stayed is the newest: its last episode wins
+        assert out.wait(lambda: len(out.answers) == loop.inbox_limit)
+        assert loop.tracker.sessions["t0"].episode == loop.inbox_limit + 6
+    finally:
+        loop.stop()
+
+
+def test_a_retune_applies_from_the_next_decision(running, intruder):
+    loop, out = running()
+    world = SimulatedTarget(intruder, "t0", intruder.horizon)
+    loop.submit(now_arrival(world.reset(0, seed=2, true_model=1)))
+    assert out.wait(lambda: out.actions)
+    loop.retune(PlannerSettings("heuristic", seed=1), intruder)  # the intruder has no default policy
+    assert out.wait(lambda: any("retune refused, still planning with exact" in text for _, text in out.logs))
+    loop.retune(PlannerSettings("mcts", samples=50, seed=1), intruder)
+    loop.submit(now_arrival(world.step(out.actions[-1][2])))
+    assert out.wait(lambda: len(out.answers) == 2), out.logs
+    if loop.tracker.sessions["t0"].is_open:  # the step did not end the episode: it was planned
+        assert [a[3] for a in out.actions] == ["exact", "mcts"], out.logs
+    assert any("planning with mcts, 50 samples" in text for _, text in out.logs), out.logs
+
+
+def test_a_silent_session_expires_with_an_aborted_decision(running, intruder):
+    loop, out = running(session_timeout=0.2)
+    loop.submit(now_arrival(SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)))
+    assert out.wait(lambda: out.decisions, timeout=10.0)
+    decision = out.decisions[0]
+    assert decision.outcome == Outcome.ABORTED and "no report for 0.2 s" in decision.detail
+    assert loop.stats_copy().decided == 1
+
+
+def test_a_plan_that_raises_is_counted_and_the_report_still_answered(running, intruder):
+    loop, out = running()
+
+    def broken(node, deadline=None):
+        raise RuntimeError("planner bug")
+
+    loop.submit(now_arrival(SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)))
+    assert out.wait(lambda: out.actions)
+    loop.tracker.sessions["t0"].planner.plan = broken
+    loop.submit(now_arrival(SimulatedTarget(intruder, "t0", intruder.horizon).reset(1, seed=1, true_model=0)))
+    assert out.wait(lambda: len(out.answers) == 2)
+    assert loop.stats_copy().failures == 1 and len(out.actions) == 1
+    assert any(level == "error" and "planner bug" in text for level, text in out.logs)
+
+
+def test_arrival_of_uses_the_middleware_reception_stamp(intruder):
+    report = SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)
+    received = time.time_ns() - 200_000_000  # 0.2 s ago
+    arrival = arrival_of(report, "msg", {"received_timestamp": received})
+    assert arrival.received_ns == received and arrival.msg == "msg"
+    assert time.perf_counter() - arrival.perf == pytest.approx(0.2, abs=0.05)
+    future = arrival_of(report, "msg", {"received_timestamp": time.time_ns() + 10**10})
+    assert time.perf_counter() - future.perf < 0.05
+
+
+def test_the_resend_clock_names_the_silent_undecided_targets():
+    now = [0.0]
+    clock = ResendClock(2.0, clock=lambda: now[0])
+    clock.touch("a")
+    clock.touch("b")
+    now[0] = 1.5
+    clock.touch("b")  # answered
+    now[0] = 2.5
+    assert clock.due(["a", "b", "never-sent"]) == ["a"] and clock.resent == 1
+    clock.forget("a")
+    assert clock.due(["a", "b"]) == []
+    now[0] = 4.0
+    assert clock.due(["b"]) == ["b"] and clock.resent == 2
+    assert ResendClock(0.0, clock=lambda: now[0]).due(["b"]) == []  # 0: never
