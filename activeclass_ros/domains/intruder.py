@@ -34,7 +34,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,7 +41,7 @@ import numpy as np
 from ..core.explicit_problem import ExplicitProblem
 from ..core.model import HMMDP, ModelError, Task
 from ..core.model_file import model_from_dict
-from .config import ConfigReader, apply_overrides, read_scenario_file
+from .config import ConfigReader
 from .env import Detection
 from .grid import Cell, Grid, parse_ascii_map
 
@@ -201,7 +200,3 @@ class IntruderProblem(ExplicitProblem):
     def detections(self, state: int, observation: int) -> tuple[Detection, ...]:
         return ()
 
-
-def build_intruder(path: Path, overrides: dict[str, Any]) -> IntruderProblem:
-    """The intruder scenario from its YAML file with ``--set`` overrides applied."""
-    return IntruderProblem.from_config(apply_overrides(read_scenario_file(path), overrides))

@@ -15,10 +15,11 @@ from typing import Any, Callable
 import yaml
 
 from ..core.explicit_problem import ExplicitProblem
-from ..core.model import ModelError
-from ..core.model_file import load_model_file
+from ..core.model import HMMDP, ModelError, Task
+from ..core.model_file import dump_model, load_model_file, model_from_dict
 from ..core.problem import ClassificationProblem
-from .intruder import build_intruder
+from .config import apply_overrides, read_scenario_file
+from .intruder import IntruderProblem
 
 PACKAGE = "activeclass_ros"
 
@@ -57,9 +58,9 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
 TASK_OVERRIDES = ("horizon", "cost_bound", "attribute", "unsafe_states")
 
 
-def explicit_with_overrides(path: Path, overrides: dict[str, Any]) -> ExplicitProblem:
-    """An explicit model file with task overrides (``horizon``, ``cost_bound``, ``thresholds.v``...)."""
-    model, task = load_model_file(path)
+def explicit_with_overrides(model_task: tuple[HMMDP, Task], overrides: dict[str, Any]) -> ExplicitProblem:
+    """An explicit model with task overrides (``horizon``, ``cost_bound``, ``thresholds.v``...)."""
+    model, task = model_task
     thresholds = dict(task.thresholds)
     changes: dict[str, Any] = {}
     for key, value in overrides.items():
@@ -75,34 +76,66 @@ def explicit_with_overrides(path: Path, overrides: dict[str, Any]) -> ExplicitPr
     return ExplicitProblem(model, task.replace(**changes))
 
 
-def _medical(overrides: dict[str, Any]) -> ClassificationProblem:
-    return explicit_with_overrides(config_dir() / "models" / "medical.yaml", overrides)
+def _intruder(config: dict[str, Any]) -> ClassificationProblem:
+    return IntruderProblem.from_config(config)
 
 
-def _intruder(overrides: dict[str, Any]) -> ClassificationProblem:
-    return build_intruder(config_dir() / "scenarios" / "intruder.yaml", overrides)
+def _wildlife(config: dict[str, Any]) -> ClassificationProblem:
+    from .wildlife import WildlifeProblem  # compiled kernels: import numba only when needed
+
+    return WildlifeProblem.from_config(config)
 
 
-def _wildlife(overrides: dict[str, Any]) -> ClassificationProblem:
-    from .wildlife import build_wildlife  # compiled kernels: import numba only when needed
-
-    return build_wildlife(config_dir() / "scenarios" / "wildlife.yaml", overrides)
-
-
-#: Scenario name -> builder taking the ``--set`` overrides.
-SCENARIOS: dict[str, Callable[[dict[str, Any]], ClassificationProblem]] = {
-    "medical": _medical,
+#: Grid scenarios: name -> the problem of its configuration mapping (``config/scenarios/<name>.yaml``
+#: with the ``--set`` overrides applied).
+GRID_SCENARIOS: dict[str, Callable[[dict[str, Any]], ClassificationProblem]] = {
     "intruder": _intruder,
     "wildlife": _wildlife,
 }
+#: Scenarios that are explicit model files: name -> the file under ``config/models``.
+MODEL_SCENARIOS = {"medical": "medical.yaml"}
+#: Every scenario name.
+SCENARIOS = (*MODEL_SCENARIOS, *GRID_SCENARIOS)
 
 
-def load_problem(spec: str, overrides: dict[str, Any] | None = None) -> ClassificationProblem:
-    """A scenario name or a model file path, with overrides applied."""
-    overrides = overrides or {}
-    if spec in SCENARIOS:
-        return SCENARIOS[spec](overrides)
-    path = Path(spec)
+def scenario_config(spec: str) -> dict[str, Any]:
+    """The configuration mapping of a scenario name or model file path, as installed (no overrides):
+    a grid scenario's ``config/scenarios`` file, or a model file's mapping."""
+    if spec in GRID_SCENARIOS:
+        return read_scenario_file(config_dir() / "scenarios" / f"{spec}.yaml")
+    return dump_model(*load_model_file(_model_path(spec)))
+
+
+def _model_path(spec: str) -> Path:
+    """The model file of an explicit scenario name or a path."""
+    path = config_dir() / "models" / MODEL_SCENARIOS[spec] if spec in MODEL_SCENARIOS else Path(spec)
     if not path.exists():
         raise ModelError(f"{spec}: no such model file or scenario (scenarios: {', '.join(SCENARIOS)})")
-    return explicit_with_overrides(path, overrides)
+    return path
+
+
+def load_problem(spec: str, overrides: dict[str, Any] | None = None,
+                 config: dict[str, Any] | None = None) -> ClassificationProblem:
+    """A scenario name or a model file path, with overrides applied.
+
+    ``config`` is the configuration mapping to build from instead of the installed one (what
+    :func:`effective_config` returned, e.g. stored in a bag): a grid scenario's mapping, or an
+    explicit model's (for any other ``spec``).
+    """
+    overrides = overrides or {}
+    if spec in GRID_SCENARIOS:
+        base = scenario_config(spec) if config is None else config
+        return GRID_SCENARIOS[spec](apply_overrides(base, overrides))
+    model_task = model_from_dict(config) if config is not None else load_model_file(_model_path(spec))
+    return explicit_with_overrides(model_task, overrides)
+
+
+def effective_config(spec: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The configuration mapping ``spec`` is built from with ``overrides`` applied, from which
+    :func:`load_problem` (``config=``) builds the same problem even after the installed files
+    changed: a grid scenario's mapping with the overrides, or the explicit model's mapping with
+    the task overrides in it."""
+    if spec in GRID_SCENARIOS:
+        return apply_overrides(scenario_config(spec), overrides)
+    problem = load_problem(spec, overrides)
+    return dump_model(problem.model, problem.task)

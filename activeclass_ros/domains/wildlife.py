@@ -53,14 +53,13 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..core.model import THRESHOLD_TOLERANCE, Task
 from ..core.problem import ClassificationProblem, Expansion, Node, _cost_slack
-from .config import ConfigReader, apply_overrides, read_scenario_file
+from .config import ConfigReader
 from .env import Detection
 from .grid import MOVES, Cell, Grid, line_cells, line_of_sight, random_obstacles
 from .wildlife_kernels import _accuracies, _default_action, _expand, _likelihood_table, _pair_accuracy, _rollout
@@ -361,7 +360,3 @@ class WildlifeProblem(ClassificationProblem):
         prior = read.number("kangaroo_prior", 0.0, 1.0)
         return WildlifeProblem(layout, detection, task, prior, name=str(read.raw("name")))
 
-
-def build_wildlife(path: Path, overrides: dict[str, Any]) -> WildlifeProblem:
-    """The wildlife scenario from its YAML file with ``--set`` overrides applied."""
-    return WildlifeProblem.from_config(apply_overrides(read_scenario_file(path), overrides))
