@@ -120,8 +120,7 @@ def play_episode(problem: ClassificationProblem, planner: Planner, world: ModelW
         latencies.append(result.seconds)
         simulations += result.simulations
         next_state, observation = world.step(node.state, result.action)
-        belief = problem.update_belief(node.state, node.belief, result.action, next_state, observation)
-        next_node = problem.step_node(node, result.action, next_state, observation, belief)
+        next_node = problem.observe(node, result.action, next_state, observation)
         if on_step is not None:
             on_step(Step(node, result, next_node, observation))
         node = next_node

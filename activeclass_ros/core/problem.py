@@ -325,6 +325,13 @@ class ClassificationProblem(ABC):
             )
         return joint / total
 
+    def observe(self, node: Node, action: int, next_state: int, observation: int) -> Node:
+        """The one belief step of every online loop: the node reached from ``node`` after ``action``
+        when ``next_state`` and ``observation`` are observed -- the posterior of eq. (2) and the
+        cost of eq. (3); raises :class:`ImpossibleObservation` when no model explains it."""
+        belief = self.update_belief(node.state, node.belief, action, next_state, observation)
+        return self.step_node(node, action, next_state, observation, belief)
+
 
 def _masses(beliefs: np.ndarray, members: np.ndarray) -> np.ndarray:
     """``beliefs @ members.T``, the belief mass of each row of 0/1 ``members``, without BLAS: on

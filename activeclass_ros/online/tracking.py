@@ -183,11 +183,9 @@ class TargetSession:
             word = "repeats" if step < expected else "skips (a report was lost or forged)"
             raise Rejected(f"target {self.target_id!r}: step {step} {word} (expected step {expected})")
         try:
-            belief = self.problem.update_belief(self.node.state, self.node.belief, decoded.action, decoded.state,
-                                                decoded.observation)
+            self.node = self.problem.observe(self.node, decoded.action, decoded.state, decoded.observation)
         except ImpossibleObservation as err:
             raise Rejected(f"target {self.target_id!r}: impossible observation: {err}") from None
-        self.node = self.problem.step_node(self.node, decoded.action, decoded.state, decoded.observation, belief)
         self.last_report, self.last_plan = decoded, None
 
     def finish(self, outcome: Outcome, detail: str = "") -> Decision:
