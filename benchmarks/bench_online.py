@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from activeclass_ros.cli.demo import NodeProcess, claim_domain, isolated_environment
+from activeclass_ros.nodes.processes import NodeProcess, claim_domain, isolated_environment
 from activeclass_ros.domains.scenarios import config_dir, load_problem
 from activeclass_ros.online.simulation import SimulatedTarget
 from activeclass_ros.core.solvers import PlannerSettings, target_planners
@@ -44,7 +44,7 @@ def rss_mib(pid: int | str = "self") -> float:
 
 def loop(scenario: str, targets: int, episodes: int, deadline: float) -> dict:
     """Latency and RSS of one run of the two nodes with ``targets`` targets."""
-    from activeclass_ros.cli.episode_driver import EpisodeDriver
+    from activeclass_ros.nodes.episode_driver import EpisodeDriver
 
     os.environ.update(isolated_environment(0))
     domain_id, lock = claim_domain(None)

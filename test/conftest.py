@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import os
+import random
+
 import pytest
 
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.core.explicit_problem import ExplicitProblem
 from activeclass_ros.core.model_file import load_model_file
 from activeclass_ros.domains.scenarios import config_dir
+from activeclass_ros.nodes.processes import NodeProcess, isolated_environment
 
 
 @pytest.fixture(scope="module")
@@ -20,3 +24,32 @@ def medical() -> ExplicitProblem:
 def medical_exact(medical):
     """Its exact solution (mu* = 0.7588255 at H = 6)."""
     return solve_exact(medical)
+
+
+@pytest.fixture
+def domain(monkeypatch) -> int:
+    """A random ROS domain for this test, joined by the test process and the nodes it starts."""
+    domain_id = random.randint(1, 101)
+    for key, value in isolated_environment(domain_id).items():
+        monkeypatch.setenv(key, value)
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
+    return domain_id
+
+
+@pytest.fixture
+def start(tmp_path, domain):
+    """``start("simulator", scenario=...)``: a node process (in ``namespace="/r1"`` if given), stopped
+    (SIGINT) after the test."""
+    started: list[NodeProcess] = []
+
+    def launch(name: str, namespace: str = "", **overrides) -> NodeProcess:
+        node = NodeProcess(f"{name}_node", config_dir() / "params" / f"{name}.yaml", overrides, dict(os.environ), tmp_path,
+                           namespace=namespace)
+        started.append(node)
+        return node
+
+    yield launch
+    for node in started:
+        node.stop()
+        assert node.process.returncode == 0, f"{node.name} did not shut down cleanly:\n{node.tail()}"

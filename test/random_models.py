@@ -112,3 +112,8 @@ def random_model_data(seed: int, *, multi_attribute: bool = False, observations:
 def random_problem(seed: int, **options) -> ExplicitProblem:
     """:func:`random_model_data` loaded and validated as a problem."""
     return ExplicitProblem(*model_from_dict(random_model_data(seed, **options)))
+
+
+#: Random models (seed, options) whose optimum is neither 0 nor 1 (checked in test_ams.py).
+RANDOM_CASES = [(0, {}), (2, {}), (4, {}), (9, {}), (1, {"observations": True}), (8, {"observations": True}),
+                (0, {"multi_attribute": True}), (4, {"multi_attribute": True})]

@@ -9,7 +9,7 @@ from activeclass_ros.core import ams
 from activeclass_ros.core.ams import CBAMSPlanner
 from activeclass_ros.core.exact import solve_exact
 from activeclass_ros.domains.scenarios import load_problem
-from random_models import random_problem
+from random_models import RANDOM_CASES, random_problem
 
 
 def root_estimates(problem, samples: int, seeds, estimator: str = "max") -> np.ndarray:
@@ -32,11 +32,6 @@ def test_paper_estimator_underestimates_and_climbs_towards_mu_star(medical, medi
     """Line 21 averages over every sample, so ``P~`` sits below ``mu*`` and rises with ``N_i``."""
     low, high = (root_estimates(medical, n, range(4), estimator="paper").mean() for n in (100, 1000))
     assert low < high < medical_exact.value - 0.03
-
-
-#: Random models (seed, options) whose optimum is neither 0 nor 1 (checked below).
-RANDOM_CASES = [(0, {}), (2, {}), (4, {}), (9, {}), (1, {"observations": True}), (8, {"observations": True}),
-                (0, {"multi_attribute": True}), (4, {"multi_attribute": True})]
 
 
 @pytest.mark.parametrize("seed,options", RANDOM_CASES)

@@ -18,15 +18,14 @@ import pytest
 
 from activeclass_msgs.msg import Belief, ClassificationDecision, TargetObservation
 
-from activeclass_ros.cli.demo import NodeProcess
+from activeclass_ros.nodes.processes import NodeProcess
 from activeclass_ros.domains.scenarios import config_dir, load_problem
 from activeclass_ros.nodes import messages
 from activeclass_ros.nodes import ros_interface as ri
 from activeclass_ros.online.simulation import SimulatedTarget
-from test_nodes import Probe, domain  # noqa: F401 - the fixture
+from ros_helpers import PARAMS, Probe
 
 pytestmark = pytest.mark.ros
-PARAMS = config_dir() / "params"
 RESEND = 1.0
 
 

@@ -16,7 +16,7 @@ from activeclass_ros.core.problem import Node
 from activeclass_ros.core.solvers import PLANNER_NAMES, PlannerSettings, make_planner
 from activeclass_ros.domains.scenarios import load_problem
 from random_models import random_problem
-from test_ams import RANDOM_CASES
+from random_models import RANDOM_CASES
 
 #: The planners that work on any problem ("heuristic" needs the problem's default policy).
 SEARCH_PLANNERS = tuple(name for name in PLANNER_NAMES if name != "heuristic")

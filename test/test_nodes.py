@@ -25,47 +25,19 @@ from rclpy.parameter import Parameter  # noqa: E402
 from activeclass_msgs.msg import Belief, PlannedAction, TargetObservation  # noqa: E402
 
 from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
-from activeclass_ros.cli.demo import NodeProcess, isolated_environment  # noqa: E402
 from activeclass_ros.core.exact import solve_exact  # noqa: E402
 from activeclass_ros.online.simulation import SimulatedTarget  # noqa: E402
 from activeclass_ros.nodes import messages  # noqa: E402
 from activeclass_ros.nodes.classifier_node import ClassifierNode  # noqa: E402
-from activeclass_ros.cli.episode_driver import EpisodeDriver, IsolatedNode  # noqa: E402
+from activeclass_ros.nodes.episode_driver import EpisodeDriver  # noqa: E402
+from activeclass_ros.nodes.processes import NodeProcess  # noqa: E402
 from activeclass_ros.nodes.params import ParameterError  # noqa: E402
 from activeclass_ros.nodes.simulator_node import SimulatorNode  # noqa: E402
 from activeclass_ros.domains.scenarios import config_dir, load_problem  # noqa: E402
 
+from ros_helpers import PARAMS, Probe  # noqa: E402
+
 pytestmark = pytest.mark.ros
-PARAMS = config_dir() / "params"
-
-
-@pytest.fixture
-def domain(monkeypatch) -> int:
-    """A random ROS domain for this test, joined by the test process and the nodes it starts."""
-    domain_id = random.randint(1, 101)
-    for key, value in isolated_environment(domain_id).items():
-        monkeypatch.setenv(key, value)
-    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
-    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
-    return domain_id
-
-
-@pytest.fixture
-def start(tmp_path, domain):
-    """``start("simulator", scenario=...)``: a node process (in ``namespace="/r1"`` if given), stopped
-    (SIGINT) after the test."""
-    started: list[NodeProcess] = []
-
-    def launch(name: str, namespace: str = "", **overrides) -> NodeProcess:
-        node = NodeProcess(f"{name}_node", PARAMS / f"{name}.yaml", overrides, dict(os.environ), tmp_path,
-                           namespace=namespace)
-        started.append(node)
-        return node
-
-    yield launch
-    for node in started:
-        node.stop()
-        assert node.process.returncode == 0, f"{node.name} did not shut down cleanly:\n{node.tail()}"
 
 
 def driver_for(domain: int, *nodes: NodeProcess) -> EpisodeDriver:
@@ -165,38 +137,6 @@ def test_timer_mode_applies_the_default_action_when_no_action_arrives(domain, st
 
 
 # ------------------------------------------------------------------------------ bad input
-class Probe(IsolatedNode):
-    """A test node that plays the simulator (observations) or the classifier (actions)."""
-
-    def __init__(self, domain_id: int):
-        super().__init__("probe", domain_id)
-        self.observations: list[TargetObservation] = []
-        self.beliefs: list[Belief] = []
-        self.actions: list[PlannedAction] = []
-        self.acted_on = -1
-        node = self.node
-        self.observation_pub = node.create_publisher(TargetObservation, ri.OBSERVATION_TOPIC, ri.OBSERVATION_QOS)
-        self.action_pub = node.create_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
-        node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC, self.observations.append, ri.OBSERVATION_QOS)
-        self.belief_sub = node.create_subscription(Belief, ri.BELIEF_TOPIC, self.beliefs.append, ri.BELIEF_QOS)
-        self.action_sub = node.create_subscription(PlannedAction, ri.ACTION_TOPIC, self.actions.append, ri.ACTION_QOS)
-        from activeclass_msgs.srv import ResetEpisode
-        self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
-        self.reset_request = ResetEpisode.Request
-
-    def publish_action(self, observation: TargetObservation, action: str) -> None:
-        self.acted_on = observation.step
-        self.action_pub.publish(PlannedAction(target_id=observation.target_id, run_id=observation.run_id,
-                                              episode=observation.episode, step=observation.step, action=action))
-
-    def send(self, msg: TargetObservation, timeout: float = 10.0) -> Belief:
-        """Publish one observation; the belief message the classifier answers with."""
-        count = len(self.beliefs)
-        self.observation_pub.publish(msg)
-        assert self.spin_until(lambda: len(self.beliefs) > count, timeout), "no belief answer"
-        return self.beliefs[count]
-
-
 def test_bad_observations_over_the_topic_are_rejected(domain, start):
     problem = load_problem("intruder")
     classifier = start("classifier", scenario="intruder", planner="exact")

@@ -2,7 +2,7 @@
 markers, /clock, the launch file (docs/ros.md).
 
 Every test gets its own random ``ROS_DOMAIN_ID`` with discovery limited to this host
-(the ``domain`` and ``start`` fixtures of test_nodes.py).
+(the ``domain`` and ``start`` fixtures of conftest.py).
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import pytest
 
 import rclpy  # noqa: F401 - pinned ROS 2 wheels: fail, never skip
 
-from activeclass_ros.cli.episode_driver import EpisodeDriver
+from activeclass_ros.nodes.episode_driver import EpisodeDriver
 from activeclass_ros.nodes import ros_interface as ri
 
-from test_nodes import PARAMS, domain, start  # noqa: F401 - the fixtures
+from ros_helpers import PARAMS
 
 pytestmark = pytest.mark.ros
 
@@ -52,7 +52,7 @@ def call(driver: EpisodeDriver, send, timeout: float = 10.0, resend_after: float
     Only for requests that may be repeated.  A service whose response writer has not yet matched
     a new client's reader drops the response (Fast DDS waits 100 ms, then gives up); on a loaded
     machine that can happen to a client's first requests even after
-    :meth:`~activeclass_ros.cli.episode_driver.IsolatedNode.settle`, so a lost answer is asked for again.
+    :meth:`~activeclass_ros.nodes.episode_driver.IsolatedNode.settle`, so a lost answer is asked for again.
     """
     futures = [send()]
     end = time.monotonic() + timeout

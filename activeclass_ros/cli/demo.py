@@ -12,13 +12,7 @@ action header stamp (set by the classifier when it publishes), in seconds.
 from __future__ import annotations
 
 import argparse
-import ctypes
-import fcntl
-import json
 import os
-import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -28,6 +22,7 @@ from ..core.outcome import Outcome
 from ..core.solvers import PLANNER_NAMES
 from ..core.summary import summary_text
 from ..domains.scenarios import SCENARIOS, config_dir, parse_overrides
+from ..nodes.processes import DriverError, NodeProcess, claim_domain, isolated_environment
 from . import CommandError
 from .common import add_planner_option_arguments, planner_options, print_json
 
@@ -61,105 +56,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace the --record bag (or --rerun .rrd) if it exists")
 
 
-# ------------------------------------------------------------------------------ processes
-def isolated_environment(domain_id: int) -> dict[str, str]:
-    """Environment variables of a ROS domain that no traffic leaves (this host only)."""
-    env = {"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}  # no shared-memory files left behind by a killed node
-    return env
-
-
-#: Seconds a candidate ROS domain is watched for other nodes before the demo takes it.
-DOMAIN_PROBE_SECONDS = 1.5
-#: The domain ids the demo draws from (those every DDS port mapping allows on one host).
-DOMAIN_IDS = range(1, 102)
-
-
-def _lock_domain(domain_id: int):
-    """An exclusive, non-blocking lock of ``domain_id`` among the demos of this host (the open
-    lock file, held while it stays open), or ``None`` when another demo holds it."""
-    lock = open(Path(tempfile.gettempdir()) / f"activeclass-ros-domain-{domain_id}.lock", "a")
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        lock.close()
-        return None
-    return lock
-
-
-def claim_domain(requested: int | None):
-    """A ROS domain nobody uses: locked against the other demos of this host and with no node
-    found on it in :data:`DOMAIN_PROBE_SECONDS`.  ``requested`` (``--domain-id``) is checked the
-    same way and refused when busy; otherwise the ids are tried in random order.  Returns the
-    domain and its lock (keep it open while the demo runs)."""
-    from .episode_driver import domain_nodes  # rclpy only for this command
-
-    if requested is not None and requested not in DOMAIN_IDS:
-        raise CommandError(f"--domain-id {requested}: choose one in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1}")
-    for domain_id in [requested] if requested is not None else random.sample(DOMAIN_IDS, len(DOMAIN_IDS)):
-        lock = _lock_domain(domain_id)
-        users = ["another activeclass demo"] if lock is None else domain_nodes(domain_id, DOMAIN_PROBE_SECONDS)
-        if not users:
-            return domain_id, lock
-        if lock is not None:
-            lock.close()
-        if requested is not None:
-            raise CommandError(f"ROS domain {domain_id} is in use ({', '.join(users[:5])}); choose another --domain-id")
-    raise CommandError(f"no free ROS domain in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1}")
-
-
-def _die_with_parent() -> None:
-    """In the child: get SIGTERM when the demo dies (Linux), so no node outlives a killed demo."""
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-
-
-class NodeProcess:
-    """One node executable run as ``python -m activeclass_ros.nodes.<module>``, logging to a file.
-
-    ``parameters`` become ``-p name:=value``: a list as a YAML (JSON) sequence, left out when
-    empty (an empty array has no type on the command line), anything else as its text.  A
-    ``namespace`` (``/r1``) moves the node and its (relative) topics.
-    """
-
-    def __init__(self, module: str, params_file: Path, parameters: dict[str, object], env: dict[str, str],
-                 log_dir: Path, namespace: str = ""):
-        self.name = module.removesuffix("_node")
-        self.log_path = log_dir / f"{self.name}{namespace.replace('/', '_')}.log"
-        command = [sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--ros-args", "--params-file",
-                   str(params_file)]
-        if namespace:
-            command += ["-r", f"__ns:={namespace}"]
-        for key, value in parameters.items():
-            if isinstance(value, (list, tuple)):
-                if not value:
-                    continue
-                value = json.dumps(list(value))
-            command += ["-p", f"{key}:={value}"]
-        with open(self.log_path, "w") as log:
-            self.process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
-
-    def check_alive(self) -> None:
-        if self.process.poll() is not None:
-            raise CommandError(f"the {self.name} node exited with status {self.process.returncode}:\n{self.tail()}")
-
-    def tail(self, lines: int = 15) -> str:
-        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
-
-    def stop(self) -> None:
-        """SIGINT (a clean rclpy shutdown), then SIGKILL if it does not exit in time."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-
-
 # ------------------------------------------------------------------------------ the run
 #: Seconds the demo waits after the recorder appears in the graph: Fast DDS usually matches in
 #: ~0.5 s, but a missed initial announcement waits for the next one (every 3 s).
@@ -170,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1 or args.targets < 1:
         raise CommandError("--episodes and --targets must be at least 1")
     started = time.perf_counter()
-    from .episode_driver import DriverError, EpisodeDriver  # rclpy only for this command
+    from ..nodes.episode_driver import EpisodeDriver  # rclpy only for this command
 
     parse_overrides(args.set)  # a malformed --set fails here, not in the nodes
     params = config_dir() / "params"
@@ -199,7 +95,10 @@ def run(args: argparse.Namespace) -> int:
                                        planner=args.planner, seed=args.seed, run_parameters=run_parameters,
                                        force=args.force)
     os.environ.update(isolated_environment(0))  # localhost discovery for the probe (its domain is explicit)
-    domain_id, domain_lock = claim_domain(args.domain_id)
+    try:
+        domain_id, domain_lock = claim_domain(args.domain_id)
+    except DriverError as err:
+        raise CommandError(str(err)) from None
     ros_env = isolated_environment(domain_id)
     os.environ.update(ros_env)  # this process joins the domain as the episode driver
     with domain_lock, tempfile.TemporaryDirectory(prefix="activeclass-demo-") as log_dir:

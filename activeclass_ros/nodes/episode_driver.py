@@ -19,19 +19,16 @@ from rclpy.node import Node
 from activeclass_msgs.msg import ClassificationDecision, GroundTruth, PlannedAction, TargetObservation
 from activeclass_msgs.srv import ResetEpisode
 
-from ..nodes import ros_interface as ri
 from ..online.episode_log import EpisodeLog
-from ..nodes.messages import decision_outcome, seconds
+from . import ros_interface as ri
+from .messages import decision_outcome, seconds
+from .processes import DriverError
 
 #: Seconds per executor wait while waiting for something.
 SPIN_STEP = 0.02
 
 #: Seconds :meth:`IsolatedNode.settle` waits by default after this side sees its matches.
 SETTLE = 0.5
-
-
-class DriverError(RuntimeError):
-    """The nodes did not come up or answer in time."""
 
 
 class IsolatedNode:
