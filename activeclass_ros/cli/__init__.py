@@ -17,6 +17,7 @@ COMMANDS = {
     "evaluate": "evaluate",
     "demo": "demo",
     "export": "export",
+    "fit": "fit",
     "experiment": "experiment",
     "replay": "replay",
     "view": "view",
