@@ -18,9 +18,9 @@ of strength ``alpha`` (``--prior``) and mean the *pooled* row::
 
 A row that class ``i`` never visited is therefore the pooled row of all classes (uniform over
 the ``K`` successors when no class visited it): no data, no evidence for or against ``i``
-there, so the belief update (eq. (2)) does not move on it.  Thin rows are pulled towards the
-other classes, not made decisive: with little data the fitted model *under*-states how well
-the classes separate, where plain maximum likelihood (``alpha = 0``) over-states it.
+there.  A thin row is pulled towards the other classes instead of being made decisive: plain
+maximum likelihood (``alpha = 0``) gives probability 0 to every successor a class was not
+seen to take, and one such step then rules the class out in the belief update (eq. (2)).
 
 **Class priors** stay the ``--like`` model's, or with ``fit_priors`` are the posterior mean
 under a uniform Dirichlet: ``b_hat(i) = (tracks_i + 1) / (tracks + |M|)``.
