@@ -157,9 +157,7 @@ def test_counts_and_rows_match_an_independent_estimate(tmp_path, capsys):
     fit_json(capsys, tracks, "--like", "medical", "--out", out, "--prior", alpha, "--bootstrap", "0")
     fitted, _ = load_model_file(out)
     counted = Counter((a[1], a[4], a[3], b[3]) for a, b in zip(rows, rows[1:]) if a[0] == b[0])
-    stored = fitted.metadata["fit"]["counts"]
-    assert {(c, a, s, t): n for c, by_a in stored.items() for a, by_s in by_a.items()
-            for s, by_t in by_s.items() for t, n in by_t.items()} == dict(counted)
+    assert stored_counts(fitted) == dict(counted)
     for k, action in enumerate(truth.actions):
         for s, state in enumerate(truth.states):
             allowed = [t for t in truth.states if any(truth.transition_matrix(i, k)[s, truth.state_index[t]] > 0
@@ -222,25 +220,34 @@ def test_held_out_likelihood_prefers_the_fitted_model_over_a_wrong_like(tmp_path
     assert held["like_per_step"] - 0.05 < held["fitted_per_step"] < held["like_per_step"]
 
 
+def recorded_counts(bag_path: Path, leave_out: tuple[int, ...] = ()) -> tuple[dict, Counter]:
+    """The ground truth per (target, episode) and the bag's transitions (class, applied action,
+    state, next state) counted from consecutive observations, without the episodes ``leave_out``."""
+    bag = read_bag(bag_path)
+    truth = {(m.target_id, m.episode): m.model_name for m in map(bag.decode, bag.of_type(GROUND_TRUTH_TYPE))}
+    observations = [bag.decode(m) for m in bag.of_type(OBSERVATION_TYPE)]
+    return truth, Counter((truth[(a.target_id, a.episode)], b.last_action, a.state, b.state)
+                          for a, b in zip(observations, observations[1:])
+                          if (a.target_id, a.episode) == (b.target_id, b.episode) and b.step == a.step + 1
+                          and a.episode not in leave_out)
+
+
+def stored_counts(model) -> dict:
+    return {(c, a, s, t): n for c, by_a in model.metadata["fit"]["counts"].items() for a, by_s in by_a.items()
+            for s, by_t in by_s.items() for t, n in by_t.items()}
+
+
 def test_fit_from_a_recorded_bag(tmp_path, capsys):
     """bags/intruder.mcap: each episode a track labelled by its ground truth; the counts are those
     of the observations' consecutive states and applied (next step's last) actions."""
     bag_path = BAGS / "intruder.mcap"
-    bag = read_bag(bag_path)
-    truth = {(m.target_id, m.episode): m.model_name for m in map(bag.decode, bag.of_type(GROUND_TRUTH_TYPE))}
-    observations = [bag.decode(m) for m in bag.of_type(OBSERVATION_TYPE)]
-    expected = Counter((truth[(a.target_id, a.episode)], b.last_action, a.state, b.state)
-                       for a, b in zip(observations, observations[1:])
-                       if (a.target_id, a.episode) == (b.target_id, b.episode) and b.step == a.step + 1)
+    truth, expected = recorded_counts(bag_path)
     out = tmp_path / "fitted.yaml"
     report = fit_json(capsys, bag_path, "--like", "intruder", "--out", out)
     assert report["sources"] == [{"path": str(bag_path), "kind": "bag", "tracks": len(truth),
                                   "transitions": sum(expected.values()), "without_ground_truth": 0,
                                   "single_observation": 0, "repeated": 0, "damage": ""}]
-    fitted, _ = load_model_file(out)
-    stored = fitted.metadata["fit"]["counts"]
-    assert {(c, a, s, t): n for c, by_a in stored.items() for a, by_s in by_a.items()
-            for s, by_t in by_s.items() for t, n in by_t.items()} == dict(expected)
+    assert stored_counts(load_model_file(out)[0]) == dict(expected)
     assert report["tracks"] == 6 and report["transitions"] == 30
     boot = report["mu"]["bootstrap"]
     assert boot["lower"] <= report["mu"]["fitted"] <= boot["upper"]
@@ -310,3 +317,38 @@ def test_unusable_like_or_options(tmp_path, capsys, args, message):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert not out.exists()
+
+
+def test_bag_episodes_without_a_transition_or_ground_truth_are_counted(tmp_path, capsys):
+    """bags/intruder.mcap copied with episode 1's ground truth dropped, episode 2 cut to its step 0
+    and one observation sent twice: those are counted, and the rest gives the same counts."""
+    from activeclass_ros.bag.metadata import RUN_RECORD
+    from activeclass_ros.bag.writer import BagWriter
+
+    source = read_bag(BAGS / "intruder.mcap")
+    edited = tmp_path / "edited.mcap"
+    with BagWriter(edited, metadata={RUN_RECORD: source.metadata[RUN_RECORD]}) as writer:
+        channels = {}
+        repeated = False
+        for message in source.messages(OBSERVATION_TYPE, GROUND_TRUTH_TYPE):
+            m = source.decode(message)
+            if (message.channel.type_name == GROUND_TRUTH_TYPE and m.episode == 1) or \
+                    (message.channel.type_name == OBSERVATION_TYPE and m.episode == 2 and m.step > 0):
+                continue
+            c = message.channel
+            if c.id not in channels:
+                channels[c.id] = writer.add_topic(c.topic, c.type_name, definition=c.definition)
+            copies = 2 if c.type_name == OBSERVATION_TYPE and m.step == 1 and not repeated else 1
+            repeated = repeated or copies == 2
+            for _ in range(copies):
+                writer.write(channels[c.id], message.data, message.log_time)
+    out = tmp_path / "fitted.yaml"
+    report = fit_json(capsys, edited, "--like", "intruder", "--out", out, "--bootstrap", 0)
+    source_report = report["sources"][0]
+    assert (source_report["without_ground_truth"], source_report["single_observation"],
+            source_report["repeated"], source_report["tracks"]) == (1, 1, 1, 4)
+    expected = recorded_counts(BAGS / "intruder.mcap", leave_out=(1, 2))[1]
+    assert report["tracks"] == 4 and report["transitions"] == sum(expected.values())
+    assert stored_counts(load_model_file(out)[0]) == dict(expected)
+    assert main(["fit", str(edited), "--like", "intruder", "--out", str(out), "--force", "--bootstrap", "0"]) == 0
+    assert "skipped 1 episodes without ground truth and 1 with one observation; 1 repeated" in capsys.readouterr().out
