@@ -281,6 +281,7 @@ def test_bad_tracks_are_one_line_naming_file_and_line(tmp_path, capsys, text, li
 @pytest.mark.parametrize("header, message", [
     ("track_id,label,step,state\n", ":1: missing column 'action'"),
     ("", ": empty file"),
+    (HEADER, ": no rows after the header"),
 ])
 def test_bad_header(tmp_path, capsys, header, message):
     like = write_file(tmp_path / "coins.yaml", TWO_COINS)

@@ -126,15 +126,16 @@ class TrackBuilder:
         """The tracks; :class:`TrackError` for a one-row track, an action on a last row, none at
         all, or a move the model does not allow."""
         model = self.model
-        rows_of = np.bincount([t[0] for t in self._transitions], minlength=len(self._track_label))
+        transitions_of = np.bincount(np.array([t[0] for t in self._transitions], dtype=np.int64),
+                                     minlength=len(self._track_label))
         for (_, track_id), (track, _, step, _, action, where) in self._open.items():
-            if rows_of[track] == 0:
-                raise TrackError(f"{where}: track {track_id!r} has one row (a track needs two, one transition)")
+            if transitions_of[track] == 0:
+                raise TrackError(f"{where}: track {track_id!r} has one row (a track needs at least two)")
             if action >= 0:
                 raise TrackError(f"{where}: track {track_id!r} ends at step {step} with action "
                                  f"{model.actions[action]!r} and no next row (leave the last row's action empty)")
         if not self._transitions:
-            raise TrackError("no tracks given")
+            raise TrackError("no labelled transitions in the tracks given")
         track, label, state, action, next_state = np.array(self._transitions, dtype=np.int64).T
         table = model.transitions
         n = model.n_states
@@ -175,6 +176,7 @@ def read_track_csv(path: str | Path, builder: TrackBuilder) -> None:
             if missing:
                 raise TrackError(f"{path}:1: missing column {missing[0]!r} (the header needs {','.join(TRACK_COLUMNS)})")
             column = [header.index(c) for c in TRACK_COLUMNS]
+            rows = 0
             for fields in reader:
                 where = f"{path}:{reader.line_num}"
                 if not fields:
@@ -183,6 +185,9 @@ def read_track_csv(path: str | Path, builder: TrackBuilder) -> None:
                     raise TrackError(f"{where}: {len(fields)} fields, the header has {len(header)}")
                 track_id, label, step, state, action = (fields[c].strip() for c in column)
                 builder.add(where, str(path), track_id, label, _step(step, where), state, action)
+                rows += 1
+            if rows == 0:
+                raise TrackError(f"{path}: no rows after the header")
     except UnicodeDecodeError as err:
         raise TrackError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
     except csv.Error as err:
