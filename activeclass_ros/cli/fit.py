@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from ..core.model_file import write_model_file
     from ..domains.scenarios import load_problem
     from .common import print_json
-    from .outputs import check_output, safe_output
+    from ..files.outputs import check_output, safe_output
 
     if args.prior < 0 or args.folds < 2 or args.bootstrap < 0 or args.min_count < 0:
         raise CommandError("need --prior >= 0, --folds >= 2, --bootstrap >= 0 and --min-count >= 0")
