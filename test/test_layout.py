@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import pkgutil
 import subprocess
@@ -38,3 +39,79 @@ print(json.dumps({{"modules": names, "ros": sorted(m for m in sys.modules if m.s
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert len(result["modules"]) > 30  # the walk found the package
     assert result["ros"] == [], f"ROS modules loaded by the ROS-free core: {result['ros']}"
+
+
+#: The declared layers, lowest first; a module imports only from its own layer or lower ones.
+LAYERS = (("files",), ("core",), ("domains",), ("online", "scaleout"), ("bag", "experiments"), ("viz",), ("nodes",),
+          ("cli",))
+RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}
+
+
+def imported_subpackages(path: Path) -> list[tuple[int, str]]:
+    """``(line, sub-package)`` of every import of another part of the package in ``path``,
+    function-level imports included."""
+    parts = path.relative_to(PACKAGE).parts
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                names = [node.module] if node.module else []
+                names = [n.split(".")[1] for n in names if n.startswith("activeclass_ros.") and n.count(".") >= 1]
+            else:
+                base = list(parts[:-1])[:len(parts) - node.level]  # the package the dots name
+                target = base + (node.module.split(".") if node.module else [a.name for a in node.names])
+                names = [target[0]] if target else []
+            out += [(node.lineno, name) for name in names]
+        elif isinstance(node, ast.Import):
+            out += [(node.lineno, a.name.split(".")[1]) for a in node.names
+                    if a.name.startswith("activeclass_ros.") and a.name.count(".") >= 1]
+    return out
+
+
+def package_imports() -> dict[str, list[tuple[str, int, str]]]:
+    """Sub-package -> ``(module, line, imported sub-package)`` of its imports of other sub-packages."""
+    edges: dict[str, list[tuple[str, int, str]]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE).parts
+        if len(parts) < 2:
+            continue
+        edges.setdefault(parts[0], [])
+        for line, target in imported_subpackages(path):
+            if target != parts[0] and (PACKAGE / target).is_dir():
+                edges[parts[0]].append((str(path.relative_to(PACKAGE)), line, target))
+    return edges
+
+
+def test_every_sub_package_has_a_declared_layer():
+    undeclared = sorted(set(package_imports()) - set(RANK))
+    assert undeclared == [], f"sub-packages without a declared layer (add them to LAYERS): {undeclared}"
+
+
+def test_every_import_runs_down_the_layers():
+    """core < domains < online, scaleout < bag, experiments < viz < nodes < cli (files lowest),
+    function bodies included."""
+    upward = [f"{module}:{line} imports {target}" for package, edges in package_imports().items()
+              for module, line, target in edges if RANK.get(target, -1) > RANK.get(package, -1)]
+    assert upward == [], "imports up the layers:\n" + "\n".join(upward)
+
+
+def test_no_import_circle_between_sub_packages():
+    graph = {package: {target for _, _, target in edges} for package, edges in package_imports().items()}
+
+    def reaches(start: str, goal: str, seen: set[str]) -> bool:
+        return any(n == goal or (n not in seen and reaches(n, goal, seen | {n})) for n in graph.get(start, ()))
+
+    circles = sorted(f"{a} <-> {b}" for a in graph for b in graph[a] if a < b and reaches(b, a, {b}))
+    circles += sorted(f"{a} <-> {b}" for a in graph for b in graph[a] if a > b and reaches(b, a, {b})
+                      and f"{b} <-> {a}" not in circles)
+    assert circles == [], f"import circles between sub-packages: {circles}"
+
+
+def test_the_layer_check_sees_function_level_and_relative_imports(tmp_path, monkeypatch):
+    """The checker finds an upward import hidden in a function body, absolute or relative."""
+    module = tmp_path / "core" / "sneaky.py"
+    module.parent.mkdir()
+    module.write_text("def f():\n    from ..cli import main\n    import activeclass_ros.nodes.entry\n"
+                      "from . import problem\nfrom .. import scaleout\n")
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", tmp_path)
+    assert sorted(imported_subpackages(module)) == [(2, "cli"), (3, "nodes"), (4, "core"), (5, "scaleout")]
