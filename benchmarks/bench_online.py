@@ -77,7 +77,7 @@ def many_ids(scenario: str, ids: int, deadline: float) -> dict:
     tracker = Tracker(problem, planners, max_targets=DEFAULT_MAX_TARGETS)
     world = SimulatedTarget(problem, "w", problem.horizon)
     start = world.reset(0, seed=1, true_model=0)
-    step = dataclasses.replace(world.step(0), terminal=True)
+    step = dataclasses.replace(world.step(0), truncated=True)
     planners("warm-up").plan(problem.root(), time.perf_counter() + deadline)  # as the node does
     gc.collect()
     before = rss_mib()

@@ -210,7 +210,7 @@ def test_sessions_are_bounded_and_evicted(intruder):
         assert tracker.observe(dataclasses.replace(first, target_id=target)).plan_next
     refused = tracker.observe(dataclasses.replace(first, target_id="c"))
     assert refused.status == BeliefStatus.REJECTED and "max_targets (2) targets are open" in refused.detail
-    ended = tracker.observe(dataclasses.replace(first, target_id="a", step=1, terminal=True, last_action="observe",
+    ended = tracker.observe(dataclasses.replace(first, target_id="a", step=1, truncated=True, last_action="observe",
                                                 state=world.step(0).state, row=-1, col=-1,
                                                 position=(0.0, 0.0, 0.0), observation=""))
     assert ended.decision is not None
@@ -263,13 +263,24 @@ def test_decision_and_terminal_after_it(medical):
     assert late.status == BeliefStatus.TERMINAL and late.decision is None
 
 
-def test_world_terminal_report_before_the_belief_ends_it_is_an_abort(intruder):
+@pytest.mark.parametrize("ended,why", [("truncated", "truncated it at its step limit"),
+                                        ("terminated", "entered an unsafe state")])
+def test_world_terminal_report_before_the_belief_ends_it_is_an_abort(intruder, ended, why):
     tracker, report = started(intruder)
-    update = tracker.observe(dataclasses.replace(report, terminal=True))
+    update = tracker.observe(dataclasses.replace(report, **{ended: True}))
     decision = update.decision
     assert decision is not None and decision.outcome in (Outcome.ABORTED, Outcome.CLASSIFIED)
     if decision.outcome == Outcome.ABORTED:
-        assert decision.value == "" and "world ended the episode at step 1" in decision.detail
+        assert decision.value == "" and f"world ended the episode at step 1 ({why})" in decision.detail
+
+
+def test_terminated_and_truncated_are_kept_apart():
+    """Gymnasium's split: reaching a terminal node is ``terminated``; being cut off (H, no
+    decision in time, aborted) is ``truncated``; the report's one wire bit is either."""
+    assert {o for o in Outcome if o.terminated} == {Outcome.CLASSIFIED, Outcome.UNSAFE, Outcome.COST_EXHAUSTED}
+    assert {o for o in Outcome if o.truncated} == {Outcome.HORIZON_REACHED, Outcome.TIMEOUT, Outcome.ABORTED}
+    assert TargetReport("t", 0, 1, "s", terminated=True).terminal and TargetReport("t", 0, 1, "s", truncated=True).terminal
+    assert not TargetReport("t", 0, 1, "s").terminal
 
 
 # ------------------------------------------------------------------------------ simulation
@@ -288,6 +299,7 @@ def test_simulation_episodes_and_actions(intruder):
     for step in range(3):
         report = sim.step("a", sim.check_action("a", 0, step, "observe"))
     assert report.terminal and sim.active == {"b"}  # max_steps reached (or S_green)
+    assert report.truncated or report.terminated
     assert sim.last_reports["a"] is report and sim.undecided == {"a", "b"}  # "a" waits for its decision
     assert sim.end_target("b", 0) and not sim.end_target("b", 0) and not sim.active
     assert sim.end_target("a", 0) and not sim.undecided
@@ -429,7 +441,7 @@ def test_only_a_few_decided_sessions_keep_their_planner(intruder, monkeypatch):
     tracker = Tracker(intruder, lambda target_id: built.append(target_id) or make_planner(PlannerSettings("exact"), intruder))
     world = SimulatedTarget(intruder, "w", intruder.horizon)
     start = world.reset(0, seed=5, true_model=0)
-    end = dataclasses.replace(world.step(0), terminal=True)
+    end = dataclasses.replace(world.step(0), truncated=True)
     for target in ("a", "b", "c"):
         tracker.observe(dataclasses.replace(start, target_id=target))
         assert tracker.observe(dataclasses.replace(end, target_id=target)).decision is not None

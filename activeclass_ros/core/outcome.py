@@ -44,6 +44,18 @@ class Outcome(IntEnum):
     ABORTED = 6  # online only: the episode was cut short
 
     @property
+    def terminated(self) -> bool:
+        """The episode reached a terminal node of its own accord (goal, unsafe, no affordable action),
+        in Gymnasium's sense of ``terminated``."""
+        return self in (Outcome.CLASSIFIED, Outcome.UNSAFE, Outcome.COST_EXHAUSTED)
+
+    @property
+    def truncated(self) -> bool:
+        """The episode was cut off from outside its dynamics: the step bound ``H``, no decision in
+        time, or aborted (Gymnasium's ``truncated``)."""
+        return self in (Outcome.HORIZON_REACHED, Outcome.TIMEOUT, Outcome.ABORTED)
+
+    @property
     def value_of_node(self) -> float:
         """The value of a terminal node with this outcome: 1 at the goal, else 0 (Algorithm 1)."""
         return 1.0 if self == Outcome.CLASSIFIED else 0.0

@@ -49,7 +49,8 @@ class GridObservation:
     ``state`` indexes the model's states; ``observation`` is the extra observation ``z``
     (-1 when the domain has none).  ``target_cells`` has one ``(row, col)`` per target
     (the intruder; each animal), ``sensor_cell`` is the UAV's cell (``None`` without one).
-    ``terminal`` is true when the state itself is outside ``B_safe``.
+    ``terminated`` is true when the state itself is outside ``B_safe`` (the environment never
+    truncates: the step limit is its user's, :class:`~activeclass_ros.online.simulation.SimulatedTarget`).
     """
 
     step: int
@@ -61,7 +62,7 @@ class GridObservation:
     observation: int
     observation_name: str
     detections: tuple[Detection, ...] = field(default_factory=tuple)
-    terminal: bool = False
+    terminated: bool = False
 
     @property
     def target_positions(self) -> tuple[tuple[float, float], ...]:
@@ -145,7 +146,7 @@ def grid_observation(problem: ClassificationProblem, state: int, observation: in
         target_cells=problem.target_cells(state), sensor_cell=problem.sensor_cell(state),
         observation=observation, observation_name=problem.observation_name(observation),
         detections=problem.detections(state, observation) if observation >= 0 else (),
-        terminal=bool(problem.unsafe_states(np.array([state]))[0]),
+        terminated=bool(problem.unsafe_states(np.array([state]))[0]),
     )
 
 

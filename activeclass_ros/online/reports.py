@@ -17,7 +17,8 @@ model's name), the state, observation and action names, and that every geometric
 one the state implies, where given: ``row``/``col`` the state's cell, ``position`` its centre,
 ``sensor_position`` the centre of the sensor cell and the detections those of the state and
 observation (``-1`` and the origin mean "not given").  A grid field on a model without a grid
-is rejected.  The run id, episode, step, stamp and ``terminal`` are checked against the
+is rejected.  The run id, episode, step, stamp and ``terminal`` (``terminated`` or ``truncated``,
+one bit on the wire) are checked against the
 target's session by :class:`~activeclass_ros.online.tracking.Tracker`.
 """
 
@@ -64,10 +65,17 @@ class TargetReport:
     position: Point = ORIGIN
     sensor_position: Point = ORIGIN
     detections: tuple[DetectionReport, ...] = ()
-    terminal: bool = False  # the world ended the episode (step limit or unsafe state)
+    terminated: bool = False  # the world ended the episode: the target entered an unsafe state
+    truncated: bool = False  # the world ended the episode at its step limit
     scenario: str = ""
     run_id: str = ""  # the simulator run that sent it (a new one per simulator start)
     stamp: float = 0.0  # header stamp, seconds; 0: none
+
+
+    @property
+    def terminal(self) -> bool:
+        """The world ended the episode (terminated or truncated): the one bit of the message."""
+        return self.terminated or self.truncated
 
 
 def point(cell: Cell) -> Point:
@@ -199,5 +207,7 @@ def report_from_msg(msg: Any) -> TargetReport:
         position=_xyz(msg.position), sensor_position=_xyz(msg.sensor_position),
         detections=tuple(DetectionReport(d.animal_id, d.observed_type, d.distance, d.line_of_sight, _xyz(d.position))
                          for d in msg.detections),
-        terminal=msg.terminal, scenario=msg.scenario, run_id=getattr(msg, "run_id", ""),  # older bags: none
+        # One bit on the wire; a receiver's own model ends every episode it considers over (unsafe,
+        # classified, H) before reading it, so the bit only ever ends an episode at the world's step limit
+        truncated=msg.terminal, scenario=msg.scenario, run_id=getattr(msg, "run_id", ""),  # older bags: none
         stamp=msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)

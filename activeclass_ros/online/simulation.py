@@ -75,7 +75,8 @@ class SimulatedTarget:
             sensor_position=ORIGIN if obs.sensor_cell is None else point(obs.sensor_cell),
             detections=tuple(DetectionReport(d.animal_id, d.observed_type, float(d.distance), bool(d.line_of_sight),
                                              point(d.cell)) for d in obs.detections),
-            terminal=obs.terminal or obs.step >= self.max_steps, scenario=self.problem.name, run_id=self.run_id)
+            terminated=obs.terminated, truncated=obs.step >= self.max_steps, scenario=self.problem.name,
+            run_id=self.run_id)
 
 
 class RejectedAction(ValueError):

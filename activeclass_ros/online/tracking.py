@@ -283,7 +283,8 @@ class Tracker:
         outcome, detail = self.problem.outcome(session.node), ""
         if outcome == Outcome.OPEN and report.terminal:
             outcome = Outcome.ABORTED
-            detail = (f"the world ended the episode at step {session.node.step}, before the belief did "
+            why = "entered an unsafe state" if report.terminated else "truncated it at its step limit"
+            detail = (f"the world ended the episode at step {session.node.step} ({why}), before the belief did "
                       f"(H={self.problem.horizon})")
         if outcome == Outcome.OPEN:
             return Update(report.target_id, BeliefStatus.OK, "", session.snapshot(BeliefStatus.OK), plan_next=True,
