@@ -6,7 +6,7 @@ params file for both nodes, ``/**/simulator`` and ``/**/classifier`` sections, o
 package's ``config/params/{simulator,classifier}.yaml``), ``use_sim_time`` (follow ``/clock``,
 e.g. ``bag_player --clock``), ``log_level``, ``autostart`` (configure and activate the managed
 nodes at start; ``false``: leave them unconfigured for ``ros2 lifecycle set``), ``scenario``
-(intruder | wildlife | medical), ``planner`` (exact | ams | mcts), ``n_targets``,
+(intruder | wildlife | medical), ``planner`` (exact | ams | mcts | heuristic), ``n_targets``,
 ``auto_episodes`` (episodes the simulator plays by itself; 0: only through
 ``activeclass/reset_episode``).  ``test/test_ros_conventions.py`` checks that every argument
 and every parameter set here exists.
@@ -30,7 +30,7 @@ ARGUMENTS = (
     ("log_level", "info", "debug | info | warn | error | fatal"),
     ("autostart", "true", "configure and activate the managed nodes at start"),
     ("scenario", "intruder", "intruder | wildlife | medical"),
-    ("planner", "mcts", "exact | ams | mcts"),
+    ("planner", "mcts", "exact | ams | mcts | heuristic"),
     ("n_targets", "1", "simulated targets"),
     ("auto_episodes", "10", "episodes played without reset calls"),
 )

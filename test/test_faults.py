@@ -19,7 +19,7 @@ import pytest
 from activeclass_msgs.msg import Belief, ClassificationDecision, TargetObservation
 
 from activeclass_ros.nodes.processes import NodeProcess
-from activeclass_ros.domains.scenarios import config_dir, load_problem
+from activeclass_ros.domains.scenarios import load_problem
 from activeclass_ros.nodes import messages
 from activeclass_ros.nodes import ros_interface as ri
 from activeclass_ros.online.simulation import SimulatedTarget

@@ -7,8 +7,7 @@ UDPv4 transport only (no shared-memory files left behind by a killed process).
 from __future__ import annotations
 
 import math
-import os
-import random
+import re
 import subprocess
 import sys
 
@@ -22,9 +21,8 @@ from geometry_msgs.msg import Point  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from activeclass_msgs.msg import Belief, PlannedAction, TargetObservation  # noqa: E402
+from activeclass_msgs.msg import Belief  # noqa: E402
 
-from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
 from activeclass_ros.core.exact import solve_exact  # noqa: E402
 from activeclass_ros.online.simulation import SimulatedTarget  # noqa: E402
 from activeclass_ros.nodes import messages  # noqa: E402
@@ -33,7 +31,7 @@ from activeclass_ros.nodes.episode_driver import EpisodeDriver  # noqa: E402
 from activeclass_ros.nodes.processes import NodeProcess  # noqa: E402
 from activeclass_ros.nodes.params import ParameterError  # noqa: E402
 from activeclass_ros.nodes.simulator_node import SimulatorNode  # noqa: E402
-from activeclass_ros.domains.scenarios import config_dir, load_problem  # noqa: E402
+from activeclass_ros.domains.scenarios import load_problem  # noqa: E402
 
 from ros_helpers import PARAMS, Probe  # noqa: E402
 
@@ -282,3 +280,4 @@ def test_help(module):
     result = subprocess.run([sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--help"],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0 and "parameters" in result.stdout and "scenario" in result.stdout
+    assert not re.search(r":[a-z]+:`|``", result.stdout), "raw Sphinx markup in --help"

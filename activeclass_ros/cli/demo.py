@@ -1,19 +1,18 @@
 """Run the simulator and classifier nodes as two processes on a private ROS domain; summarise.
 
-Starts ``simulator`` and ``classifier`` (the same executables as ``ros2 run``) with the params
-files of ``config/params`` (``--set`` overrides go to both as their ``overrides`` parameter) on
-a free ROS domain limited to this host (see :func:`claim_domain`), starts each episode through the
-``activeclass/reset_episode`` service, waits for every target's decision and prints the
-success rate (decision equals the ground truth), mean cost and steps, and the
-decision latency: observation header stamp (set by the simulator when it publishes) to
-action header stamp (set by the classifier when it publishes), in seconds.
+Starts simulator and classifier (the same executables as `ros2 run`) with the params files of
+config/params (--set overrides go to both as their overrides parameter) on a free ROS domain
+limited to this host, starts each episode through the activeclass/reset_episode service, waits
+for every target's decision and prints the classified and correct rates (reached the goal;
+with the ground truth's value), the outcomes, mean cost and steps, and the decision latency:
+observation header stamp (set by the simulator when it publishes) to action header stamp (set
+by the classifier when it publishes), in seconds.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -135,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_summary(s: dict) -> None:
-    print(f"{s['scenario']}: {s['episodes_per_target']} episodes x {s['targets']} target(s), planner {s['planner']} "
-          f"({s['samples']} samples), ROS domain {s['domain_id']}")
+    print(f"{s['scenario']}: {s['episodes_per_target']} episodes x {s['targets']} target(s), planner {s['planner']}"
+          + ("" if s['planner'] in ("exact", "heuristic") else f" ({s['samples']} samples)")
+          + f", ROS domain {s['domain_id']}")
     print("\n".join(summary_text(s, "observation stamp -> action stamp")))
     print(f"  wall time       {s['wall_seconds']:.1f} s (start-up {s['startup_seconds']:.1f} s)", flush=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from typing import Callable
 
@@ -13,6 +14,21 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from .params import ParameterError, Spec
+
+
+#: A Sphinx cross-reference role (``:class:`~a.b.C```, ``:meth:`x <a.b.x>```) and an inline literal.
+_ROLE = re.compile(r":[a-z]+:`(~?)([^`<]*?)\s*(?:<[^>]*>)?`")
+_LITERAL = re.compile(r"``([^`]*)``")
+
+
+def plain_text(docstring: str) -> str:
+    """A docstring as a terminal shows it: Sphinx roles reduced to their name (``~a.b.C`` to ``C``)
+    and ``literal`` to 'literal'."""
+    def role(match: re.Match) -> str:
+        short, target = match.groups()
+        return target.rsplit(".", 1)[-1] if short else target
+
+    return _LITERAL.sub(r"'\1'", _ROLE.sub(role, docstring))
 
 
 def parameter_help(specs: tuple[Spec, ...]) -> str:
@@ -27,7 +43,7 @@ def parse_node_arguments(name: str, description: str, specs: tuple[Spec, ...],
                          args: list[str] | None = None) -> list[str]:
     """Answer ``-h``/``--help`` (and reject other non-ROS arguments); the full argv for rclpy."""
     argv = sys.argv if args is None else args
-    parser = argparse.ArgumentParser(prog=name, description=description, epilog=parameter_help(specs),
+    parser = argparse.ArgumentParser(prog=name, description=plain_text(description), epilog=parameter_help(specs),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.parse_args(remove_ros_args(argv)[1:])
     return argv

@@ -1,11 +1,13 @@
 """Scale-out: many seeded episodes as Dask tasks, on this machine or a cluster, resumable.
 
 * :mod:`.jobs` -- what is sent to a worker: an :class:`~.jobs.EpisodeJob` (a problem, or a
-  scenario reference a worker loads itself, a planner spec, a seed and an episode count) and
-  the :class:`~.jobs.Batch` of episode indices one task runs;
+  scenario reference a worker loads itself, its planner settings, a seed and an episode count,
+  cut into fixed blocks of episode indices) and the :class:`~.jobs.Task` that carries whole
+  blocks to a worker;
 * :mod:`.cluster` -- where the tasks run: in this process, a ``distributed.LocalCluster`` of
   worker processes, or a running scheduler;
-* :mod:`.engine` -- :class:`~.engine.EpisodeRunner`: submits the batches, streams finished
+* :mod:`.evaluate` -- :func:`~.evaluate.evaluate`: the episodes of one planner, summarised;
+* :mod:`.engine` -- :class:`~.engine.EpisodeRunner`: submits the tasks, streams finished
   episodes to a results file, shows progress, survives lost workers and puts the results back
   in episode order, so the result is the same for any cluster;
 * :mod:`.results_file` -- the resumable JSON-lines file of finished episodes (``--out``).

@@ -8,7 +8,7 @@
     scenario: intruder      # medical | intruder | wildlife (ignored when model_path is set)
     model_path: ""          # a YAML model file (docs/model_format.md); empty: the scenario
     # overrides: ["gamma=0.2"]     # scenario settings, like `activeclass solve --set`
-    planner: mcts           # exact | ams | mcts
+    planner: mcts           # exact | ams | mcts | heuristic
     samples: 1000           # MCTS simulations / CB-AMS samples per decision
     deadline: 0.1           # seconds per step, observation received -> action published; 0: none
     # thresholds: [0.9]     # lambda: one for every value, or one per value; unset: the scenario's
