@@ -144,6 +144,7 @@ def test_classifier_killed_and_restarted_the_loop_resumes(domain, nodes, when): 
 def test_simulator_killed_and_restarted_the_loop_resumes(domain, nodes, when):  # noqa: F811
     with Watcher(domain) as watch:
         simulator, classifier, first = start_pair_mid_episode(watch, nodes, when)
+        seen = watch.last_observation  # the report just sent: its episode was open in the world
         kill9(simulator)
         simulator = nodes.start("simulator", auto_episodes=1000, **SIMULATOR)
         assert watch.spin_until(lambda: len(watch.runs) == 2 and len(watch.decided(watch.runs[1])) >= 6, 60.0), (
@@ -153,10 +154,14 @@ def test_simulator_killed_and_restarted_the_loop_resumes(domain, nodes, when):  
         assert watch.spin_until(lambda: len({d.target_id for d in watch.decided(first)
                                              if d.episode == max(e.episode for e in watch.decided(first))}) == 2, 10.0)
         classifier.check_alive()
-    last = max(d.episode for d in watch.decided(first))
-    ended = [d for d in watch.decided(first) if d.episode == last]
-    assert any(d.outcome == ClassificationDecision.ABORTED and "simulator restarted" in d.detail for d in ended) or (
-        all(d.outcome != ClassificationDecision.ABORTED for d in ended)), [d.detail for d in ended]
+    # the seen report's episode ended either by that very report (the classifier decided at its step)
+    # or ABORTED for the restart: never silently, never by anything else
+    assert watch.spin_until(lambda: (first, seen.target_id, seen.episode) in watch.decisions, 10.0)
+    end = watch.decisions[(first, seen.target_id, seen.episode)]
+    if end.outcome == ClassificationDecision.ABORTED:
+        assert "simulator restarted" in end.detail or "no report for" in end.detail, end.detail
+    else:
+        assert end.steps == seen.step, (end.outcome, end.steps, seen.step)
     assert second != first
     assert sorted({d.episode for d in watch.decided(second)})[0] == 0  # the new run counts from 0 again
 
@@ -196,11 +201,19 @@ def test_a_burst_of_2000_reports_is_answered_or_counted(domain, nodes):  # noqa:
     assert len(superseded) >= 40 * 49 - 40 and all("started before it ended" in d.detail for d in superseded)
 
 
+#: Moments of a classifier's start-up: the first line its log shows then ("": at once, in the imports).
+START_UP_MOMENTS = {"imports": "", "warmed up": "planner warmed up", "active": "]: active"}
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize("delay", [0.3, 1.2, 2.4])
-def test_a_signal_at_any_moment_of_start_up_is_a_clean_stop(domain, nodes, sig, delay):  # noqa: F811
+@pytest.mark.parametrize("moment", START_UP_MOMENTS)
+def test_a_signal_at_any_moment_of_start_up_is_a_clean_stop(domain, nodes, sig, moment):  # noqa: F811
     classifier = nodes.start("classifier", scenario="wildlife", planner="mcts")
-    time.sleep(delay)
+    marker, deadline = START_UP_MOMENTS[moment], time.monotonic() + 60.0
+    while marker not in classifier.log_path.read_text() and time.monotonic() < deadline:
+        classifier.check_alive()
+        time.sleep(0.01)
+    assert marker in classifier.log_path.read_text(), classifier.tail()
     classifier.process.send_signal(sig)
     classifier.process.wait(timeout=30)
     log = classifier.log_path.read_text()
