@@ -42,8 +42,8 @@ print(json.dumps({{"modules": names, "ros": sorted(m for m in sys.modules if m.s
 
 
 #: The declared layers, lowest first; a module imports only from its own layer or lower ones.
-LAYERS = (("files",), ("core",), ("domains",), ("online", "scaleout"), ("bag", "experiments"), ("viz",), ("nodes",),
-          ("cli",))
+LAYERS = (("files",), ("trust",), ("core",), ("domains",), ("online", "scaleout"), ("bag", "experiments"), ("viz",),
+          ("nodes",), ("cli",))
 RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}
 
 

@@ -247,17 +247,19 @@ class Bag:
             if not any(counts[t] for t in topics):
                 raise BagError(f"{self.path}: topic {topics[0]} has no messages ({purpose} needs them)")
 
-    def require_definitions(self, type_names: Iterable[str], purpose: str) -> None:
-        """:class:`BagError` unless every type has a topic recorded with the installed definition."""
+    def require_definitions(self, type_names: Iterable[str], purpose: str, unsigned: bool = True) -> None:
+        """:class:`BagError` unless every type has a topic recorded with the installed definition
+        (``unsigned``: or with it less its last field ``signature``, as before signing; such a
+        message decodes by its own schema, but its bytes are not the installed type's)."""
         for type_name in type_names:
             channels = [c for c in self.channels.values() if c.type_name == type_name]
             if not channels:
                 have = ", ".join(f"{c.topic} ({c.type_name})" for c in self.channels.values()) or "no topics"
                 raise BagError(f"{self.path}: no {type_name} topic ({purpose} needs it); the bag has {have}")
             for channel in channels:
-                self._check_definition(channel)
+                self._check_definition(channel, unsigned)
 
-    def _check_definition(self, channel: BagChannel) -> None:
+    def _check_definition(self, channel: BagChannel, unsigned: bool = True) -> None:
         if channel.message_encoding != MessageEncoding.CDR or channel.schema_encoding != SchemaEncoding.ROS2:
             raise BagError(f"{self.path}: {channel.topic} is {channel.message_encoding!r} with "
                            f"{channel.schema_encoding!r} schemas; expected cdr with ros2msg")
@@ -266,6 +268,8 @@ class Bag:
         except SchemaError as err:
             raise BagError(f"{self.path}: {err}") from None
         recorded = self._types_of(channel)
+        if unsigned and channel.type_name in recorded:
+            installed = before_signing(installed, channel.type_name, recorded)
         for type_name, fields in installed.items():
             if recorded.get(type_name) != fields:
                 version = self.metadata.get(RUN_RECORD, {}).get("package_version", "an unknown version")
@@ -302,6 +306,16 @@ class Bag:
 
 
 @lru_cache(maxsize=64)
+def before_signing(installed: dict[str, Any], type_name: str, recorded: dict[str, Any]) -> dict[str, Any]:
+    """The installed types of ``type_name`` as they were before signing (``docs/recording.md``): its
+    last field ``signature`` and the ``Signature`` type dropped, when ``recorded`` has neither."""
+    consts, fields = installed[type_name]
+    if not fields or fields[-1][0] != "signature" or any(name == "signature" for name, _ in recorded[type_name][1]):
+        return installed
+    signature_type = fields[-1][1][1]
+    return {**{t: v for t, v in installed.items() if t != signature_type}, type_name: (consts, fields[:-1])}
+
+
 def _parsed_types(definition: str, type_name: str) -> dict[str, Any]:
     from rosbags.typesys.msg import get_types_from_msg  # rosbags only to decode: `bag info` starts faster
 

@@ -22,6 +22,7 @@ COMMANDS = {
     "replay": "replay",
     "view": "view",
     "bag": "bag",
+    "keys": "keys",
 }
 
 

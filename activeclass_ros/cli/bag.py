@@ -4,7 +4,9 @@
 from the bag's summary when it has one (--verify also reads every chunk); `activeclass bag
 recover BAG [-o OUT] [--force]` writes everything readable as a complete bag (default OUT:
 BAG.recovered.mcap; a name without .mcap: a rosbag2 directory).  BAG is an .mcap file or a
-rosbag2 directory.  Exit status of recover: 0 nothing lost, 1 written but data was lost
+rosbag2 directory.  `bag info --verify --keystore DIR` also checks the authentication tag of
+every activeclass message against the keystore's public keys and lists the unsigned and failing
+ones (exit status 1 if there is any).  Exit status of recover: 0 nothing lost, 1 written but data was lost
 (listed, and recorded in OUT's metadata), 2 error (nothing written).
 """
 
@@ -24,6 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     info.add_argument("bag", help="the .mcap file or rosbag2 directory")
     info.add_argument("--verify", action="store_true",
                       help="read every chunk (finds corruption a finished file's summary cannot show)")
+    info.add_argument("--keystore", metavar="DIR",
+                      help="check every message's authentication tag with this keystore's public keys "
+                           "(exit status 1 if one is unsigned or fails)")
     info.add_argument("--json", action="store_true", help="print one JSON line")
     recover = sub.add_parser("recover", help="rewrite a damaged or unfinished bag as a complete one")
     recover.add_argument("bag", help="the .mcap file or rosbag2 directory")
@@ -57,10 +62,17 @@ def run(args: argparse.Namespace) -> int:
         return DATA_LOST if result.lost_data else 0
     bag = read_bag(args.bag)
     summary = bag_summary(bag, verify=args.verify)
+    authenticity = None
+    if args.keystore:
+        from ..bag.authenticity import verify_bag
+        from ..trust.keystore import load_public_keys
+        authenticity = verify_bag(bag, load_public_keys(args.keystore))
+        summary["authenticity"] = authenticity.to_json()
+    status = 1 if authenticity is not None and not authenticity.authentic else 0
     if args.json:
         from .common import print_json
         print_json(summary)
-        return 0
+        return status
     if summary["complete"]:
         state = "complete" + (", every chunk verified" if args.verify else " (summary read; --verify reads the chunks)")
     else:
@@ -78,5 +90,21 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {key}: {run_record.get(key, '')}")
     else:
         print(f"  (no {RUN_RECORD} metadata: not recorded by activeclass)", file=sys.stderr)
-    return 0
+    if authenticity is not None:
+        print_authenticity(authenticity, args.keystore)
+    return status
+
+
+def print_authenticity(result, keystore: str) -> None:
+    """The tag check of ``bag info --keystore``: a line per topic, then the first rejections."""
+    verdict = ("every message authentic" if result.authentic
+               else f"{result.rejected_count()} message(s) NOT authentic (unsigned or failing)")
+    print(f"  authentication ({keystore}): {sum(result.verified.values())} verified, {verdict}")
+    for topic in sorted(set(result.verified) | set(result.rejected)):
+        rejected = "; ".join(f"{n} {reason.value}" for reason, n in sorted(result.rejected.get(topic, {}).items(),
+                                                                           key=lambda item: item[0].name))
+        print(f"    {topic}: {result.verified[topic]} verified" + (f", {rejected}" if rejected else ""))
+    for example in result.examples:
+        print(f"    rejected: {example['topic']} at {example['log_time']} from "
+              f"{example['sender'] or '(unsigned)'}: {example['reason']}")
 

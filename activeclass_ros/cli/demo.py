@@ -53,6 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the classifier logs live to rerun: a .rrd path, 'spawn' (a viewer) or a rerun+http:// URL; "
                         "it draws what `activeclass view` draws from the bag")
     p.add_argument("--force", action="store_true", help="replace the --record bag (or --rerun .rrd) if it exists")
+    p.add_argument("--keystore", metavar="DIR", default="",
+                   help="sign and authenticate every message of the loop with this keystore (activeclass keys init DIR)")
 
 
 # ------------------------------------------------------------------------------ the run
@@ -76,6 +78,10 @@ def run(args: argparse.Namespace) -> int:
     options = planner_options(args, args.planner)
     classifier = {**common, "planner": args.planner, "samples": args.samples, "deadline": float(args.deadline),
                   **options}
+    if args.keystore:  # the nodes run in another directory
+        from ..trust.keystore import load_public_keys
+        load_public_keys(args.keystore)  # a missing or empty keystore fails here, not in the nodes
+        simulator["keystore"] = classifier["keystore"] = str(Path(args.keystore).resolve())
     if args.rerun:
         if args.rerun.endswith(".rrd"):
             from ..files.outputs import check_output
@@ -111,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
             nodes.append(NodeProcess("recorder_node", params / "recorder.yaml", recorder, {**os.environ, **ros_env},
                                      Path(log_dir)))
         try:
-            with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes]) as driver:
+            with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes],
+                               keystore=simulator.get("keystore", "")) as driver:
                 driver.wait_until_ready(STARTUP_TIMEOUT)
                 if args.record:
                     driver.wait_for_recorder(STARTUP_TIMEOUT, RECORDER_SETTLE_SECONDS)

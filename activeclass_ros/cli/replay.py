@@ -28,6 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override a scenario or task setting (repeatable), e.g. --set thresholds.human=0.8")
     p.add_argument("--json", action="store_true", help="print one JSON line")
     p.add_argument("--check", action="store_true", help="exit with status 1 unless the replay is identical")
+    p.add_argument("--keystore", metavar="DIR",
+                   help="check the observations' authentication tags first and say how many are not authentic")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,11 +42,33 @@ def run(args: argparse.Namespace) -> int:
     values.update(planner_options(args, values["planner"]))
     settings = PlannerSettings.from_parameters(values)
     report = replay_bag(bag, settings, parse_overrides(args.set))
+    provenance = observation_provenance(bag, args.keystore)
+    print(f"note: {provenance['note']}", file=sys.stderr)
     if args.json:
-        print_json({"bag": str(bag.path), "complete": bag.complete, **report.to_json()})
+        print_json({"bag": str(bag.path), "complete": bag.complete, **report.to_json(),
+                    "observations_verified": provenance["verified"], "observations_unverified": provenance["unverified"]})
     else:
         print_report(str(bag.path), bag.run.scenario, bag.damage, report)
     return 1 if args.check and not report.identical else 0
+
+
+def observation_provenance(bag, keystore: str | None) -> dict:
+    """How many of the replayed observations are authentic (all unverified without a keystore)."""
+    from ..bag.authenticity import verify_bag
+    from ..online.interface import OBSERVATION_TYPE
+
+    topics = {c.topic for c in bag.channels.values() if c.type_name == OBSERVATION_TYPE}
+    total = sum(n for topic, n in bag.topic_counts().items() if topic in topics)
+    if not keystore:
+        return {"verified": None, "unverified": total,
+                "note": f"re-classifying {total} unverified observation(s) (--keystore DIR checks their tags)"}
+    from ..trust.keystore import load_public_keys
+    result = verify_bag(bag, load_public_keys(keystore), (OBSERVATION_TYPE,))
+    verified, unverified = sum(result.verified.values()), result.rejected_count()
+    note = (f"all {verified} observation(s) authentic" if not unverified else
+            f"re-classifying {unverified} UNVERIFIED observation(s) (unsigned or failing their tag; "
+            f"{verified} authentic): `bag info --verify --keystore` lists them")
+    return {"verified": verified, "unverified": unverified, "note": note}
 
 
 def print_report(path: str, scenario: str, damage: str, report) -> None:

@@ -86,7 +86,7 @@ def playable_topics(bag: Bag, wanted: list[str] | None) -> list[PlayedTopic]:
     if not names:
         raise BagError(f"{bag.path}: no activeclass topic to play (it has {', '.join(present) or 'no topics'})")
     played = [PlayedTopic(n, recorded[n]) for n in names]
-    bag.require_definitions({p.topic.type_name for p in played}, "republishing")
+    bag.require_definitions({p.topic.type_name for p in played}, "republishing", unsigned=False)
     return played
 
 

@@ -53,6 +53,7 @@ from .classifier_params import CLASSIFIER_SPECS, NODE_NAME, effective_overrides,
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import ParameterError, declare, load_selected_problem, validated
+from .trust import TRUST_SPECS, NodeTrust
 
 if TYPE_CHECKING:
     from ..viz.live import LiveRerunLogger
@@ -82,7 +83,7 @@ class ClassifierNode(ManagedNode):
         self.active = False
         self.lifecycle_publishers: list = []  # configured
         self.diagnostics_timer = None  # active
-        self.values = declare(self, CLASSIFIER_SPECS + LIFECYCLE_SPECS)
+        self.values = declare(self, CLASSIFIER_SPECS + LIFECYCLE_SPECS + TRUST_SPECS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.values["autostart"]:
             self.autostart()
@@ -91,6 +92,7 @@ class ClassifierNode(ManagedNode):
     def configure(self) -> None:
         """Load the problem, build the planning loop, warm the planner up; publishers and planning thread."""
         values = self.values
+        self.trust = NodeTrust(self, values)
         problem = load_selected_problem(values, effective_overrides(values))
         self.loop = PlanningLoop(problem, PlannerSettings.from_parameters(values), self,
                                  target_ids=values["target_ids"], max_targets=values["max_targets"],
@@ -176,6 +178,7 @@ class ClassifierNode(ManagedNode):
             "samples": loop.settings.samples,
             "simulations per decision": float(np.mean(simulations)) if simulations else 0.0,
         }
+        self.trust.report(health, values)
         ok = (f"{decided} decisions {period}, all within the deadline" if decided else "waiting for reports")
         self.diagnostics_pub.publish(diagnostics.diagnostic_array(
             self, diagnostics.diagnostic_status(self, "planning", health, ok, values)))
@@ -183,7 +186,7 @@ class ClassifierNode(ManagedNode):
     # ------------------------------------------------------------------ executor thread
     def on_observation(self, msg: TargetObservation, info: dict) -> None:
         """Hand the report with its arrival time to the planning loop (inactive: ignored)."""
-        if self.active:
+        if self.active and self.trust.accepts(msg, ri.OBSERVATION_TOPIC):
             self.loop.submit(arrival_of(report_from_msg(msg), msg, info))
 
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
@@ -221,19 +224,19 @@ class ClassifierNode(ManagedNode):
         msg = messages.action_msg(update.target_id, run_id, belief.episode, belief.step,
                                   loop.problem.action_names[result.action], loop.settings.planner, result,
                                   self.get_clock().now().to_msg())
-        self.action_pub.publish(msg)
+        self.trust.publish(self.action_pub, msg)
         return msg
 
     def belief(self, arrival: Arrival, update: Update) -> Belief:
         stamp = self.get_clock().now().to_msg()
         msg = (messages.rejection_msg(arrival.report, update.detail, stamp) if update.belief is None
                else messages.belief_msg(update.belief, stamp))
-        self.belief_pub.publish(msg)
+        self.trust.publish(self.belief_pub, msg)
         return msg
 
     def decision(self, decision: Decision) -> ClassificationDecision:
         msg = messages.decision_msg(decision, self.get_clock().now().to_msg())
-        self.decision_pub.publish(msg)
+        self.trust.publish(self.decision_pub, msg)
         return msg
 
     def answered(self, arrival: Arrival, published: list) -> None:
@@ -267,7 +270,7 @@ class ClassifierNode(ManagedNode):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run activeclass_ros classifier [--ros-args ...]``."""
-    return run_node(ClassifierNode, NODE_NAME, __doc__, CLASSIFIER_SPECS + LIFECYCLE_SPECS, args)
+    return run_node(ClassifierNode, NODE_NAME, __doc__, CLASSIFIER_SPECS + LIFECYCLE_SPECS + TRUST_SPECS, args)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
 Starts episodes through ``activeclass/reset_episode`` and records, in an
 :class:`~activeclass_ros.online.episode_log.EpisodeLog`, the ground truth, every observation and action
-stamp and every decision.  It spins its own context and executor, so it can live inside a
+stamp and every decision (with a ``keystore``: only the authentic ones, checked with the public
+keys, :mod:`.trust`).  It spins its own context and executor, so it can live inside a
 command-line process or a test.
 """
 
@@ -23,6 +24,7 @@ from ..online.episode_log import EpisodeLog
 from . import ros_interface as ri
 from .messages import decision_outcome, seconds
 from .processes import DriverError
+from .trust import TRUST_SPECS, NodeTrust
 
 #: Seconds per executor wait while waiting for something.
 SPIN_STEP = 0.02
@@ -96,11 +98,14 @@ class EpisodeDriver(IsolatedNode):
     driver's ``namespace`` is that of the nodes it drives (their topics are relative).
     """
 
-    def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None, namespace: str = ""):
+    def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None, namespace: str = "",
+                 keystore: str = ""):
         super().__init__("episode_driver", domain_id, namespace)
         self.check_alive = check_alive
         self.log = EpisodeLog()
         node = self.node
+        self.trust = (NodeTrust(node, {**{s.name: s.default for s in TRUST_SPECS}, "keystore": keystore}, signs=False)
+                      if keystore else None)
         self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
         self.observation_sub = node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC,
                                                         self._on_observation, ri.OBSERVATION_QOS)
@@ -109,18 +114,29 @@ class EpisodeDriver(IsolatedNode):
         node.create_subscription(GroundTruth, ri.GROUND_TRUTH_TOPIC, self._on_truth, ri.GROUND_TRUTH_QOS)
 
     # ------------------------------------------------------------------ callbacks
+    def authentic(self, msg, topic: str) -> bool:
+        return self.trust is None or self.trust.accepts(msg, topic)
+
     def _on_observation(self, msg: TargetObservation) -> None:
+        if not self.authentic(msg, ri.OBSERVATION_TOPIC):
+            return
         self.log.observation(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp))
 
     def _on_action(self, msg: PlannedAction) -> None:
+        if not self.authentic(msg, ri.ACTION_TOPIC):
+            return
         self.log.action(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp), msg.planning_time,
                         msg.simulations)
 
     def _on_decision(self, msg: ClassificationDecision) -> None:
+        if not self.authentic(msg, ri.DECISION_TOPIC):
+            return
         self.log.decision(msg.target_id, msg.episode, msg.attribute, msg.value, decision_outcome(msg), msg.steps,
                           msg.cost)
 
     def _on_truth(self, msg: GroundTruth) -> None:
+        if not self.authentic(msg, ri.GROUND_TRUTH_TOPIC):
+            return
         self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)), msg.model_name)
 
     # ------------------------------------------------------------------ waiting

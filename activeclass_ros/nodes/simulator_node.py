@@ -50,6 +50,7 @@ from ..viz.scene import grid_scene
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare, load_selected_problem
+from .trust import TRUST_SPECS, NodeTrust
 
 NODE_NAME = "simulator"
 #: Seconds between checks for a connected classifier (and for starting automatic episodes).
@@ -88,7 +89,7 @@ class SimulatorNode(ManagedNode):
         super().__init__(NODE_NAME, **node_options)
         self.sim: Simulation | None = None  # configured
         self.active_entities: list = []  # subscriptions and timers while active
-        self.values = declare(self, SIMULATOR_SPECS + LIFECYCLE_SPECS)
+        self.values = declare(self, SIMULATOR_SPECS + LIFECYCLE_SPECS + TRUST_SPECS)
         self.run_id = uuid.uuid4().hex[:12]
         if self.values["autostart"]:
             self.autostart()
@@ -96,6 +97,7 @@ class SimulatorNode(ManagedNode):
     # ------------------------------------------------------------------ lifecycle
     def configure(self) -> None:
         values = self.values
+        self.trust = NodeTrust(self, values)
         problem = load_selected_problem(values)
         target_ids = values["target_ids"] or tuple(f"t{k}" for k in range(values["n_targets"]))
         default = values["default_action"] or problem.action_names[0]
@@ -170,8 +172,8 @@ class SimulatorNode(ManagedNode):
         self.resend.clear()
         stamp = self.get_clock().now().to_msg()
         for truth in self.sim.ground_truth():
-            self.truth_pub.publish(messages.ground_truth_msg(truth.target_id, truth.episode, truth.model_name,
-                                                             truth.attributes, stamp))
+            self.trust.publish(self.truth_pub, messages.ground_truth_msg(truth.target_id, truth.episode,
+                                                                         truth.model_name, truth.attributes, stamp))
         self.unsent = reports
         self.episodes_started += 1
         self.get_logger().info(f"episode {self.sim.episode} started")
@@ -225,6 +227,8 @@ class SimulatorNode(ManagedNode):
 
     # ------------------------------------------------------------------ steps
     def on_action(self, msg: PlannedAction) -> None:
+        if not self.trust.accepts(msg, ri.ACTION_TOPIC):
+            return
         try:
             action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action, msg.run_id)
         except RejectedAction as err:
@@ -244,6 +248,8 @@ class SimulatorNode(ManagedNode):
                 self.publish(report)
 
     def on_decision(self, msg: ClassificationDecision) -> None:
+        if not self.trust.accepts(msg, ri.DECISION_TOPIC):
+            return
         if msg.run_id != self.run_id:
             return  # of another run (latched from before this simulator started)
         if self.sim.end_target(msg.target_id, msg.episode):
@@ -269,13 +275,14 @@ class SimulatorNode(ManagedNode):
                   "targets undecided": len(self.sim.undecided), "reports sent": self.sent,
                   "reports re-sent": self.resend.resent, "actions ignored": self.ignored,
                   "automatic episodes left": self.auto_episodes_left, "run": self.run_id}
+        self.trust.report(health, values)
         ok = f"{len(self.sim.undecided)} target(s) in play" if self.sim.undecided else "waiting for an episode"
         self.diagnostics_pub.publish(diagnostics.diagnostic_array(
             self, diagnostics.diagnostic_status(self, "episodes", health, ok, values)))
 
     def on_belief(self, msg: Belief) -> None:
         """Keep each target's latest belief for the colour of its marker."""
-        if msg.marginals and msg.status != Belief.STATUS_REJECTED:
+        if self.trust.accepts(msg, ri.BELIEF_TOPIC) and msg.marginals and msg.status != Belief.STATUS_REJECTED:
             self.beliefs[msg.target_id] = (msg.episode, tuple(msg.marginals))
 
     def publish(self, report: TargetReport) -> None:
@@ -283,7 +290,7 @@ class SimulatorNode(ManagedNode):
         self.sent += 1
         self.resend.touch(report.target_id)
         stamp = self.get_clock().now().to_msg()
-        self.observation_pub.publish(messages.observation_msg(report, stamp))
+        self.trust.publish(self.observation_pub, messages.observation_msg(report, stamp))
         if self.scene is not None:
             episode, marginals = self.beliefs.get(report.target_id, (None, None))
             self.scene_pub.publish(markers.scene_markers(report, self.marker_index.get(report.target_id, 0),
@@ -293,7 +300,7 @@ class SimulatorNode(ManagedNode):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run activeclass_ros simulator [--ros-args ...]``."""
-    return run_node(SimulatorNode, NODE_NAME, __doc__, SIMULATOR_SPECS + LIFECYCLE_SPECS, args)
+    return run_node(SimulatorNode, NODE_NAME, __doc__, SIMULATOR_SPECS + LIFECYCLE_SPECS + TRUST_SPECS, args)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ include("${CMAKE_CURRENT_SOURCE_DIR}/cmake/wheel_fixups.cmake")
 activeclass_fix_imported_python_includes()
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Signature.msg"
   "msg/TypeDetection.msg"
   "msg/TargetObservation.msg"
   "msg/Belief.msg"

@@ -22,3 +22,5 @@ uint32 horizon
 # One of the STATUS_* constants.
 string status
 string status_detail
+# Who sent this message, and its authentication tag (last field: the tag covers the rest).
+Signature signature

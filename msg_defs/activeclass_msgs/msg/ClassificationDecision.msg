@@ -24,3 +24,5 @@ uint8 outcome
 string outcome_name
 # Why the episode ended, in words (empty when the outcome says it all).
 string detail
+# Who sent this message, and its authentication tag (last field: the tag covers the rest).
+Signature signature

@@ -7,3 +7,5 @@ string model_name
 # Parallel arrays: attribute_values[i] is the value of attribute_names[i].
 string[] attribute_names
 string[] attribute_values
+# Who sent this message, and its authentication tag (last field: the tag covers the rest).
+Signature signature

@@ -12,3 +12,5 @@ float64 value_estimate
 uint32 simulations
 # Seconds of wall-clock time spent planning.
 float64 planning_time
+# Who sent this message, and its authentication tag (last field: the tag covers the rest).
+Signature signature

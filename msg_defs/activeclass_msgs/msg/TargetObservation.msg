@@ -21,3 +21,5 @@ string observation
 TypeDetection[] detections
 string last_action
 bool terminal
+# Who sent this message, and its authentication tag (last field: the tag covers the rest).
+Signature signature

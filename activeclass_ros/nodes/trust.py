@@ -1,0 +1,101 @@
+"""A node's message authentication: sign what it publishes, accept only authenticated messages.
+
+The rclpy side of :mod:`activeclass_ros.trust` (docs/ros.md, "Security").  With the ``keystore``
+parameter a node signs every activeclass message it publishes as its ``identity`` (default: its
+node name) and accepts a received one only if :class:`~activeclass_ros.trust.verifier.Verifier`
+does (an allowed sender of :data:`~activeclass_ros.online.senders.ALLOWED_SENDERS`, a valid tag,
+a fresh counter); a rejected message is dropped, counted on ``/diagnostics`` and logged, rate
+limited.  Without a keystore it publishes unsigned, accepts everything, as before, and says so
+once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.serialization import serialize_message
+
+from ..online.senders import ALLOWED_SENDERS
+from ..trust.keystore import KeystoreError, load_private_key, load_public_keys
+from ..trust.tags import tag_of
+from ..trust.verifier import DEFAULT_WINDOW, RejectionLog, Signer, Verifier
+from . import diagnostics
+from .params import ParameterError, Spec
+
+#: The parameters of every node that publishes or takes activeclass messages.
+TRUST_SPECS = (
+    Spec("keystore", "", "keystore directory (activeclass keys init DIR): sign what this node publishes and "
+         "accept only authenticated messages; empty: no authentication"),
+    Spec("identity", "", "this node's identity (key name) in the keystore; empty: the node name"),
+    Spec("replay_window", DEFAULT_WINDOW, "seconds a message's counter may differ from this host's clock",
+         low=0.001, high=86400.0),
+)
+
+
+def type_name(msg) -> str:
+    """``activeclass_msgs/msg/PlannedAction`` of a message object."""
+    return f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
+
+
+class NodeTrust:
+    """``node``'s signer and verifier from its :data:`TRUST_SPECS` values (``values``), or neither;
+    ``signs=False``: a verifier only (it needs only the public keys: the episode driver)."""
+
+    def __init__(self, node, values: dict, signs: bool = True):
+        self.node, self.log = node, RejectionLog()
+        self.signer: Signer | None = None
+        self.verifier: Verifier | None = None
+        self.reported = 0  # rejections at the last diagnostics
+        if not values["keystore"]:
+            node.get_logger().warning("no keystore: messages are not authenticated (neither signed nor checked: "
+                                      "anyone on the ROS domain is obeyed); -p keystore:=DIR")
+            return
+        identity = values["identity"] or node.get_name()
+        try:
+            if signs:
+                self.signer = Signer(identity, load_private_key(values["keystore"], identity))
+            self.verifier = Verifier(load_public_keys(values["keystore"]), ALLOWED_SENDERS, values["replay_window"])
+        except KeystoreError as err:
+            raise ParameterError(f"parameter keystore: {err}") from None
+        node.get_logger().info((f"signing as {identity!r}; " if signs else "")
+                               + f"accepting messages signed by the {len(self.verifier.public_keys)} "
+                               f"identities of {values['keystore']}")
+
+    def publish(self, publisher, msg) -> None:
+        """Sign ``msg`` (its ``signature`` is set to what goes out) and publish it."""
+        if self.signer is None:
+            publisher.publish(msg)
+            return
+        signer = self.signer
+        with signer.lock:  # counters go out in order
+            msg.signature.sender, msg.signature.counter = signer.name, signer.next_counter()
+            data = signer.seal(type_name(msg), serialize_message(msg))
+            msg.signature.tag = np.frombuffer(tag_of(data), dtype=np.uint8)
+            publisher.publish(data)
+
+    def accepts(self, msg, topic: str) -> bool:
+        """Whether to act on ``msg`` received on ``topic`` (always, without a keystore)."""
+        if self.verifier is None:
+            return True
+        signature = msg.signature
+        reason = self.verifier.check(type_name(msg), serialize_message(msg), signature.sender, signature.counter)
+        if reason is None:
+            return True
+        line = self.log.note(topic, reason, signature.sender)
+        if line:
+            self.node.get_logger().warning(line)
+        return False
+
+    def report(self, health: diagnostics.Health, values: dict) -> None:
+        """Authentication on ``/diagnostics``: WARN for messages rejected in the last period."""
+        if self.verifier is None:
+            values["authentication"] = "off (no keystore)"
+            return
+        verifier = self.verifier
+        values["authentication"] = "ed25519" + (f", signing as {self.signer.name}" if self.signer else "")
+        values["messages authenticated"] = verifier.accepted
+        values["messages rejected"] = verifier.rejected_total()
+        for reason, count in sorted(verifier.rejected.items(), key=lambda item: item[0].name):
+            values[f"rejected: {reason.value}"] = count
+        new, self.reported = verifier.rejected_total() - self.reported, verifier.rejected_total()
+        if new:
+            health.warn(f"{new} message(s) rejected as not authentic in the last {diagnostics.PERIOD:g} s")
