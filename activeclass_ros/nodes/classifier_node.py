@@ -101,8 +101,8 @@ class ClassifierNode(ManagedNode):
         self.rerun_logger = open_rerun_logger(problem, values["rerun"])
         # The observation subscription first: a simulator that sees this node's action
         # publisher can then count on its observations being heard (once active).
-        self.observation_sub = self.create_subscription(
-            TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
+        self.observation_sub = self.trust.subscription(
+            TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS, with_info=True,
             event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
         self.action_pub = self.create_lifecycle_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
         self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
@@ -186,7 +186,7 @@ class ClassifierNode(ManagedNode):
     # ------------------------------------------------------------------ executor thread
     def on_observation(self, msg: TargetObservation, info: dict) -> None:
         """Hand the report with its arrival time to the planning loop (inactive: ignored)."""
-        if self.active and self.trust.accepts(msg, ri.OBSERVATION_TOPIC):
+        if self.active:
             self.loop.submit(arrival_of(report_from_msg(msg), msg, info))
 
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:

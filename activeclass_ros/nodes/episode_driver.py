@@ -104,39 +104,29 @@ class EpisodeDriver(IsolatedNode):
         self.check_alive = check_alive
         self.log = EpisodeLog()
         node = self.node
-        self.trust = (NodeTrust(node, {**{s.name: s.default for s in TRUST_SPECS}, "keystore": keystore}, signs=False)
-                      if keystore else None)
+        # with a keystore, the callbacks get only authentic messages (checked with the public keys)
+        trust = NodeTrust(node, {**{s.name: s.default for s in TRUST_SPECS}, "keystore": keystore}, signs=False,
+                          quiet=not keystore)
         self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
-        self.observation_sub = node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC,
-                                                        self._on_observation, ri.OBSERVATION_QOS)
-        self.action_sub = node.create_subscription(PlannedAction, ri.ACTION_TOPIC, self._on_action, ri.ACTION_QOS)
-        node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, self._on_decision, ri.DECISION_QOS)
-        node.create_subscription(GroundTruth, ri.GROUND_TRUTH_TOPIC, self._on_truth, ri.GROUND_TRUTH_QOS)
+        self.observation_sub = trust.subscription(TargetObservation, ri.OBSERVATION_TOPIC, self._on_observation,
+                                                  ri.OBSERVATION_QOS)
+        self.action_sub = trust.subscription(PlannedAction, ri.ACTION_TOPIC, self._on_action, ri.ACTION_QOS)
+        trust.subscription(ClassificationDecision, ri.DECISION_TOPIC, self._on_decision, ri.DECISION_QOS)
+        trust.subscription(GroundTruth, ri.GROUND_TRUTH_TOPIC, self._on_truth, ri.GROUND_TRUTH_QOS)
 
     # ------------------------------------------------------------------ callbacks
-    def authentic(self, msg, topic: str) -> bool:
-        return self.trust is None or self.trust.accepts(msg, topic)
-
     def _on_observation(self, msg: TargetObservation) -> None:
-        if not self.authentic(msg, ri.OBSERVATION_TOPIC):
-            return
         self.log.observation(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp))
 
     def _on_action(self, msg: PlannedAction) -> None:
-        if not self.authentic(msg, ri.ACTION_TOPIC):
-            return
         self.log.action(msg.target_id, msg.episode, msg.step, seconds(msg.header.stamp), msg.planning_time,
                         msg.simulations)
 
     def _on_decision(self, msg: ClassificationDecision) -> None:
-        if not self.authentic(msg, ri.DECISION_TOPIC):
-            return
         self.log.decision(msg.target_id, msg.episode, msg.attribute, msg.value, decision_outcome(msg), msg.steps,
                           msg.cost)
 
     def _on_truth(self, msg: GroundTruth) -> None:
-        if not self.authentic(msg, ri.GROUND_TRUTH_TOPIC):
-            return
         self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)), msg.model_name)
 
     # ------------------------------------------------------------------ waiting

@@ -133,15 +133,15 @@ class SimulatorNode(ManagedNode):
                                f"({values['mode']}, run {self.run_id}); waiting for a reset or automatic episode")
 
     def activate(self) -> None:
-        self.action_sub = self.create_subscription(
+        self.action_sub = self.trust.subscription(
             PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS,
             event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
         self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
         if self.scene is not None:
             self.map_pub.publish(markers.map_markers(self.scene, self.get_clock().now().to_msg()))
-            self.active_entities.append(self.create_subscription(Belief, ri.BELIEF_TOPIC, self.on_belief,
-                                                                 ri.BELIEF_QOS))
-        self.active_entities += [self.action_sub, self.create_subscription(
+            self.active_entities.append(self.trust.subscription(Belief, ri.BELIEF_TOPIC, self.on_belief,
+                                                                ri.BELIEF_QOS))
+        self.active_entities += [self.action_sub, self.trust.subscription(
             ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS),
             self.create_timer(POLL_PERIOD, self.poll), self.create_timer(diagnostics.PERIOD, self.publish_diagnostics)
         ] + ([self.step_timer] if self.step_timer else [])
@@ -227,8 +227,6 @@ class SimulatorNode(ManagedNode):
 
     # ------------------------------------------------------------------ steps
     def on_action(self, msg: PlannedAction) -> None:
-        if not self.trust.accepts(msg, ri.ACTION_TOPIC):
-            return
         try:
             action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action, msg.run_id)
         except RejectedAction as err:
@@ -248,8 +246,6 @@ class SimulatorNode(ManagedNode):
                 self.publish(report)
 
     def on_decision(self, msg: ClassificationDecision) -> None:
-        if not self.trust.accepts(msg, ri.DECISION_TOPIC):
-            return
         if msg.run_id != self.run_id:
             return  # of another run (latched from before this simulator started)
         if self.sim.end_target(msg.target_id, msg.episode):
@@ -282,7 +278,7 @@ class SimulatorNode(ManagedNode):
 
     def on_belief(self, msg: Belief) -> None:
         """Keep each target's latest belief for the colour of its marker."""
-        if self.trust.accepts(msg, ri.BELIEF_TOPIC) and msg.marginals and msg.status != Belief.STATUS_REJECTED:
+        if msg.marginals and msg.status != Belief.STATUS_REJECTED:
             self.beliefs[msg.target_id] = (msg.episode, tuple(msg.marginals))
 
     def publish(self, report: TargetReport) -> None:

@@ -12,7 +12,7 @@ once.
 from __future__ import annotations
 
 import numpy as np
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from ..online.senders import ALLOWED_SENDERS
 from ..trust.keystore import KeystoreError, load_private_key, load_public_keys
@@ -38,16 +38,18 @@ def type_name(msg) -> str:
 
 class NodeTrust:
     """``node``'s signer and verifier from its :data:`TRUST_SPECS` values (``values``), or neither;
-    ``signs=False``: a verifier only (it needs only the public keys: the episode driver)."""
+    ``signs=False``: a verifier only (it needs only the public keys: the episode driver); ``quiet``:
+    no word about a missing keystore (the driver of an unsigned demo)."""
 
-    def __init__(self, node, values: dict, signs: bool = True):
+    def __init__(self, node, values: dict, signs: bool = True, quiet: bool = False):
         self.node, self.log = node, RejectionLog()
         self.signer: Signer | None = None
         self.verifier: Verifier | None = None
         self.reported = 0  # rejections at the last diagnostics
         if not values["keystore"]:
-            node.get_logger().warning("no keystore: messages are not authenticated (neither signed nor checked: "
-                                      "anyone on the ROS domain is obeyed); -p keystore:=DIR")
+            if not quiet:
+                node.get_logger().warning("no keystore: messages are not authenticated (neither signed nor "
+                                          "checked: anyone on the ROS domain is obeyed); -p keystore:=DIR")
             return
         identity = values["identity"] or node.get_name()
         try:
@@ -72,12 +74,28 @@ class NodeTrust:
             msg.signature.tag = np.frombuffer(tag_of(data), dtype=np.uint8)
             publisher.publish(data)
 
-    def accepts(self, msg, topic: str) -> bool:
-        """Whether to act on ``msg`` received on ``topic`` (always, without a keystore)."""
+    def subscription(self, msg_type, topic: str, callback, qos, with_info: bool = False, **options):
+        """``node.create_subscription`` whose ``callback`` gets only authentic messages (``with_info``:
+        and the message info); without a keystore, every message.
+
+        The tag is checked on the bytes as received (a raw subscription, then deserialized): CDR
+        leaves its alignment padding undefined, so a message serialized again need not have the
+        sender's bytes."""
         if self.verifier is None:
-            return True
+            return self.node.create_subscription(msg_type, topic, callback, qos, **options)
+        name = f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+        def receive(data: bytes, info) -> None:
+            msg = deserialize_message(data, msg_type)
+            if self.accepts(name, data, msg, topic):
+                callback(msg, info) if with_info else callback(msg)
+
+        return self.node.create_subscription(msg_type, topic, receive, qos, raw=True, **options)
+
+    def accepts(self, name: str, data: bytes, msg, topic: str) -> bool:
+        """Whether ``msg`` (``data`` deserialized), received on ``topic``, is authentic; said when not."""
         signature = msg.signature
-        reason = self.verifier.check(type_name(msg), serialize_message(msg), signature.sender, signature.counter)
+        reason = self.verifier.check(name, data, signature.sender, signature.counter)
         if reason is None:
             return True
         line = self.log.note(topic, reason, signature.sender)

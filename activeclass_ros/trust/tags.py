@@ -7,8 +7,9 @@ The **signed bytes** are :data:`DOMAIN`, the ROS type name (``activeclass_msgs/m
 and a NUL, then the CDR body up to the tag: every field, the sender and the counter included,
 and the type, so a tag is never valid on another kind of message.  The tag is Ed25519 (RFC 8032)
 over them.  The sender serializes its message with a zero tag, signs, and puts the tag in place
-(:func:`seal`); a receiver reads the bytes, or serializes the message it got, and checks
-(:func:`tag_valid`).
+(:func:`seal`); a receiver checks the bytes *as received* (:func:`tag_valid`): CDR leaves its
+alignment padding undefined (Fast CDR writes whatever is in memory), so serializing the
+received message again need not reproduce the sender's bytes.
 """
 
 from __future__ import annotations
