@@ -305,7 +305,8 @@ class Bag:
                            f"{message.topic}: {err}") from None
 
 
-@lru_cache(maxsize=64)
+
+
 def before_signing(installed: dict[str, Any], type_name: str, recorded: dict[str, Any]) -> dict[str, Any]:
     """The installed types of ``type_name`` as they were before signing (``docs/recording.md``): its
     last field ``signature`` and the ``Signature`` type dropped, when ``recorded`` has neither."""
@@ -316,6 +317,7 @@ def before_signing(installed: dict[str, Any], type_name: str, recorded: dict[str
     return {**{t: v for t, v in installed.items() if t != signature_type}, type_name: (consts, fields[:-1])}
 
 
+@lru_cache(maxsize=64)
 def _parsed_types(definition: str, type_name: str) -> dict[str, Any]:
     from rosbags.typesys.msg import get_types_from_msg  # rosbags only to decode: `bag info` starts faster
 
