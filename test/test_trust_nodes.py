@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from activeclass_msgs.msg import ClassificationDecision, PlannedAction, TargetObservation
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,10 +29,11 @@ from activeclass_ros.nodes import ros_interface as ri
 from activeclass_ros.nodes.episode_driver import EpisodeDriver
 from activeclass_ros.nodes.processes import NodeProcess
 from activeclass_ros.nodes.trust import type_name
+from activeclass_ros.online.senders import ALLOWED_SENDERS
 from activeclass_ros.online.simulation import SimulatedTarget
-from activeclass_ros.trust.keystore import add_identity, init_keystore, load_private_key
+from activeclass_ros.trust.keystore import add_identity, init_keystore, load_private_key, load_public_keys
 from activeclass_ros.trust.tags import seal
-from activeclass_ros.trust.verifier import Reason
+from activeclass_ros.trust.verifier import Reason, Verifier
 
 from ros_helpers import Probe
 
@@ -203,7 +204,8 @@ def test_a_group_or_world_readable_key_is_refused(domain, keystore, tmp_path):
     assert "classifier.key is readable by group or others (mode 0644): refused" in node.tail()
 
 
-def test_bag_info_verifies_a_signed_recording_and_finds_tampering(keystore, tmp_path):
+def test_bag_info_verifies_a_signed_recording_and_finds_tampering_and_the_player_resigns(domain, keystore,
+                                                                                          tmp_path):
     bag_path = tmp_path / "signed.mcap"
     demo = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "demo", "--episodes", "2", "--planner",
                            "exact", "--keystore", keystore, "--record", str(bag_path)],
@@ -235,3 +237,23 @@ def test_bag_info_verifies_a_signed_recording_and_finds_tampering(keystore, tmp_
 
     old = info(BAGS / "medical.mcap")  # recorded before signing: read as ever, every message unsigned
     assert old.returncode == 1 and "0 verified" in old.stdout and "unsigned" in old.stdout, old.stdout
+
+    # the player republishes the authentic decision re-signed as bag_player, and not the tampered one
+    verifier = Verifier(load_public_keys(keystore), ALLOWED_SENDERS)
+    heard: list[tuple[str, Reason | None]] = []
+    with Probe(domain) as probe:
+        def check(data: bytes) -> None:
+            msg = deserialize_message(data, ClassificationDecision)
+            heard.append((msg.signature.sender, verifier.check(ri.DECISION_TYPE, data, msg.signature.sender,
+                                                               msg.signature.counter)))
+
+        probe.node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, check, ri.DECISION_QOS, raw=True)
+        player = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(tampered),
+                                   "--topics", "/activeclass/decision", "--rate", "inf", "--wait-for-subscribers",
+                                   "60", "--keystore", keystore], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True)
+        assert probe.spin_until(lambda: player.poll() is not None and heard, 120.0)
+    output = player.communicate()[0]
+    assert player.returncode == 0, output
+    assert heard == [("bag_player", None)], (heard, output)
+    assert "1 recorded message(s) were not authentic" in output and "bad tag" in output

@@ -17,6 +17,13 @@ so a publisher never has more than half its depth unacknowledged -- after that m
 subscriber that keeps up therefore gets every message at any rate.  A window not acknowledged
 within ``--ack-timeout`` seconds is counted as not delivered, and the player ends with
 exit status 1 naming how many messages were.
+
+Authentication (``docs/ros.md``, "Security"): without ``--keystore`` the recorded bytes go out
+as recorded, old tags included, which nodes with a keystore reject (outside their time window).
+With ``--keystore DIR`` the player republishes only the activeclass messages whose recorded tag
+verifies with DIR's public keys, each re-signed now as ``--identity`` (default ``bag_player``,
+an identity the receivers accept on every activeclass topic); the others are counted, said and
+not played.
 """
 
 from __future__ import annotations
@@ -40,6 +47,9 @@ from ..bag.playback import playback_schedule
 from ..bag.reader import Bag, read_bag
 from .params import ParameterError, refuse_unknown_overrides
 from .recorder_node import message_class
+from .trust import NodeTrust
+from ..online.senders import ALLOWED_SENDERS
+from ..trust.verifier import DEFAULT_WINDOW
 
 NODE_NAME = "bag_player"
 #: ``--clock`` without a rate: ticks a second, as ``ros2 bag play --clock``.
@@ -57,6 +67,10 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--subscribers", type=int, default=1, metavar="N",
                    help="with --wait-for-subscribers: wait for N subscribers on every topic (default 1)")
     p.add_argument("--delay", type=float, default=0.5, help="then wait this long before the first message")
+    p.add_argument("--keystore", metavar="DIR", default="",
+                   help="republish only the activeclass messages whose recorded tag verifies with this keystore, "
+                        "re-signed as --identity (docs/ros.md, Security); default: as recorded, unauthenticated")
+    p.add_argument("--identity", default=NODE_NAME, help=f"the identity to sign as (default {NODE_NAME})")
     p.add_argument("--ack-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="how long to wait for subscribers to acknowledge a window of messages")
     p.add_argument("--clock", type=float, nargs="?", const=DEFAULT_CLOCK_HZ, default=0.0, metavar="HZ",
@@ -115,8 +129,10 @@ class BagPlayerNode(Node):
     """One raw publisher per topic; :meth:`play` sends the schedule."""
 
     def __init__(self, bag: Bag, topics: list[PlayedTopic], ack_timeout: float = 10.0, clock_hz: float = 0.0,
-                 **node_options):
+                 keystore: str = "", identity: str = NODE_NAME, **node_options):
         super().__init__(NODE_NAME, **node_options)
+        self.trust = NodeTrust(self, {"keystore": keystore, "identity": identity, "replay_window": DEFAULT_WINDOW})
+        self.not_authentic = 0  # recorded messages not republished: their tags failed
         self.bag = bag
         self.topics = topics
         self.clock_pub = self.create_publisher(Clock, ri.CLOCK.name, ri.CLOCK.qos) if clock_hz > 0 else None
@@ -165,7 +181,13 @@ class BagPlayerNode(Node):
             if not rclpy.ok():
                 break
             self.publish_clock(message.log_time)
-            self.deliveries[message.topic].publish(message.data)
+            data = message.data
+            if self.trust.signer is not None and message.channel.type_name in ALLOWED_SENDERS:
+                data = self.trust.resigned(message_class(message.channel.type_name), data, message.topic)
+                if data is None:
+                    self.not_authentic += 1
+                    continue
+            self.deliveries[message.topic].publish(data)
             sent += 1
         for delivery in self.deliveries.values():
             delivery.settle()
@@ -176,6 +198,9 @@ class BagPlayerNode(Node):
                       "were not acknowledged by every subscriber (not delivered)")
         else:
             log.info(f"republished {sent} messages from {self.bag.path} at rate {rate:g}, all acknowledged")
+        if self.not_authentic:
+            log.warning(f"{self.not_authentic} recorded message(s) were not authentic (unsigned or failing their "
+                        "tag): not republished")
         if self.bag.losses:
             log.warning(f"{self.bag.path}: {self.bag.damage}")
         return sent, undelivered
@@ -198,7 +223,12 @@ def main(args: list[str] | None = None) -> int:
         logger.fatal(str(err))
         return 2
     rclpy.init(args=argv)
-    node = BagPlayerNode(bag, topics, options.ack_timeout, options.clock)
+    try:
+        node = BagPlayerNode(bag, topics, options.ack_timeout, options.clock, options.keystore, options.identity)
+    except ParameterError as err:
+        logger.fatal(str(err))
+        rclpy.try_shutdown()
+        return 2
     try:
         refuse_unknown_overrides(node)  # its settings are options; -p sets only rclpy's (use_sim_time)
     except ParameterError as err:

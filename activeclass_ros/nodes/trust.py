@@ -46,6 +46,7 @@ class NodeTrust:
         self.signer: Signer | None = None
         self.verifier: Verifier | None = None
         self.reported = 0  # rejections at the last diagnostics
+        self.recorded: Verifier | None = None  # the bag player's check of recorded tags
         if not values["keystore"]:
             if not quiet:
                 node.get_logger().warning("no keystore: messages are not authenticated (neither signed nor "
@@ -91,6 +92,24 @@ class NodeTrust:
                 callback(msg, info) if with_info else callback(msg)
 
         return self.node.create_subscription(msg_type, topic, receive, qos, raw=True, **options)
+
+    def resigned(self, msg_type, data: bytes, topic: str) -> bytes | None:
+        """A recorded message re-signed as this node (the bag player), if its recorded tag verifies
+        with the keystore (no time window: it is old by design; counters rising); ``None``, counted
+        and said, if not: a player never launders a forged or unsigned recording."""
+        msg = deserialize_message(data, msg_type)
+        name = type_name(msg)
+        if self.recorded is None:
+            self.recorded = Verifier(self.verifier.public_keys, ALLOWED_SENDERS, window=None)
+        reason = self.recorded.check(name, data, msg.signature.sender, msg.signature.counter)
+        if reason is not None:
+            line = self.log.note(topic, reason, msg.signature.sender)
+            if line:
+                self.node.get_logger().warning(f"in the bag: {line}; not republished")
+            return None
+        with self.signer.lock:
+            msg.signature.sender, msg.signature.counter = self.signer.name, self.signer.next_counter()
+            return self.signer.seal(name, serialize_message(msg))
 
     def accepts(self, name: str, data: bytes, msg, topic: str) -> bool:
         """Whether ``msg`` (``data`` deserialized), received on ``topic``, is authentic; said when not."""
