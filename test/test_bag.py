@@ -7,6 +7,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as Rosbag2Reader
@@ -43,7 +44,9 @@ def observation(store, step: int):
     values = dict(header=header(stamp=time(sec=step, nanosec=0), frame_id="map"), target_id="t0", scenario="medical",
                   episode=1, step=step, state="s1", row=-1, col=-1, position=point(x=0.0, y=0.0, z=0.0),
                   sensor_position=point(x=0.0, y=0.0, z=0.0), observation="", detections=[],
-                  last_action="a1" if step else "", terminal=False)
+                  last_action="a1" if step else "", terminal=False,
+                  signature=store.types["activeclass_msgs/msg/Signature"](sender="", counter=0,
+                                                                          tag=np.zeros(64, dtype=np.uint8)))
     empty = {"str": "", "int": 0, "float": 0.0, "bool": False}
     values.update({f.name: empty[f.type] for f in dataclasses.fields(cls) if f.name not in values and f.type in empty})
     return cls(**values)
@@ -77,8 +80,8 @@ def test_schema_is_ros2msg_with_dependencies_once():
     blocks = text.split(f"\n{SEPARATOR}\n")
     assert blocks[0].startswith("# What the simulator")
     names = [b.splitlines()[0] for b in blocks[1:]]
-    assert names == ["MSG: activeclass_msgs/TypeDetection", "MSG: geometry_msgs/Point", "MSG: std_msgs/Header",
-                     "MSG: builtin_interfaces/Time"]
+    assert names == ["MSG: activeclass_msgs/Signature", "MSG: activeclass_msgs/TypeDetection", "MSG: geometry_msgs/Point",
+                     "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
     assert len(set(names)) == len(names)
     # rosbags parses it into the full type tree
     types = get_types_from_msg(text, OBSERVATION_TYPE)

@@ -21,8 +21,11 @@ from activeclass_msgs import msg, srv  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
 HEADER = {"header": "std_msgs/Header"}
+#: The last field of every message the nodes publish (docs/ros.md, "Security").
+SIGNATURE = {"signature": "activeclass_msgs/Signature"}
 
 EXPECTED_FIELDS = {
+    "Signature": {"sender": "string", "counter": "uint64", "tag": "uint8[64]"},
     "TypeDetection": {
         **HEADER,
         "animal_id": "string",
@@ -47,6 +50,7 @@ EXPECTED_FIELDS = {
         "detections": "sequence<activeclass_msgs/TypeDetection>",
         "last_action": "string",
         "terminal": "boolean",
+        **SIGNATURE,
     },
     "Belief": {
         **HEADER,
@@ -64,6 +68,7 @@ EXPECTED_FIELDS = {
         "horizon": "uint32",
         "status": "string",
         "status_detail": "string",
+        **SIGNATURE,
     },
     "PlannedAction": {
         **HEADER,
@@ -76,6 +81,7 @@ EXPECTED_FIELDS = {
         "value_estimate": "double",
         "simulations": "uint32",
         "planning_time": "double",
+        **SIGNATURE,
     },
     "ClassificationDecision": {
         **HEADER,
@@ -90,6 +96,7 @@ EXPECTED_FIELDS = {
         "outcome": "uint8",
         "outcome_name": "string",
         "detail": "string",
+        **SIGNATURE,
     },
     "GroundTruth": {
         **HEADER,
@@ -98,6 +105,7 @@ EXPECTED_FIELDS = {
         "model_name": "string",
         "attribute_names": "sequence<string>",
         "attribute_values": "sequence<string>",
+        **SIGNATURE,
     },
 }
 
@@ -106,7 +114,7 @@ EXPECTED_FIELDS = {
 def test_message_fields(name):
     cls = getattr(msg, name)
     fields = cls.get_fields_and_field_types()
-    # Order matters for the wire format; header comes first everywhere.
+    # Order matters for the wire format: header first (but in Signature), the signature last.
     assert list(fields.items()) == list(EXPECTED_FIELDS[name].items())
     cls()  # default-constructible
 
