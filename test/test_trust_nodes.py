@@ -257,3 +257,35 @@ def test_bag_info_verifies_a_signed_recording_and_finds_tampering_and_the_player
     assert player.returncode == 0, output
     assert heard == [("bag_player", None)], (heard, output)
     assert "1 recorded message(s) were not authentic" in output and "bad tag" in output
+
+
+@pytest.mark.parametrize("name", ["intruder", "medical", "wildlife"])
+def test_a_recording_from_before_signing_reads_as_unsigned_messages_of_this_version(name):
+    """bags/*.mcap (no signature field): each message's bytes with an empty signature appended are
+    the installed type's, with every recorded field as the bag's own schema decodes it."""
+    from activeclass_ros.bag.unsigned import recorded_before_signing, with_empty_signature
+    from activeclass_ros.nodes.recorder_node import message_class
+
+    bag = read_bag(BAGS / f"{name}.mcap")
+    checked = 0
+    for message in bag.messages(*ALLOWED_SENDERS):
+        assert recorded_before_signing(message.channel)
+        recorded = bag.decode(message)
+        upgraded = deserialize_message(with_empty_signature(message.data), message_class(message.channel.type_name))
+        assert upgraded.signature.sender == "" and upgraded.signature.counter == 0 and not upgraded.signature.tag.any()
+        for field in upgraded.get_fields_and_field_types():
+            if field != "signature":
+                assert repr_of(getattr(upgraded, field)) == repr_of(getattr(recorded, field)), field
+        checked += 1
+    assert checked > 20
+
+
+def repr_of(value) -> object:
+    """A field's value in plain Python (rclpy and rosbags objects and arrays alike)."""
+    if hasattr(value, "__slots__") or hasattr(value, "__dataclass_fields__"):
+        names = value.get_fields_and_field_types() if hasattr(value, "get_fields_and_field_types") \
+            else value.__dataclass_fields__
+        return {n: repr_of(getattr(value, n)) for n in names if n != "__msgtype__"}
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        return [repr_of(v) for v in (value.tolist() if hasattr(value, "tolist") else value)]
+    return value

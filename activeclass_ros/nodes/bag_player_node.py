@@ -6,7 +6,9 @@ streamed.  Messages go out as recorded (serialized CDR, no decode), in log-time 
 their recorded gaps divided by ``--rate`` (``inf``: as fast as they are delivered), with the QoS of
 :mod:`activeclass_ros.nodes.ros_interface` (latched topics stay transient local).  A topic whose
 recorded definition differs from the installed one is refused with one line, since
-subscribers would misread its bytes; a bag with no activeclass topic is an error.  With
+subscribers would misread its bytes (but for a bag recorded before signing, whose messages go
+out with an empty signature appended, :mod:`~activeclass_ros.bag.unsigned`); a bag with no
+activeclass topic is an error.  With
 ``--clock`` the player also publishes ``/clock`` (``rosgraph_msgs/Clock``): each message's log
 time just before it, and the bag time in between (``HZ`` ticks a second), so nodes started with
 ``use_sim_time:=true`` stamp and time what they do in the bag's time.
@@ -45,6 +47,7 @@ from . import ros_interface as ri
 from ..bag.errors import BagError
 from ..bag.playback import playback_schedule
 from ..bag.reader import Bag, read_bag
+from ..bag.unsigned import recorded_before_signing, with_empty_signature
 from .params import ParameterError, refuse_unknown_overrides
 from .recorder_node import message_class
 from .trust import NodeTrust
@@ -100,7 +103,7 @@ def playable_topics(bag: Bag, wanted: list[str] | None) -> list[PlayedTopic]:
     if not names:
         raise BagError(f"{bag.path}: no activeclass topic to play (it has {', '.join(present) or 'no topics'})")
     played = [PlayedTopic(n, recorded[n]) for n in names]
-    bag.require_definitions({p.topic.type_name for p in played}, "republishing", unsigned=False)
+    bag.require_definitions({p.topic.type_name for p in played}, "republishing")  # or before signing
     return played
 
 
@@ -133,6 +136,8 @@ class BagPlayerNode(Node):
         super().__init__(NODE_NAME, **node_options)
         self.trust = NodeTrust(self, {"keystore": keystore, "identity": identity, "replay_window": DEFAULT_WINDOW})
         self.not_authentic = 0  # recorded messages not republished: their tags failed
+        self.before_signing = {c.id for c in bag.channels.values()
+                               if c.type_name in ALLOWED_SENDERS and recorded_before_signing(c)}
         self.bag = bag
         self.topics = topics
         self.clock_pub = self.create_publisher(Clock, ri.CLOCK.name, ri.CLOCK.qos) if clock_hz > 0 else None
@@ -182,6 +187,8 @@ class BagPlayerNode(Node):
                 break
             self.publish_clock(message.log_time)
             data = message.data
+            if message.channel.id in self.before_signing:
+                data = with_empty_signature(data)
             if self.trust.signer is not None and message.channel.type_name in ALLOWED_SENDERS:
                 data = self.trust.resigned(message_class(message.channel.type_name), data, message.topic)
                 if data is None:
