@@ -54,6 +54,7 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
     "benchmarks/bench_domains.py": ("--quick",),
     "benchmarks/bench_scaleout.py": ("--sizes", "10", "--horizons", "3", "--seeds", "2", "--samples", "20"),
     "benchmarks/bench_online.py": ("--targets", "1", "--episodes", "1", "--ids", "200"),
+    "benchmarks/bench_signing.py": ("--targets", "1", "--episodes", "1", "--rounds", "1", "--repeat", "20"),
     "benchmarks/bench_wildlife_targets.py": ("--seeds", "1", "--jobs", "1"),
     "benchmarks/bench_view.py": ("--sizes", "2000"),  # the last --sizes wins
     "activeclass_ros.nodes.bag_player_node": ("--wait-for-subscribers", "0", "--delay", "0"),

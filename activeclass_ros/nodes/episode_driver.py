@@ -2,8 +2,9 @@
 
 Starts episodes through ``activeclass/reset_episode`` and records, in an
 :class:`~activeclass_ros.online.episode_log.EpisodeLog`, the ground truth, every observation and action
-stamp and every decision (with a ``keystore``: only the authentic ones, checked with the public
-keys, :mod:`.trust`).  It spins its own context and executor, so it can live inside a
+stamp and every decision (with a ``keystore``: only authentic decisions and ground truth, checked
+with the public keys, :mod:`.trust`; observations and actions give only the latency stamps and
+are not checked, so the evaluator does not load the loop it measures).  It spins its own context and executor, so it can live inside a
 command-line process or a test.
 """
 
@@ -104,13 +105,13 @@ class EpisodeDriver(IsolatedNode):
         self.check_alive = check_alive
         self.log = EpisodeLog()
         node = self.node
-        # with a keystore, the callbacks get only authentic messages (checked with the public keys)
+        # with a keystore, the outcome callbacks get only authentic messages (checked with the public keys)
         trust = NodeTrust(node, {**{s.name: s.default for s in TRUST_SPECS}, "keystore": keystore}, signs=False,
                           quiet=not keystore)
         self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
-        self.observation_sub = trust.subscription(TargetObservation, ri.OBSERVATION_TOPIC, self._on_observation,
-                                                  ri.OBSERVATION_QOS)
-        self.action_sub = trust.subscription(PlannedAction, ri.ACTION_TOPIC, self._on_action, ri.ACTION_QOS)
+        self.observation_sub = node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC,
+                                                        self._on_observation, ri.OBSERVATION_QOS)
+        self.action_sub = node.create_subscription(PlannedAction, ri.ACTION_TOPIC, self._on_action, ri.ACTION_QOS)
         trust.subscription(ClassificationDecision, ri.DECISION_TOPIC, self._on_decision, ri.DECISION_QOS)
         trust.subscription(GroundTruth, ri.GROUND_TRUTH_TOPIC, self._on_truth, ri.GROUND_TRUTH_QOS)
 
