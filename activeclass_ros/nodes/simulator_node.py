@@ -139,8 +139,10 @@ class SimulatorNode(ManagedNode):
         self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
         if self.scene is not None:
             self.map_pub.publish(markers.map_markers(self.scene, self.get_clock().now().to_msg()))
-            self.active_entities.append(self.trust.subscription(Belief, ri.BELIEF_TOPIC, self.on_belief,
-                                                                ri.BELIEF_QOS))
+            # not authenticated: a belief only colours a marker, and the markers are not signed (a forged
+            # belief can do no more than a forged marker); docs/ros.md, "Security"
+            self.active_entities.append(self.create_subscription(Belief, ri.BELIEF_TOPIC, self.on_belief,
+                                                                 ri.BELIEF_QOS))
         self.active_entities += [self.action_sub, self.trust.subscription(
             ClassificationDecision, ri.DECISION_TOPIC, self.on_decision, ri.DECISION_QOS),
             self.create_timer(POLL_PERIOD, self.poll), self.create_timer(diagnostics.PERIOD, self.publish_diagnostics)
