@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -201,19 +202,26 @@ def test_a_burst_of_2000_reports_is_answered_or_counted(domain, nodes):  # noqa:
     assert len(superseded) >= 40 * 49 - 40 and all("started before it ended" in d.detail for d in superseded)
 
 
-#: Moments of a classifier's start-up: the first line its log shows then ("": at once, in the imports).
-START_UP_MOMENTS = {"imports": "", "warmed up": "planner warmed up", "active": "]: active"}
+def in_imports(node: NodeProcess) -> bool:
+    """The node module runs its imports (numpy, imported after its signal handlers, is mapped)."""
+    return "_multiarray_umath" in Path(f"/proc/{node.process.pid}/maps").read_text()
+
+
+#: Moments of a classifier's start-up: reached when the test holds for the node process.
+START_UP_MOMENTS = {"imports": in_imports,
+                    "warmed up": lambda node: "planner warmed up" in node.log_path.read_text(),
+                    "active": lambda node: "]: active" in node.log_path.read_text()}
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("moment", START_UP_MOMENTS)
 def test_a_signal_at_any_moment_of_start_up_is_a_clean_stop(domain, nodes, sig, moment):  # noqa: F811
     classifier = nodes.start("classifier", scenario="wildlife", planner="mcts")
-    marker, deadline = START_UP_MOMENTS[moment], time.monotonic() + 60.0
-    while marker not in classifier.log_path.read_text() and time.monotonic() < deadline:
+    reached, deadline = START_UP_MOMENTS[moment], time.monotonic() + 60.0
+    while not reached(classifier) and time.monotonic() < deadline:
         classifier.check_alive()
-        time.sleep(0.01)
-    assert marker in classifier.log_path.read_text(), classifier.tail()
+        time.sleep(0.005)
+    assert reached(classifier), classifier.tail()
     classifier.process.send_signal(sig)
     classifier.process.wait(timeout=30)
     log = classifier.log_path.read_text()
