@@ -57,6 +57,7 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
     "benchmarks/bench_wildlife_targets.py": ("--seeds", "1", "--jobs", "1"),
     "benchmarks/bench_view.py": ("--sizes", "2000"),  # the last --sizes wins
     "activeclass_ros.nodes.bag_player_node": ("--wait-for-subscribers", "0", "--delay", "0"),
+    "benchmarks/bench_player.py": ("--messages", "2000", "--rate-messages", "1000"),
 }
 
 #: Commands that are not run -> why.  Their flags are still checked (module docstring).

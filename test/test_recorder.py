@@ -401,3 +401,106 @@ def test_recorder_reports_bad_scenario(tmp_path):
     assert result.returncode == 2
     assert "no_such_key" in result.stderr + result.stdout
     assert "Traceback" not in result.stderr
+
+
+def play_to_check(bag_path: Path, *player_args: str, stop_subscriber: bool = False,
+                  check_args: tuple[str, ...] = ()) -> tuple[subprocess.CompletedProcess, dict | None]:
+    """Play ``bag_path`` (``bag_player`` ``player_args``) to a delivery check, both real processes on
+    a fresh graph; ``(the player's result, the check's JSON)``.  ``stop_subscriber``: the check is
+    stopped (SIGSTOP) once the player has matched it, so it acknowledges nothing; no JSON then."""
+    env = ros_env()
+    check = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.delivery_check", str(bag_path),
+                              "--idle", "3", *check_args], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert check.stdout.readline().strip() == "READY"
+        player = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
+                                   "--wait-for-subscribers", "30", "--delay", "1.0", *player_args], env=env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        said = []
+        if stop_subscriber:  # once the player has matched it, still inside the --delay: nothing sent yet
+            while "subscriber(s); playing in" not in (said[-1] if said else ""):
+                said.append(player.stderr.readline())
+                assert said[-1], "the player ended before it matched the check"
+            check.send_signal(signal.SIGSTOP)
+        out, err = player.communicate(timeout=120)
+        err = "".join(said) + err
+        result = subprocess.CompletedProcess(player.args, player.returncode, out, err)
+        if stop_subscriber:
+            return result, None
+        return result, json.loads(check.communicate(timeout=60)[0].strip().splitlines()[-1])
+    finally:
+        if check.poll() is None:
+            check.kill()
+            check.wait()
+
+
+def timed_bag(path: Path, messages: int, seconds: float, extra_topics: bool = False) -> Path:
+    """The fake loop's messages (steps 0, 1, ...: observation, action, belief) spread over ``seconds``
+    of log time; with ``extra_topics`` also a map and a scene MarkerArray and a DiagnosticArray."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.serialization import serialize_message
+    from visualization_msgs.msg import Marker, MarkerArray
+    from activeclass_msgs.msg import Belief, PlannedAction, TargetObservation
+    from activeclass_ros.bag import BagWriter
+
+    start, gap = 10**18, int(seconds * 1e9 / max(messages - 1, 1))
+    with BagWriter(path) as writer:
+        ids = {t.name: writer.add_topic(at_root(t.name), t.type_name) for t in ri.TOPICS[:3]}
+        extras = {}
+        if extra_topics:
+            extras = {t.name: writer.add_topic(t.name if t.name.startswith("/") else at_root(t.name), t.type_name)
+                      for t in (ri.MAP_MARKERS, ri.SCENE_MARKERS, ri.DIAGNOSTICS)}
+        for k in range(messages):
+            step = k // 3
+            message = (TargetObservation(target_id="t0", episode=1, step=step, state=f"r{step}c0"),
+                       PlannedAction(target_id="t0", episode=1, step=step, action="observe"),
+                       Belief(target_id="t0", episode=1, step=step, probabilities=[0.5, 0.5]))[k % 3]
+            writer.write(ids[ri.TOPICS[k % 3].name], serialize_message(message), start + k * gap)
+        for j, (name, message) in enumerate(((ri.MAP_MARKERS.name, MarkerArray(markers=[Marker(ns="map", id=1)])),
+                                             (ri.SCENE_MARKERS.name, MarkerArray(markers=[Marker(ns="scene", id=2)])),
+                                             (ri.DIAGNOSTICS.name, DiagnosticArray(status=[DiagnosticStatus(
+                                                 name="classifier", message="ok")])))):
+            if name in extras:
+                writer.write(extras[name], serialize_message(message), start + messages * gap + j)
+    return path
+
+
+def test_bag_player_paces_by_the_bags_timestamps(tmp_path):
+    """4 s of log time at rate 4: the first to the last arrival about 1 s apart, every message there."""
+    result, got = play_to_check(timed_bag(tmp_path / "timed.mcap", 300, 4.0), "--rate", "4")
+    assert result.returncode == 0, result.stderr
+    assert "republished 300 messages in 1.0" in result.stderr and "all acknowledged" in result.stderr
+    assert (got["received"], got["lost"], got["unexpected"], got["in_order"]) == (300, 0, 0, True), got
+    assert got["arrival_seconds"] == pytest.approx(1.0, abs=0.15)
+
+
+def test_bag_player_at_rate_inf_delivers_every_message_in_order(tmp_path):
+    result, got = play_to_check(timed_bag(tmp_path / "many.mcap", 6000, 60.0), "--rate", "inf")
+    assert result.returncode == 0, result.stderr
+    assert "republished 6000 messages" in result.stderr and "all acknowledged" in result.stderr
+    assert (got["received"], got["lost"], got["unexpected"], got["in_order"]) == (6000, 0, 0, True), got
+    assert got["arrival_seconds"] < 6.0  # not the 60 s of the bag (nor 23 s at the old 258 msg/s)
+
+
+def test_bag_player_republishes_markers_and_diagnostics_when_asked(tmp_path):
+    path = timed_bag(tmp_path / "extras.mcap", 30, 0.3, extra_topics=True)
+    result, got = play_to_check(path, "--rate", "inf", "--markers", "--diagnostics",
+                                check_args=("--markers", "--diagnostics"))
+    assert result.returncode == 0, result.stderr
+    assert "republished 33 messages" in result.stderr
+    extra = {at_root(ri.MAP_MARKERS.name), at_root(ri.SCENE_MARKERS.name), ri.DIAGNOSTICS.name}
+    assert {t: (r["received"], r["lost"]) for t, r in got["topics"].items() if t in extra} == {t: (1, 0) for t in extra}
+    result, got = play_to_check(path, "--rate", "inf")  # not without the options
+    assert "republished 30 messages" in result.stderr and set(got["topics"]) == INTERFACE_TOPICS - {
+        at_root(ri.DECISION_TOPIC), at_root(ri.GROUND_TRUTH_TOPIC)}
+
+
+def test_bag_player_counts_what_a_stopped_subscriber_never_acknowledged(tmp_path):
+    """The subscriber is stopped after it matched: nothing of the 60 messages is acknowledged, so the
+    player says all 60 are unconfirmed (per topic: 20 each), refuses none, and exits 1."""
+    result, _ = play_to_check(timed_bag(tmp_path / "small.mcap", 60, 0.5), "--rate", "inf", "--ack-timeout", "1",
+                              stop_subscriber=True)
+    assert result.returncode == 1, result.stderr
+    assert "republished 60 messages" in result.stderr and "60 not known to be delivered" in result.stderr
+    for topic in (ri.OBSERVATION_TOPIC, ri.ACTION_TOPIC, ri.BELIEF_TOPIC):
+        assert f"{at_root(topic)}: 0 refused (never sent), 20 unconfirmed" in result.stderr

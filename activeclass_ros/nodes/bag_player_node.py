@@ -116,12 +116,12 @@ def playable_topics(bag: Bag, wanted: list[str] | None, extras: tuple[str, ...] 
         raise BagError(f"{bag.path}: no activeclass topic to play (it has {', '.join(present) or 'no topics'})")
     played = [PlayedTopic(n, recorded[n]) for n in names]
     for extra in extras:
-        found = [PlayedTopic(c.topic, t) for t in EXTRA_TOPICS[extra] for c in bag.channels.values()
-                 if c.type_name == t.type_name and _resolves(c.topic, t.name)]
+        found = {c.topic: PlayedTopic(c.topic, t) for t in EXTRA_TOPICS[extra] for c in bag.channels.values()
+                 if c.type_name == t.type_name and _resolves(c.topic, t.name)}
         if not found:
             raise BagError(f"{bag.path}: --{extra}: the bag has no {' or '.join(t.name for t in EXTRA_TOPICS[extra])} "
                            f"(it has {', '.join(present)})")
-        played += sorted(set(found))
+        played += [found[name] for name in sorted(found)]
     bag.require_definitions({p.topic.type_name for p in played}, "republishing")
     return played
 
@@ -331,10 +331,12 @@ def main(args: list[str] | None = None) -> int:
         return 2
     lost = False
     try:
-        if options.wait_for_subscribers > 0 and not node.wait_for_subscribers(options.wait_for_subscribers,
-                                                                              options.subscribers):
-            logger.warning(f"not every topic has {options.subscribers} subscriber(s) after "
-                           f"{options.wait_for_subscribers:g} s; playing anyway")
+        if options.wait_for_subscribers > 0:
+            if node.wait_for_subscribers(options.wait_for_subscribers, options.subscribers):
+                logger.info(f"every topic has {options.subscribers} subscriber(s); playing in {options.delay:g} s")
+            else:
+                logger.warning(f"not every topic has {options.subscribers} subscriber(s) after "
+                               f"{options.wait_for_subscribers:g} s; playing anyway")
         lost = node.play(options.rate, options.delay).lost
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
