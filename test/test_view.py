@@ -9,6 +9,7 @@ scripts/system_deps.sh) and skips with that reason where it is missing.
 from __future__ import annotations
 
 import dataclasses
+import re
 import subprocess
 import sys
 import uuid
@@ -148,7 +149,7 @@ def test_every_row_has_episode_and_step_timelines(intruder_rrd):
     assert [(rows["episode"][k], rows["step"][k]) for k in real] == [(b.episode, b.step) for b in beliefs]
     actions = decoded(bag, ACTION_TYPE)
     log = rrd["/targets/t0/log"]
-    acted = [(e, s) for e, s, t in zip(log["episode"], log["step"], log["TextLog:text"]) if "(exact, value" in t[0]]
+    acted = [(e, s) for e, s, t in zip(log["episode"], log["step"], log["TextLog:text"]) if "(exact: P(classified in time)" in t[0]]
     assert acted == [(a.episode, a.step) for a in actions]
 
 
@@ -158,8 +159,10 @@ def test_one_decision_row_per_decision_on_the_belief_plot(intruder_rrd):
     rrd = read_rrd(intruder_rrd)
     rows = {e: c for e, c in rrd.items() if e.startswith("/targets/t0/belief/decisions/")}
     assert sum(len(c["Scalars:scalars"]) for c in rows.values()) == len(decisions)
+    truths = {g.episode: g.model_name for g in decoded(bag, GROUND_TRUTH_TYPE)}  # intruder: model = class
     for d in decisions:
-        entity = f"/targets/t0/belief/decisions/{d.outcome_name}" + (f"_{d.value}" if d.value else "")
+        judged = ("_right" if d.value == truths[d.episode] else "_wrong") if d.value else ""
+        entity = f"/targets/t0/belief/decisions/{d.outcome_name}" + (f"_{d.value}" if d.value else "") + judged
         column = rows[entity]
         k = column["episode"].index(d.episode)
         assert column["step"][k] == d.steps
@@ -459,15 +462,28 @@ def test_live_recording_equals_view_of_the_bag(tmp_path):
                            "--record", str(bag), "--rerun", str(live)], capture_output=True, text=True, timeout=240)
     assert demo.returncode == 0, demo.stdout + demo.stderr
     assert main(["view", str(bag), "--rrd", str(offline)]) == 0
-    assert timelines_of(live) == timelines_of(offline)
+    # the classifier never sees the ground truth: its decisions are not judged right or wrong
+    assert timelines_of(live) == {unjudged(e): t for e, t in timelines_of(offline).items()}
     assert {e.split("/")[2] for e in timelines_of(live) if e.startswith("/targets/")} == {"t0", "t1"}
     live_rows, offline_rows = read_rrd(live), read_rrd(offline)
-    assert set(live_rows) == set(offline_rows)
+    assert set(live_rows) == {unjudged(e) for e in offline_rows}
     for target in ("t0", "t1"):
         for entity in (f"/targets/{target}/belief/human", f"/targets/{target}/map/target"):
             for column in ("episode", "step"):
                 assert live_rows[entity][column] == offline_rows[entity][column], (entity, column)
-    assert blueprint_of(live) == blueprint_of(offline)
+    assert blueprint_of(live) == unjudged(blueprint_of(offline))
+
+
+def unjudged(tree):
+    """An entity path, or a :func:`blueprint_of` tree, as it is without ground truths: no verdict
+    in a decision's name or a plot's title."""
+    if isinstance(tree, dict):
+        return {k: unjudged(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [unjudged(v) for v in tree]
+    if isinstance(tree, str):
+        return re.sub(r"(_right|_wrong)$|: (right|WRONG), truth .*$|, truth .*$", "", tree)
+    return tree
 
 
 def test_decoded_columns_become_messages_with_attributes():
@@ -524,3 +540,57 @@ def test_a_viewer_already_listening_is_used_not_started_again(monkeypatch):
         server.listen()
         port = server.getsockname()[1]
         assert viewer.spawn_viewer(port) == f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+def test_decisions_are_judged_against_the_ground_truth_and_ends_say_why(tmp_path, intruder_rrd):
+    """wildlife episode 1 decided kangaroo+kangaroo, truth other+kangaroo: a red cross named WRONG,
+    a WARN line, the verdict in the episode plot's title; intruder's UNSAFE ends name the state
+    entered (r1c1, in the sensitive zone) and its HORIZON ends the bound H = 6."""
+    from activeclass_ros.viz.rerun_log import WRONG_COLOUR, WRONG_MARKER
+    bag_to_rrd(read_bag(BAGS / "wildlife.mcap"), tmp_path / "wildlife.rrd")
+    rrd = read_rrd(tmp_path / "wildlife.rrd")
+    wrong = r"/targets/t0/belief/decisions/CLASSIFIED_kangaroo\+kangaroo_wrong"  # rerun escapes the "+"
+    right = r"/targets/t0/belief/decisions/CLASSIFIED_other\+kangaroo_right"
+    assert (rrd[wrong]["episode"], rrd[wrong]["Scalars:scalars"]) == ([1], [[pytest.approx(0.95, abs=1e-3)]])
+    assert (rrd[right]["episode"], rrd[right]["Scalars:scalars"]) == ([0], [[pytest.approx(0.97, abs=1e-3)]])
+    style = rrd[f"static:{wrong}"]
+    assert style["SeriesPoints:names"][0] == ["decision: CLASSIFIED joint=kangaroo+kangaroo, WRONG"]
+    assert style["SeriesPoints:markers"][0] == [list(rr_marker_names()).index(WRONG_MARKER) + 1]
+    assert style["SeriesPoints:colors"][0] == [int.from_bytes(bytes([*WRONG_COLOUR, 255]), "big")]
+    log = dict(zip(map(tuple, rrd["/targets/t0/log"]["TextLog:text"]), rrd["/targets/t0/log"]["TextLog:level"]))
+    line = "episode 1: CLASSIFIED kangaroo+kangaroo (0.950) after 4 steps: WRONG, truth other+kangaroo, cost 4"
+    assert log[(line,)] == ["WARN"]
+    title = [v for v in _views(blueprint_of(tmp_path / "wildlife.rrd"))
+             if v["self"]["ViewBlueprint:class_identifier"] == ["TimeSeries"]][0]["self"]["ViewBlueprint:display_name"]
+    assert title == ["t0, episode 1: CLASSIFIED kangaroo+kangaroo (0.950) after 4 steps: WRONG, truth other+kangaroo"]
+
+    texts = [t[0] for t in read_rrd(intruder_rrd)["/targets/t0/log"]["TextLog:text"]]
+    assert "episode 1: UNSAFE after 6 steps: entered r1c1, outside B_safe, truth animal, cost 8" in texts
+    assert ("episode 2: HORIZON_REACHED after 6 steps: all H = 6 steps used, no value reached its lambda "
+            "(largest belief 0.899), truth animal, cost 8") in texts
+    assert "episode 3: CLASSIFIED animal (0.968) after 2 steps: right, truth animal, cost 2" in texts
+
+
+def rr_marker_names():
+    """rerun's marker shapes in the order of their enum values (1, 2, ...)."""
+    from rerun.components import MarkerShape
+    return [m.name for m in MarkerShape]
+
+
+def test_lambda_lines_take_their_class_colour_and_unsafe_states_are_labelled(tmp_path):
+    """medical: lambda 0.8 covers disease 1 alone, 0.7 disease 2: each line in its class's colour (both
+    were grey); the stage timeline names s3 unsafe, in a colour of its own."""
+    from activeclass_ros.viz.rerun_log import UNSAFE_STATE_COLOURS
+    from activeclass_ros.viz.scene import VALUE_COLOURS
+    bag_to_rrd(read_bag(BAGS / "medical.mcap"), tmp_path / "medical.rrd")
+    rrd = read_rrd(tmp_path / "medical.rrd")
+    rgba = lambda c: int.from_bytes(bytes([*c, 255]), "big")  # noqa: E731
+    assert rrd["static:/targets/t0/belief/lambda_0.8"]["SeriesLines:colors"][0] == [rgba(VALUE_COLOURS[0])]
+    assert rrd["static:/targets/t0/belief/lambda_0.7"]["SeriesLines:colors"][0] == [rgba(VALUE_COLOURS[1])]
+    stages = rrd["static:/targets/t0/stage"]
+    assert stages["StateConfiguration:values"][0] == ["s1", "s2", "s3"]
+    assert stages["StateConfiguration:labels"][0] == ["s1", "s2", "s3 (unsafe)"]
+    colours = stages["StateConfiguration:colors"][0]
+    assert len(set(colours)) == 3 and colours[2] == rgba(UNSAFE_STATE_COLOURS[0])
+    texts = [t[0] for t in rrd["/targets/t0/log"]["TextLog:text"]]
+    assert "episode 3: UNSAFE after 4 steps: entered s3, outside B_safe, truth 1, cost 9" in texts

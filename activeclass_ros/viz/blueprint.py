@@ -15,6 +15,9 @@ from .rerun_log import (BAR_LABEL_Y, BAR_SCALE, BAR_SLOT, EPISODE_TIMELINE, STEP
                          RunLayout, target_root)
 from .scene import GridScene, grid_scene
 
+#: Height of one legend line in belief units at the screenshots' plot size (the band above 1).
+LEGEND_LINE = 0.055
+
 
 def map_title(scene: GridScene, layout: RunLayout) -> str:
     """What the map view draws, naming only what this scenario has."""
@@ -62,10 +65,11 @@ def activeclass_blueprint(problem: ClassificationProblem, layout: RunLayout, epi
     for target in targets:
         origin = f"/{target_root(target)}/belief"
         views = []
+        entries = 2 * len(problem.goal_values) + 2  # values, lambdas (at most one each), decisions
         if span is not None:
-            views.append(_belief_plot(origin, f"{target}, episode {shown}: belief in each {attribute} value, "
-                                              f"lambda, decision", span))
-        views.append(_belief_plot(origin, f"{target}, all episodes: belief in each {attribute} value", None))
+            verdict = layout.verdicts.get((target, shown), "not decided")
+            views.append(_belief_plot(origin, f"{target}, episode {shown}: {verdict}", span, entries))
+        views.append(_belief_plot(origin, f"{target}, all episodes: belief in each {attribute} value", None, entries))
         plots.append(rrb.Tabs(*views, active_tab=0, name=target))
     belief = plots[0] if len(plots) == 1 else rrb.Tabs(*plots, active_tab=0)
     slots = len(targets) * (len(problem.goal_values) + 1) - 1
@@ -91,18 +95,20 @@ def activeclass_blueprint(problem: ClassificationProblem, layout: RunLayout, epi
     )
 
 
-def _belief_plot(origin: str, name: str, span: EpisodeSpan | None) -> rrb.TimeSeriesView:
-    """Belief curves in [0, 1]; the legend in the upper left, where a belief that starts at the
-    prior and ends at 0 or above lambda leaves room; zoomed to ``span`` if given."""
+def _belief_plot(origin: str, name: str, span: EpisodeSpan | None, entries: int) -> rrb.TimeSeriesView:
+    """Belief curves in [0, 1] under a band left free for the legend (``entries`` lines of it, upper
+    left), so the legend covers no curve; zoomed to ``span`` if given."""
+    top = 1.02 + LEGEND_LINE * entries
     return rrb.TimeSeriesView(origin=origin, name=name, axis_x=_time_axis(span),
-                              axis_y=rrb.ScalarAxis(range=(-0.02, 1.02), zoom_lock=True),
+                              axis_y=rrb.ScalarAxis(range=(-0.02, top), zoom_lock=True),
                               plot_legend=rrb.PlotLegend(corner="LeftTop"))
 
 
 def _time_axis(span: EpisodeSpan | None) -> rrb.TimeAxis | None:
-    """A time axis showing ``span`` (an :class:`~.rerun_log.EpisodeSpan`) with a margin; ``None``: all."""
+    """A time axis showing ``span`` (an :class:`~.rerun_log.EpisodeSpan`) with a margin, wider after
+    it (the decision marker at its end stays whole); ``None``: all."""
     if span is None:
         return None
     margin = max((span.end - span.start) // 50, 1)
     return rrb.TimeAxis(view_range=rr.encodings.TimeRange(start=rrb.TimeRangeBoundary.absolute(nanos=span.start - margin),
-                                                          end=rrb.TimeRangeBoundary.absolute(nanos=span.end + margin)))
+                                                          end=rrb.TimeRangeBoundary.absolute(nanos=span.end + 4 * margin)))

@@ -75,7 +75,7 @@ def log_bag(bag: Bag, recording: rr.RecordingStream, problem: ClassificationProb
             logged += 1
             if log.buffered >= SEND_ROWS:
                 log.send()
-        log.send()
+        log.finish()
     try:
         blueprint = activeclass_blueprint(problem, log.layout, episode)
     except ValueError as err:

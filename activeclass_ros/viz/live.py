@@ -41,7 +41,7 @@ class LiveRerunLogger:
         self.recording = recording
         self.send_period = send_period
         self.problem = problem
-        self.rerun_log = RerunLog(problem, recording)
+        self.rerun_log = RerunLog(problem, recording, truths=False)  # the classifier never sees them
         self._send_blueprint()
         self._last_send = time.monotonic()
 
@@ -77,6 +77,7 @@ class LiveRerunLogger:
         self.recording.send_blueprint(activeclass_blueprint(self.problem, self.rerun_log.layout))
 
     def close(self) -> None:
+        self.rerun_log.finish()
         self.send()
         self._send_blueprint()
         self.recording.flush()

@@ -63,9 +63,14 @@ BAR_SCALE = 6.0
 BAR_LABEL_Y = 0.8
 #: Half the size of the UAV's cross, in cells.
 UAV_CROSS = 0.45
-#: Marker of each outcome's decisions on the belief plot.
-OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Cross", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down",
+#: Marker of each outcome's decisions on the belief plot (a wrong classification: :data:`WRONG_MARKER`).
+OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Diamond", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down",
                    "ABORTED": "Asterisk"}
+#: A classification that contradicts the ground truth: a red cross, whatever the value.
+WRONG_MARKER, WRONG_COLOUR = "Cross", (255, 30, 30)
+#: Stage colours of the medical timeline: safe states, then unsafe ones (each its own shade).
+SAFE_STATE_COLOURS = ((70, 170, 80), (230, 180, 40), (60, 140, 200), (150, 110, 200))
+UNSAFE_STATE_COLOURS = ((200, 30, 30), (150, 0, 90), (240, 90, 40))
 
 
 def target_colour(index: int) -> tuple[int, int, int]:
@@ -96,6 +101,18 @@ class RunLayout:
     target_ids: list[str] = field(default_factory=list)
     episodes: dict[int, EpisodeSpan] = field(default_factory=dict)
     has_uav: bool = False
+    #: ``(target, episode) -> `` how the episode ended and, against the ground truth, whether rightly.
+    verdicts: dict[tuple[str, int], str] = field(default_factory=dict)
+
+
+@dataclass
+class _EpisodeFacts:
+    """What the messages of one target's episode said that its decision is judged by."""
+
+    truth: str | None = None         # the true value of the classified attribute
+    last_state: str | None = None    # the state of the last observation
+    last_step: int = -1
+    decision: tuple | None = None    # (message, log time), until it can be judged
 
 
 @dataclass(frozen=True)
@@ -116,8 +133,11 @@ class _BeliefLayout:
 class RerunLog:
     """Buffers the rerun rows of the messages of one run; :meth:`send` writes them."""
 
-    def __init__(self, problem: ClassificationProblem, recording: rr.RecordingStream):
+    def __init__(self, problem: ClassificationProblem, recording: rr.RecordingStream, truths: bool = True):
+        """``truths``: ground truths will come (a bag's), so a decision waits for its own to be judged;
+        without (the classifier's live log: it never sees them) each is drawn at once, unjudged."""
         self.problem = problem
+        self.truths = truths
         self.recording = recording
         self.scene = grid_scene(problem)
         self.value_index = {value: j for j, value in enumerate(problem.goal_values)}
@@ -130,6 +150,7 @@ class RerunLog:
         self._styled: set[str] = set()
         self._belief_layouts: dict[tuple, _BeliefLayout] = {}
         self._trails: dict[tuple[str, str], list[tuple[float, float]]] = {}
+        self._facts: dict[tuple[str, int], _EpisodeFacts] = defaultdict(_EpisodeFacts)
         self.handlers: dict[str, Callable[[Any, int], None]] = {
             OBSERVATION_TYPE: self.observation, BELIEF_TYPE: self.belief, ACTION_TYPE: self.action,
             DECISION_TYPE: self.decision, GROUND_TRUTH_TYPE: self.ground_truth,
@@ -152,6 +173,9 @@ class RerunLog:
         target = self._target(msg.target_id)
         root = target_root(msg.target_id)
         self._at(msg.target_id, msg.episode, msg.step, time_ns)
+        facts = self._facts[(msg.target_id, int(msg.episode))]
+        if msg.step >= facts.last_step:
+            facts.last_step, facts.last_state = int(msg.step), msg.state
         if self._episodes.get(msg.target_id) != msg.episode or msg.step == 0:
             self._episodes[msg.target_id] = msg.episode
             self._trails = {k: v for k, v in self._trails.items() if k[0] != msg.target_id}
@@ -228,7 +252,8 @@ class RerunLog:
             entity = f"{root}/belief/lambda_{threshold:g}"
             if entity not in self._styled:
                 self._styled.add(entity)
-                self.recording.log(entity, rr.SeriesLines(colors=GREY, widths=1.0, names=(
+                colour = value_colour(self.value_index.get(covered[0], 0)) if len(covered) == 1 else GREY
+                self.recording.log(entity, rr.SeriesLines(colors=colour, widths=1.0, names=(
                     f"lambda = {threshold:g} ({', '.join(covered)})")), static=True)
             threshold_entities.append((entity, threshold))
         left = target * (len(values) + 1)
@@ -245,34 +270,87 @@ class RerunLog:
 
     def action(self, msg: Any, time_ns: int) -> None:
         self._at(msg.target_id, msg.episode, msg.step, time_ns)
+        searched = f", {msg.simulations} simulations" if msg.simulations else ""
         self._text(msg.target_id, time_ns, f"episode {msg.episode} step {msg.step}: {msg.action} "
-                                           f"({msg.planner}, value {msg.value_estimate:.3f}, "
+                                           f"({msg.planner}: P(classified in time) {msg.value_estimate:.3f}{searched}, "
                                            f"{msg.planning_time * 1000:.1f} ms)", "DEBUG")
         if self.scene is None:
             self._row(f"{target_root(msg.target_id)}/treatment", "state", time_ns, msg.target_id, msg.action)
 
     def decision(self, msg: Any, time_ns: int) -> None:
+        """A decision is drawn once it can be judged: when its ground truth has come, else at
+        :meth:`finish` (a bag's topics may come one after the other); at once without ``truths``."""
         self._target(msg.target_id)
         self._at(msg.target_id, msg.episode, msg.steps, time_ns)
-        what = f"{msg.attribute}={msg.value} ({msg.confidence:.3f})" if msg.value else "no classification"
-        self._text(msg.target_id, time_ns, f"episode {msg.episode}: {msg.outcome_name} {what} after "
-                                           f"{msg.steps} steps, cost {msg.cost:g}", "INFO" if msg.value else "WARN")
-        name = f"{msg.outcome_name}_{msg.value}" if msg.value else msg.outcome_name
-        entity = f"{target_root(msg.target_id)}/belief/decisions/{name}"
-        if entity not in self._styled:
-            self._styled.add(entity)
-            label = f"{msg.outcome_name} {msg.attribute}={msg.value}" if msg.value else msg.outcome_name
-            colour = value_colour(self.value_index[msg.value]) if msg.value in self.value_index else GREY
-            marker = OUTCOME_MARKERS.get(msg.outcome_name, "Asterisk")
-            self.recording.log(entity, rr.SeriesPoints(colors=colour, markers=marker,
-                                                       marker_sizes=8.0, names=f"decision: {label}"), static=True)
-        self._row(entity, "scalar", time_ns, msg.target_id, msg.confidence)
+        facts = self._facts[(msg.target_id, int(msg.episode))]
+        facts.decision = (msg, time_ns)
+        if facts.truth is not None or not self.truths:
+            self._judge(msg.target_id, int(msg.episode))
 
     def ground_truth(self, msg: Any, time_ns: int) -> None:
         self._target(msg.target_id)  # published as the episode starts: step 0, not in the episode's span
         self._current[msg.target_id] = (int(msg.episode), 0)
         truth = ", ".join(f"{k}={v}" for k, v in zip(msg.attribute_names, msg.attribute_values))
         self._text(msg.target_id, time_ns, f"episode {msg.episode}: ground truth {msg.model_name} ({truth})", "INFO")
+        values = dict(zip(msg.attribute_names, msg.attribute_values))
+        facts = self._facts[(msg.target_id, int(msg.episode))]
+        facts.truth = values.get(self.problem.task.attribute, msg.model_name)
+        if facts.decision is not None:
+            self._judge(msg.target_id, int(msg.episode))
+
+    def finish(self) -> None:
+        """Draw the decisions still waiting for a ground truth (judged without one), then :meth:`send`."""
+        for (target_id, episode), facts in self._facts.items():
+            if facts.decision is not None:
+                self._judge(target_id, episode)
+        self.send()
+
+    def verdict(self, msg: Any, facts: "_EpisodeFacts") -> tuple[str, str]:
+        """``(right | wrong | "", words)``: how an episode ended and, for a classification with a
+        ground truth, whether it is right; for an end without one, which state or bound ended it."""
+        task = self.problem.task
+        truth = "" if facts.truth is None else f", truth {facts.truth}"
+        steps = f"after {msg.steps} steps"
+        if msg.value:
+            judged = "" if facts.truth is None else ("right" if msg.value == facts.truth else "wrong")
+            said = {"right": ": right", "wrong": ": WRONG", "": ""}[judged]
+            return judged, f"{msg.outcome_name} {msg.value} ({msg.confidence:.3f}) {steps}{said}{truth}"
+        if msg.detail:
+            why = msg.detail
+        elif msg.outcome_name == "UNSAFE":
+            why = (f"entered {facts.last_state}, outside B_safe" if facts.last_state in task.unsafe_states
+                   else f"in {facts.last_state}, a belief bound of B_safe was crossed")
+        elif msg.outcome_name == "HORIZON_REACHED":
+            why = f"all H = {task.horizon} steps used, no value reached its lambda (largest belief {msg.confidence:.3f})"
+        elif msg.outcome_name == "COST_EXHAUSTED":
+            why = f"cost {msg.cost:g} of D = {task.cost_bound:g}: no affordable action left"
+        else:
+            why = "ended before the belief could end it"
+        return "", f"{msg.outcome_name} {steps}: {why}{truth}"
+
+    def _judge(self, target_id: str, episode: int) -> None:
+        """Draw one decision: its marker (named by outcome, value and verdict) and its log line."""
+        facts = self._facts[(target_id, episode)]
+        msg, time_ns = facts.decision
+        facts.decision = None
+        judged, words = self.verdict(msg, facts)
+        self.layout.verdicts[(target_id, episode)] = words
+        at = (episode, int(msg.steps))
+        level = "WARN" if judged == "wrong" or not msg.value else "INFO"
+        self._text(target_id, time_ns, f"episode {episode}: {words}, cost {msg.cost:g}", level, at)
+        name = "_".join(part for part in (msg.outcome_name, msg.value, judged) if part)
+        entity = f"{target_root(target_id)}/belief/decisions/{name}"
+        if entity not in self._styled:
+            self._styled.add(entity)
+            label = f"{msg.outcome_name} {msg.attribute}={msg.value}" if msg.value else msg.outcome_name
+            if judged == "wrong":
+                colour, marker, label = WRONG_COLOUR, WRONG_MARKER, f"{label}, WRONG"
+            else:
+                colour = value_colour(self.value_index[msg.value]) if msg.value in self.value_index else GREY
+                marker, label = OUTCOME_MARKERS.get(msg.outcome_name, "Asterisk"), label + (", right" if judged else "")
+            self.recording.log(entity, rr.SeriesPoints(colors=colour, markers=marker, marker_sizes=10.0 if judged ==
+                                                       "wrong" else 8.0, names=f"decision: {label}"), static=True)
+        self._row(entity, "scalar", time_ns, target_id, msg.confidence, at)
 
     # ------------------------------------------------------------------ output
     def send(self) -> None:
@@ -295,12 +373,14 @@ class RerunLog:
         else:
             span.start, span.end = min(span.start, time_ns), max(span.end, time_ns)
 
-    def _row(self, entity: str, kind: str, time_ns: int, target_id: str, payload: Any) -> None:
-        self._rows[(entity, kind)].append((time_ns, *self._current[target_id], payload))
+    def _row(self, entity: str, kind: str, time_ns: int, target_id: str, payload: Any,
+             at: tuple[int, int] | None = None) -> None:
+        """Buffer one row at the target's current (or the given) ``(episode, step)``."""
+        self._rows[(entity, kind)].append((time_ns, *(at or self._current[target_id]), payload))
         self.buffered += 1
 
-    def _text(self, target_id: str, time_ns: int, text: str, level: str) -> None:
-        self._row(f"{target_root(target_id)}/log", "text", time_ns, target_id, (text, level))
+    def _text(self, target_id: str, time_ns: int, text: str, level: str, at: tuple[int, int] | None = None) -> None:
+        self._row(f"{target_root(target_id)}/log", "text", time_ns, target_id, (text, level), at)
 
     def _trail(self, target_id: str, what: str, point: tuple[float, float]) -> list[tuple[float, float]]:
         trail = self._trails.setdefault((target_id, what), [])
@@ -320,6 +400,20 @@ class RerunLog:
             log(f"{root}/belief/{value}", rr.SeriesLines(colors=value_colour(j), widths=2.5,
                                                           names=f"b({value})" if index == 0 else f"{target_id}: b({value})"),
                 static=True)
+        if self.scene is None:
+            self._style_states(root)
+
+    def _style_states(self, root: str) -> None:
+        """The medical stage timeline: each unsafe state its own shade of red, labelled "(unsafe)";
+        the safe states other colours."""
+        states = list(self.problem.model.states)
+        unsafe = [s for s in states if s in self.problem.task.unsafe_states]
+        safe = [s for s in states if s not in unsafe]
+        colours = {s: SAFE_STATE_COLOURS[j % len(SAFE_STATE_COLOURS)] for j, s in enumerate(safe)}
+        colours.update({s: UNSAFE_STATE_COLOURS[j % len(UNSAFE_STATE_COLOURS)] for j, s in enumerate(unsafe)})
+        self.recording.log(f"{root}/stage", rr.StateConfiguration(
+            values=states, labels=[f"{s} (unsafe)" if s in unsafe else s for s in states],
+            colors=[colours[s] for s in states]), static=True)
 
     def _log_map(self) -> None:
         if self.scene is None:
