@@ -27,7 +27,7 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
-from activeclass_ros.bag import read_bag  # noqa: E402
+from activeclass_ros.bag import BagError, read_bag  # noqa: E402
 from activeclass_ros.bag.metadata import ROSBAG2_RECORD  # noqa: E402
 from activeclass_ros.bag.recovery import recover_bag  # noqa: E402
 from activeclass_ros.files.outputs import partial_path  # noqa: E402
@@ -339,10 +339,25 @@ def record_and_play(tmp_path: Path, count: int, period: float, rate: str):
         player = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
                                  "--rate", rate, "--wait-for-subscribers", "30", "--delay", "1.0"], env=env,
                                 capture_output=True, text=True, timeout=120)
-        time.sleep(0.5)
+        source = read_bag(bag_path)
+        wait_until_recorded(copy_path, interface_counts(source), recorder)
     finally:
         stop(recorder, signal.SIGTERM)  # SIGTERM finishes the bag like SIGINT
-    return read_bag(bag_path), read_bag(copy_path), player
+    return source, read_bag(copy_path), player
+
+
+def wait_until_recorded(output: Path, counts: dict[str, int], recorder: subprocess.Popen,
+                        timeout: float = 30.0) -> None:
+    """Until the recorder's partial file holds ``counts`` interface messages (it flushes every
+    ``flush_interval``), or ``timeout``: the caller's assertions then say what is missing."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and recorder.poll() is None:
+        try:
+            if interface_counts(read_bag(partial_path(output))) == counts:
+                return
+        except BagError:  # the first chunk is not written yet
+            pass
+        time.sleep(0.1)
 
 
 @pytest.mark.slow
