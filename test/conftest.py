@@ -39,17 +39,17 @@ def domain(monkeypatch) -> int:
 
 @pytest.fixture
 def start(tmp_path, domain):
-    """``start("simulator", scenario=...)``: a node process (in ``namespace="/r1"`` if given), stopped
-    (SIGINT) after the test."""
+    """``start("simulator", scenario=...)``: a node process (in ``namespace="/r1"``, named ``node_name``
+    if given), stopped (SIGINT) after the test, when it must exit cleanly (unless the test killed it)."""
     started: list[NodeProcess] = []
 
-    def launch(name: str, namespace: str = "", **overrides) -> NodeProcess:
-        node = NodeProcess(f"{name}_node", config_dir() / "params" / f"{name}.yaml", overrides, dict(os.environ), tmp_path,
-                           namespace=namespace)
+    def launch(name: str, namespace: str = "", node_name: str = "", **overrides) -> NodeProcess:
+        node = NodeProcess(f"{name}_node", config_dir() / "params" / f"{name}.yaml", overrides, dict(os.environ),
+                           tmp_path, namespace=namespace, node_name=node_name)
         started.append(node)
         return node
 
     yield launch
     for node in started:
         node.stop()
-        assert node.process.returncode == 0, f"{node.name} did not shut down cleanly:\n{node.tail()}"
+        assert node.killed or node.process.returncode == 0, f"{node.name} did not shut down cleanly:\n{node.tail()}"

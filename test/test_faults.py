@@ -74,11 +74,6 @@ def nodes(tmp_path, domain):  # noqa: F811
         node.stop()
 
 
-def kill9(node: NodeProcess) -> None:
-    node.process.send_signal(signal.SIGKILL)
-    node.process.wait(timeout=10)
-
-
 # min_subscribers: the classifier and the watcher (which must see every decision: a killed
 # classifier takes its latched ones with it)
 SIMULATOR = dict(scenario="intruder", n_targets=2, seed=4, resend_timeout=RESEND, min_subscribers=2)
@@ -118,7 +113,7 @@ def test_classifier_killed_and_restarted_the_loop_resumes(domain, nodes, when): 
         simulator, classifier, run = start_pair_mid_episode(watch, nodes, when)
         logs = []
         for _ in range(3):
-            kill9(classifier)
+            classifier.kill()
             before = len(watch.decided(run))
             killed = time.monotonic()
             logs.append(classifier.tail(40))
@@ -146,7 +141,7 @@ def test_simulator_killed_and_restarted_the_loop_resumes(domain, nodes, when):  
     with Watcher(domain) as watch:
         simulator, classifier, first = start_pair_mid_episode(watch, nodes, when)
         seen = watch.last_observation  # the report just sent: its episode was open in the world
-        kill9(simulator)
+        simulator.kill()
         simulator = nodes.start("simulator", auto_episodes=1000, **SIMULATOR)
         assert watch.spin_until(lambda: len(watch.runs) == 2 and len(watch.decided(watch.runs[1])) >= 6, 60.0), (
             simulator.tail() + classifier.tail())

@@ -39,6 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="classifier planner")
     p.add_argument("--episodes", type=int, default=20, help="number of episodes")
     p.add_argument("--targets", type=int, default=1, help="targets per episode, each with its own true model")
+    p.add_argument("--shards", type=int, default=1,
+                   help="classifier processes splitting the targets by a stable hash of their ids (default 1)")
     p.add_argument("--samples", "-N", type=int, default=1000, help="planner samples per decision")
     p.add_argument("--deadline", type=float, default=0.1, help="classifier deadline per step, seconds (0: none)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulator and the planners")
@@ -64,6 +66,10 @@ RECORDER_SETTLE_SECONDS = 3.0
 def run(args: argparse.Namespace) -> int:
     if args.episodes < 1 or args.targets < 1:
         raise CommandError("--episodes and --targets must be at least 1")
+    if args.shards < 1:
+        raise CommandError("--shards must be at least 1")
+    if args.shards > 1 and args.rerun:
+        raise CommandError("--rerun logs one classifier: give it with --shards 1")
     started = time.perf_counter()
     from ..nodes.episode_driver import EpisodeDriver  # rclpy only for this command
 
@@ -71,8 +77,9 @@ def run(args: argparse.Namespace) -> int:
     params = config_dir() / "params"
     common = {"scenario": args.scenario, "seed": args.seed, "overrides": args.set}
     true_model = {"true_model": args.true_model} if args.true_model else {}
-    # the first reports go out once the classifier, this driver and the recorder (if any) are matched
-    simulator = {**common, "n_targets": args.targets, "min_subscribers": 3 if args.record else 2, **true_model}
+    # the first reports go out once the classifiers, this driver and the recorder (if any) are matched
+    simulator = {**common, "n_targets": args.targets, "min_subscribers": args.shards + 1 + bool(args.record),
+                 **true_model}
     options = planner_options(args, args.planner)
     classifier = {**common, "planner": args.planner, "samples": args.samples, "deadline": float(args.deadline),
                   **options}
@@ -104,15 +111,15 @@ def run(args: argparse.Namespace) -> int:
         nodes = [
             NodeProcess("simulator_node", params / "simulator.yaml", simulator, {**os.environ, **ros_env},
                         Path(log_dir)),
-            NodeProcess("classifier_node", params / "classifier.yaml", classifier, {**os.environ, **ros_env},
-                        Path(log_dir)),
+            *classifier_processes(args.shards, params / "classifier.yaml", classifier, {**os.environ, **ros_env},
+                                  Path(log_dir)),
         ]
         if args.record:  # last in the list: stopped last, so it keeps the final decisions
             nodes.append(NodeProcess("recorder_node", params / "recorder.yaml", recorder, {**os.environ, **ros_env},
                                      Path(log_dir)))
         try:
             with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes]) as driver:
-                driver.wait_until_ready(STARTUP_TIMEOUT)
+                driver.wait_until_ready(STARTUP_TIMEOUT, classifiers=args.shards)
                 if args.record:
                     driver.wait_for_recorder(STARTUP_TIMEOUT, RECORDER_SETTLE_SECONDS)
                 startup = time.perf_counter() - started
@@ -125,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
                 node.stop()
     wall = time.perf_counter() - started
     summary = {"scenario": args.scenario, "planner": args.planner, "samples": args.samples, "options": options,
-               "episodes_per_target": args.episodes, "targets": args.targets, "domain_id": domain_id,
+               "episodes_per_target": args.episodes, "targets": args.targets, "shards": args.shards,
+               "domain_id": domain_id,
                **log.summary(wall), "latency_unit": "s", "startup_seconds": startup, "wall_seconds": wall}
     print_summary(summary)
     if args.json:
@@ -133,9 +141,19 @@ def run(args: argparse.Namespace) -> int:
     return 0 if summary["outcomes"][Outcome.TIMEOUT.name] == 0 else 1
 
 
+def classifier_processes(shards: int, params_file: Path, parameters: dict, env: dict, log_dir: Path
+                         ) -> list[NodeProcess]:
+    """One classifier, or ``shards`` of them (``classifier_0`` ...), each owning a stable hash share
+    of the target ids (parameters ``shard_index`` and ``shard_count``)."""
+    if shards == 1:
+        return [NodeProcess("classifier_node", params_file, parameters, env, log_dir)]
+    return [NodeProcess("classifier_node", params_file, {**parameters, "shard_index": k, "shard_count": shards},
+                        env, log_dir, node_name=f"classifier_{k}") for k in range(shards)]
+
+
 def print_summary(s: dict) -> None:
     print(f"{s['scenario']}: {s['episodes_per_target']} episodes x {s['targets']} target(s), planner {s['planner']}"
           + ("" if s['planner'] in ("exact", "heuristic") else f" ({s['samples']} samples)")
-          + f", ROS domain {s['domain_id']}")
+          + (f", {s['shards']} classifier shards" if s["shards"] > 1 else "") + f", ROS domain {s['domain_id']}")
     print("\n".join(summary_text(s, "observation stamp -> action stamp")))
     print(f"  wall time       {s['wall_seconds']:.1f} s (start-up {s['startup_seconds']:.1f} s)", flush=True)

@@ -47,6 +47,7 @@ from ..core.planner import PlanResult
 from ..core.solvers import PlannerSettings
 from ..online.planning_loop import Arrival, PlanningLoop, PlanningStats, arrival_of
 from ..online.reports import report_from_msg
+from ..online.shards import Shard
 from ..online.tracking import Decision, Update
 from . import diagnostics, messages
 from .classifier_params import CLASSIFIER_SPECS, NODE_NAME, effective_overrides, open_rerun_logger
@@ -92,9 +93,13 @@ class ClassifierNode(ManagedNode):
         """Load the problem, build the planning loop, warm the planner up; publishers and planning thread."""
         values = self.values
         problem = load_selected_problem(values, effective_overrides(values))
+        try:
+            shard = Shard(values["shard_index"], values["shard_count"])
+        except ValueError as err:
+            raise ParameterError(f"parameters shard_index/shard_count: {err}") from None
         self.loop = PlanningLoop(problem, PlannerSettings.from_parameters(values), self,
                                  target_ids=values["target_ids"], max_targets=values["max_targets"],
-                                 session_timeout=values["session_timeout"] or None)
+                                 session_timeout=values["session_timeout"] or None, shard=shard)
         self.get_logger().info(f"planner warmed up in {self.loop.warm_up():.2f} s")
         self.rerun_logger = open_rerun_logger(problem, values["rerun"])
         # The observation subscription first: a simulator that sees this node's action
@@ -116,6 +121,7 @@ class ClassifierNode(ManagedNode):
             + ", ".join(f"{v} >= {t:g}" for v, t in task.thresholds.items())
             + f"; H={task.horizon}, D={task.cost_bound:g}) with {values['planner']}, "
             f"{values['samples']} samples, deadline {values['deadline']:g} s"
+            + (f"; {self.loop.shard}" if self.loop.shard.count > 1 else "")
             + (f"; logging to rerun ({values['rerun']})" if values["rerun"] else ""))
 
     def activate(self) -> None:
@@ -170,6 +176,7 @@ class ClassifierNode(ManagedNode):
         values = {
             "targets open": stats.open_targets, "decisions": stats.decisions, "episodes decided": stats.decided,
             "rejected reports": stats.rejected, "dropped reports": stats.dropped,
+            "reports of other shards": stats.other_shard,
             "deadline misses": stats.deadline_misses, "planning failures": stats.failures,
             "latency p95 (s)": float(np.percentile(latencies, 95)) if latencies else 0.0,
             "deadline (s)": loop.deadline or 0.0, "planner": loop.settings.planner,

@@ -51,6 +51,10 @@ CLASSIFIER_SPECS = PROBLEM_SPECS + (
     Spec("target_ids", Parameter.Type.STRING_ARRAY, "accepted target ids; empty: any target announced at step 0"),
     Spec("max_targets", DEFAULT_MAX_TARGETS, "targets tracked at once, each with a planner: a new one evicts the "
          "least recently heard decided one and is refused when all are open", low=1, high=100_000),
+    Spec("shard_index", 0, "this classifier's share of the targets, 0 .. shard_count - 1 (docs/ros.md, Shards)",
+         low=0, high=9_999),
+    Spec("shard_count", 1, "classifiers that split the targets by a stable hash of their ids; 1: all targets",
+         low=1, high=10_000),
     Spec("session_timeout", 30.0, "seconds without a report after which an open episode ends ABORTED; 0: never",
          low=0.0, high=1e6),
     Spec("rerun", "", "live rerun logging: empty = off; 'spawn' (a new viewer), a rerun+http:// URL or a .rrd path"),

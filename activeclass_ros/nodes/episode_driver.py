@@ -124,11 +124,11 @@ class EpisodeDriver(IsolatedNode):
         self.log.truth(msg.target_id, msg.episode, dict(zip(msg.attribute_names, msg.attribute_values)), msg.model_name)
 
     # ------------------------------------------------------------------ waiting
-    def wait_until_ready(self, timeout: float, settle: float = SETTLE) -> None:
-        """Until the simulator's service and the classifier's action publisher are matched, then
-        :meth:`settle` ``settle`` seconds for the classifier's and simulator's side of them."""
+    def wait_until_ready(self, timeout: float, settle: float = SETTLE, classifiers: int = 1) -> None:
+        """Until the simulator's service and the action publishers of ``classifiers`` classifiers (shards)
+        are matched, then :meth:`settle` ``settle`` seconds for the classifiers' and simulator's side of them."""
         ready = self.spin_until(lambda: self.reset_client.service_is_ready()
-                                and self.action_sub.get_publisher_count() > 0
+                                and self.action_sub.get_publisher_count() >= classifiers
                                 and self.observation_sub.get_publisher_count() > 0, timeout)
         if not ready:
             raise DriverError(f"the simulator and classifier nodes did not come up within {timeout:g} s")

@@ -18,6 +18,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import yaml
+
 
 class DriverError(RuntimeError):
     """The nodes, or the driver's exchange with them, failed (printed as one line by the CLI)."""
@@ -77,22 +79,41 @@ def _die_with_parent() -> None:
         pass
 
 
+def renamed_params_file(params_file: Path, node: str, new_name: str, folder: Path) -> Path:
+    """A copy of ``params_file`` in ``folder`` whose sections for ``node`` (``/**/node``, ``node``)
+    are for ``new_name`` instead."""
+    sections = yaml.safe_load(params_file.read_text()) or {}
+    renamed = {(key.rsplit("/", 1)[0] + "/" + new_name if key.rsplit("/", 1)[-1] == node else key): value
+               for key, value in sections.items()}
+    path = folder / f"{new_name}.params.yaml"
+    path.write_text(yaml.safe_dump(renamed, sort_keys=False))
+    return path
+
+
 class NodeProcess:
     """One node executable run as ``python -m activeclass_ros.nodes.<module>``, logging to a file.
 
     ``parameters`` become ``-p name:=value``: a list as a YAML (JSON) sequence, left out when
     empty (an empty array has no type on the command line), anything else as its text.  A
-    ``namespace`` (``/r1``) moves the node and its (relative) topics.
+    ``namespace`` (``/r1``) moves the node and its (relative) topics; ``node_name`` renames the
+    node (``-r __node:=NAME``: two classifier shards in one namespace need two names).  The
+    params file's sections name the module's own node (``/**/classifier``), so a renamed node
+    gets a copy of the file (in ``log_dir``) whose sections name it.
     """
 
     def __init__(self, module: str, params_file: Path, parameters: dict[str, object], env: dict[str, str],
-                 log_dir: Path, namespace: str = ""):
-        self.name = module.removesuffix("_node")
+                 log_dir: Path, namespace: str = "", node_name: str = ""):
+        self.name = node_name or module.removesuffix("_node")
         self.log_path = log_dir / f"{self.name}{namespace.replace('/', '_')}.log"
+        self.killed = False
+        if node_name:
+            params_file = renamed_params_file(params_file, module.removesuffix("_node"), node_name, log_dir)
         command = [sys.executable, "-m", f"activeclass_ros.nodes.{module}", "--ros-args", "--params-file",
                    str(params_file)]
         if namespace:
             command += ["-r", f"__ns:={namespace}"]
+        if node_name:
+            command += ["-r", f"__node:={node_name}"]
         for key, value in parameters.items():
             if isinstance(value, (list, tuple)):
                 if not value:
@@ -109,6 +130,12 @@ class NodeProcess:
 
     def tail(self, lines: int = 15) -> str:
         return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+
+    def kill(self) -> None:
+        """SIGKILL (a crash, as the field has them), and wait for it; :attr:`killed` says so after."""
+        self.killed = True
+        self.process.send_signal(signal.SIGKILL)
+        self.process.wait(timeout=10)
 
     def stop(self) -> None:
         """SIGINT (a clean rclpy shutdown), then SIGKILL if it does not exit in time."""

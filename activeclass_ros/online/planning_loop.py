@@ -35,6 +35,7 @@ from ..core.problem import ClassificationProblem
 from ..core.solvers import PlannerSettings, make_planner
 from .deadlines import PlanQueue
 from .reports import TargetReport
+from .shards import Shard
 from .tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, Tracker, Update
 
 #: Seconds before the deadline that planning stops, for the belief update and publishing.
@@ -88,6 +89,7 @@ class PlanningStats:
     decided: int = 0  # episodes ended (decision messages)
     rejected: int = 0  # reports rejected
     dropped: int = 0  # reports dropped: inbox overflow, and what the middleware says it lost
+    other_shard: int = 0  # reports of targets another shard plans (left to it)
     deadline_misses: int = 0  # actions published after their deadline
     failures: int = 0  # plans that raised
     latencies: deque = field(default_factory=lambda: deque(maxlen=STATS_WINDOW))  # arrival -> action, s
@@ -128,15 +130,17 @@ class PlanningLoop:
     ``settings`` describes every target's planner (each with its own seed,
     :meth:`~activeclass_ros.core.solvers.PlannerSettings.for_target`); its ``time_limit`` is the
     per-report deadline.  ``target_ids``, ``max_targets`` and ``session_timeout`` go to the
-    :class:`~activeclass_ros.online.tracking.Tracker`.  :meth:`start` runs the planning thread,
+    :class:`~activeclass_ros.online.tracking.Tracker`; ``shard`` is this loop's share of the
+    targets (:mod:`~activeclass_ros.online.shards`): the reports of other targets are counted
+    and left to their shard.  :meth:`start` runs the planning thread,
     :meth:`stop` ends it; :meth:`submit`, :meth:`clear`, :meth:`retune`, :meth:`count_dropped`
     and :meth:`stats_copy` may be called from any thread.
     """
 
     def __init__(self, problem: ClassificationProblem, settings: PlannerSettings, output: LoopOutput, *,
                  target_ids: tuple[str, ...] = (), max_targets: int = DEFAULT_MAX_TARGETS,
-                 session_timeout: float | None = None):
-        self.problem, self.settings, self.output = problem, settings, output
+                 session_timeout: float | None = None, shard: Shard = Shard()):
+        self.problem, self.settings, self.output, self.shard = problem, settings, output, shard
         self.tracker = Tracker(problem, self._planner_of, target_ids, max_targets, session_timeout)
         self.inbox_limit = INBOX_PER_TARGET * max_targets
         self._wakeup = threading.Condition()
@@ -180,7 +184,12 @@ class PlanningLoop:
             self._thread = None
 
     def submit(self, arrival: Arrival) -> None:
-        """Queue one report; the oldest are dropped (counted) when the inbox is full."""
+        """Queue one report; the oldest are dropped (counted) when the inbox is full.  A report of
+        another shard's target is counted and left to that shard."""
+        if not self.shard.owns(arrival.report.target_id):
+            with self._stats_lock:
+                self.stats.other_shard += 1
+            return
         with self._wakeup:
             self._inbox.append(arrival)
             overflow = len(self._inbox) - self.inbox_limit

@@ -21,6 +21,8 @@
     keep_statistics: true   # MCTS: keep the node statistics across episodes (warm first decisions)
     # target_ids: ["t0", "t1"]     # accepted targets; unset: any target announced at step 0
     max_targets: 100        # targets tracked at once (a planner each); a decided one is evicted for a new one
+    shard_index: 0          # this classifier's share of the targets (0 .. shard_count - 1)
+    shard_count: 1          # classifiers splitting the targets by a stable hash of their ids; 1: all
     session_timeout: 30.0   # seconds without a report before an open episode ends ABORTED; 0: never
     rerun: ""               # live rerun logging: "" off | spawn | rerun+http://127.0.0.1:9876/proxy | run.rrd
     autostart: true         # configure and activate at start; false: wait for `ros2 lifecycle set`
