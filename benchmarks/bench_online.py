@@ -10,8 +10,9 @@ one :class:`~activeclass_ros.online.tracking.Tracker` with the node's default ``
 after one warm-up decision (the node's, which loads the compiled kernels): the RSS growth of
 that process (MiB) after the first ``max_targets`` ids and after all.
 
-Usage: ``.venv/bin/python benchmarks/bench_online.py [--scenario intruder] [--targets 1 5 20 50]
-[--episodes 3] [--ids 10000]``.  On a shared 2-core machine the latencies depend on what the
+With ``--shards 1 2`` each count runs with one classifier and with two shards (their RSS
+added up).  Usage: ``.venv/bin/python benchmarks/bench_online.py [--scenario intruder]
+[--targets 1 5 20 50] [--shards 1 2] [--episodes 3] [--ids 10000]``.  On a shared 2-core machine the latencies depend on what the
 other jobs leave free (the load average is printed).
 """
 
@@ -26,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from activeclass_ros.nodes.processes import NodeProcess, claim_domain, isolated_environment
+from activeclass_ros.nodes.processes import NodeProcess, claim_domain, classifier_processes, isolated_environment
 from activeclass_ros.domains.scenarios import config_dir, load_problem
 from activeclass_ros.online.simulation import SimulatedTarget
 from activeclass_ros.core.solvers import PlannerSettings, target_planners
@@ -42,8 +43,8 @@ def rss_mib(pid: int | str = "self") -> float:
     raise RuntimeError("no VmRSS in /proc status")
 
 
-def loop(scenario: str, targets: int, episodes: int, deadline: float) -> dict:
-    """Latency and RSS of one run of the two nodes with ``targets`` targets."""
+def loop(scenario: str, targets: int, episodes: int, deadline: float, shards: int = 1) -> dict:
+    """Latency and RSS of one run of the simulator and ``shards`` classifiers with ``targets`` targets."""
     from activeclass_ros.nodes.episode_driver import EpisodeDriver
 
     os.environ.update(isolated_environment(0))
@@ -52,19 +53,19 @@ def loop(scenario: str, targets: int, episodes: int, deadline: float) -> dict:
     with lock, tempfile.TemporaryDirectory(prefix="bench-online-") as log_dir:
         common = {"scenario": scenario}
         nodes = [NodeProcess("simulator_node", PARAMS / "simulator.yaml",
-                             {**common, "n_targets": targets, "min_subscribers": 2}, env, Path(log_dir)),
-                 NodeProcess("classifier_node", PARAMS / "classifier.yaml",
-                             {**common, "deadline": deadline}, env, Path(log_dir))]
+                             {**common, "n_targets": targets, "min_subscribers": shards + 1}, env, Path(log_dir)),
+                 *classifier_processes(shards, PARAMS / "classifier.yaml", {**common, "deadline": deadline}, env,
+                                       Path(log_dir))]
         try:
             with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes]) as driver:
-                driver.wait_until_ready(60.0)
+                driver.wait_until_ready(60.0, classifiers=shards)
                 log = driver.run_episodes(episodes, tuple(f"t{k}" for k in range(targets)), 120.0)
-                rss = rss_mib(nodes[1].process.pid)
+                rss = sum(rss_mib(node.process.pid) for node in nodes[1:])
         finally:
             for node in nodes:
                 node.stop()
     s = log.summary()
-    return {"targets": targets, "episodes": s["episodes"], "decisions": s["decisions"],
+    return {"targets": targets, "shards": shards, "episodes": s["episodes"], "decisions": s["decisions"],
             "latency_p50": s["latency_p50"], "latency_p95": s["latency_p95"], "latency_max": s["latency_max"],
             "mean_simulations": s["mean_simulations"], "outcomes": {k: v for k, v in s["outcomes"].items() if v},
             "classifier_rss_mib": round(rss, 1)}
@@ -105,11 +106,13 @@ def main() -> None:
     parser.add_argument("--scenario", default="intruder")
     parser.add_argument("--targets", type=int, nargs="+", default=[1, 5, 20, 50])
     parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--shards", type=int, nargs="+", default=[1], help="classifier shards (each count in turn)")
     parser.add_argument("--deadline", type=float, default=0.1)
     parser.add_argument("--ids", type=int, default=10_000)
     args = parser.parse_args()
     out = {"scenario": args.scenario, "deadline": args.deadline, "load_average": os.getloadavg(),
-           "loop": [loop(args.scenario, n, args.episodes, args.deadline) for n in args.targets]}
+           "loop": [loop(args.scenario, n, args.episodes, args.deadline, shards)
+                    for n in args.targets for shards in args.shards]}
     if args.ids:
         out["many_ids"] = many_ids(args.scenario, args.ids, args.deadline)
     print(json.dumps(out))

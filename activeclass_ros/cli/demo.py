@@ -21,7 +21,7 @@ from ..core.outcome import Outcome
 from ..core.solvers import PLANNER_NAMES
 from ..core.summary import summary_text
 from ..domains.scenarios import SCENARIOS, config_dir, parse_overrides
-from ..nodes.processes import DriverError, NodeProcess, claim_domain, isolated_environment
+from ..nodes.processes import DriverError, NodeProcess, claim_domain, classifier_processes, isolated_environment
 from . import CommandError
 from .common import add_planner_option_arguments, planner_options, print_json
 
@@ -139,16 +139,6 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     return 0 if summary["outcomes"][Outcome.TIMEOUT.name] == 0 else 1
-
-
-def classifier_processes(shards: int, params_file: Path, parameters: dict, env: dict, log_dir: Path
-                         ) -> list[NodeProcess]:
-    """One classifier, or ``shards`` of them (``classifier_0`` ...), each owning a stable hash share
-    of the target ids (parameters ``shard_index`` and ``shard_count``)."""
-    if shards == 1:
-        return [NodeProcess("classifier_node", params_file, parameters, env, log_dir)]
-    return [NodeProcess("classifier_node", params_file, {**parameters, "shard_index": k, "shard_count": shards},
-                        env, log_dir, node_name=f"classifier_{k}") for k in range(shards)]
 
 
 def print_summary(s: dict) -> None:

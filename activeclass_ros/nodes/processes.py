@@ -146,3 +146,13 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+
+
+def classifier_processes(shards: int, params_file: Path, parameters: dict, env: dict, log_dir: Path
+                         ) -> list[NodeProcess]:
+    """One classifier, or ``shards`` of them (``classifier_0`` ...), each owning a stable hash share
+    of the target ids (parameters ``shard_index`` and ``shard_count``)."""
+    if shards == 1:
+        return [NodeProcess("classifier_node", params_file, parameters, env, log_dir)]
+    return [NodeProcess("classifier_node", params_file, {**parameters, "shard_index": k, "shard_count": shards},
+                        env, log_dir, node_name=f"classifier_{k}") for k in range(shards)]
