@@ -43,7 +43,9 @@ from ..core.model import HMMDP, ModelError, Task
 from ..core.model_file import model_from_dict
 from .config import ConfigReader
 from .env import Detection
-from .grid import Cell, Grid, parse_ascii_map
+from .georef import Georeference
+from .grid import FREE, OBSTACLE, Cell, Grid, parse_ascii_map
+from .nav2_map import SiteMap, load_nav2_map
 
 #: Map characters beyond ``.`` and ``#``: sensitive zone, hiding cell, start cell.
 GREEN, HIDING, START = "G", "H", "S"
@@ -51,7 +53,10 @@ ACTIONS = ("observe", "alarm")  # a1, a2
 CLASSES = ("human", "animal")  # class 1, class 2
 #: The uniform choice among the four moves, over the outcomes (north, east, south, west, stay).
 UNIFORM_MOVES = np.array([0.25, 0.25, 0.25, 0.25, 0.0])
-CONFIG_KEYS = {"name", "map", "gamma", "animal_wander", "costs", "thresholds", "prior", "horizon", "cost_bound"}
+CONFIG_KEYS = {"name", "map", "gamma", "animal_wander", "costs", "thresholds", "prior", "horizon", "cost_bound",
+               "map_file", "sensitive", "hiding", "start"}
+#: Keys that name the map's special cells instead of its letters (``null``: the letter's cells).
+PLACE_KEYS = {"sensitive": GREEN, "hiding": HIDING, "start": START}
 
 
 @dataclass(frozen=True)
@@ -63,24 +68,66 @@ class IntruderLayout:
     hiding: Cell
     start: Cell
     state_cells: tuple[Cell, ...]  # state index -> cell
+    #: Where the grid lies in the map frame, for a map loaded from a ``map_file``; ``None`` for an
+    #: ASCII map (the classifier's ``map_resolution``/``map_origin`` parameters place it).
+    georeference: Georeference | None = None
 
     @staticmethod
-    def from_ascii(rows: list[str]) -> "IntruderLayout":
+    def from_ascii(rows: list[str], places: dict[str, Any] | None = None) -> "IntruderLayout":
+        """The layout of an ASCII map; ``places`` (``sensitive``/``hiding``/``start`` as cells) replace
+        the map's letters where given."""
         grid, marks = parse_ascii_map(rows, GREEN + HIDING + START, where="intruder.map")
+        marks.update(_places(places or {}, None))
+        return IntruderLayout.on_grid(grid, marks, "intruder.map")
+
+    @staticmethod
+    def from_site(site: SiteMap, places: dict[str, Any]) -> "IntruderLayout":
+        """The layout of a Nav2 map (:mod:`.nav2_map`): its free cells, and the sensitive zone, hiding
+        and start cells of ``places`` (cells, or metric polygons and points); free cells not connected
+        to the start cell are obstacles (a real map has pockets the target cannot reach)."""
+        missing = [key for key in PLACE_KEYS if places.get(key) is None]
+        if missing:
+            raise ModelError(f"intruder: with map_file, set {', '.join(missing)} (cells, or a polygon / a point in "
+                             "metres; docs/scenarios.md)")
+        marks = _places(places, site.georeference)
+        grid = Grid(site.blocked.copy())
+        start = marks[START]
+        if len(start) == 1 and grid.is_free(start[0]):
+            labels = grid.components()
+            grid.blocked[labels.reshape(grid.blocked.shape) != labels[grid.index(start[0])]] = True
+        return IntruderLayout.on_grid(Grid(grid.blocked), marks, f"intruder.map_file {str(site.path)!r}",
+                                      site.georeference)
+
+    @staticmethod
+    def on_grid(grid: Grid, marks: dict[str, list[Cell]], where: str,
+                georeference: Georeference | None = None) -> "IntruderLayout":
         for mark, what in ((HIDING, "hiding cell"), (START, "start cell")):
             if len(marks[mark]) != 1:
-                raise ModelError(f"intruder.map: needs exactly one {what} {mark!r}, found {len(marks[mark])}")
+                raise ModelError(f"{where}: needs exactly one {what} {mark!r}, found {len(marks[mark])}")
         if not marks[GREEN]:
-            raise ModelError(f"intruder.map: needs at least one sensitive cell {GREEN!r}")
+            raise ModelError(f"{where}: needs at least one sensitive cell {GREEN!r}")
+        for mark, what in ((GREEN, "sensitive"), (HIDING, "hiding"), (START, "start")):
+            for cell in marks[mark]:
+                if not grid.is_free(cell):
+                    raise ModelError(f"{where}: {what} cell {cell} is not a free cell of the "
+                                     f"{grid.n_rows}x{grid.n_cols} map")
         if marks[START][0] in marks[GREEN]:
-            raise ModelError("intruder.map: the start cell must not be in S_green")
+            raise ModelError(f"{where}: the start cell must not be in S_green")
         labels = grid.components()
         free = grid.free_cells
         if len(set(labels[free].tolist())) != 1:
             lonely = grid.cell(free[labels[free] != labels[grid.index(marks[START][0])]][0])
-            raise ModelError(f"intruder.map: free cell {lonely} is not connected to the start cell")
+            raise ModelError(f"{where}: free cell {lonely} is not connected to the start cell")
         cells = tuple(grid.cell(i) for i in free)
-        return IntruderLayout(grid, tuple(marks[GREEN]), marks[HIDING][0], marks[START][0], cells)
+        return IntruderLayout(grid, tuple(marks[GREEN]), marks[HIDING][0], marks[START][0], cells, georeference)
+
+    def ascii_rows(self) -> list[str]:
+        """The map in the ASCII form of ``config/scenarios/intruder.yaml``."""
+        rows = [[OBSTACLE if b else FREE for b in row] for row in self.grid.blocked]
+        for cells, mark in ((self.green, GREEN), ((self.hiding,), HIDING), ((self.start,), START)):
+            for r, c in cells:
+                rows[r][c] = mark
+        return ["".join(row) for row in rows]
 
     @staticmethod
     def state_label(cell: Cell) -> str:
@@ -124,7 +171,12 @@ def intruder_model(config: dict[str, Any]) -> tuple[dict[str, Any], IntruderLayo
     """The model-file mapping of an intruder configuration (validated key by key) and its map."""
     read = ConfigReader(config, "intruder")
     read.check_keys(CONFIG_KEYS)
-    layout = IntruderLayout.from_ascii(read.raw("map"))
+    places = {key: read.config.get(key) for key in PLACE_KEYS}
+    map_file = read.config.get("map_file") or ""
+    if not isinstance(map_file, str):
+        raise read.fail("map_file", f"{map_file!r} is not a file name")
+    layout = (IntruderLayout.from_site(load_nav2_map(map_file), places) if map_file
+              else IntruderLayout.from_ascii(read.raw("map"), places))
     gamma = read.number("gamma", 0.0, 1.0)
     wander = read.number("animal_wander", 0.0, 1.0)
     costs = {a: read.number(f"costs.{a}", 0.0) for a in read.mapping("costs", ACTIONS)}
@@ -169,7 +221,8 @@ def intruder_model(config: dict[str, Any]) -> tuple[dict[str, Any], IntruderLayo
             "horizon": read.integer("horizon"),
             "cost_bound": None if math.isinf(cost_bound) else cost_bound,
         },
-        "metadata": {"scenario": "intruder", "map": list(read.raw("map")), "gamma": gamma, "animal_wander": wander},
+        "metadata": {"scenario": "intruder", "map": layout.ascii_rows(), "gamma": gamma, "animal_wander": wander,
+                     **({"map_file": map_file} if map_file else {})},
     }
     return data, layout
 
@@ -200,3 +253,40 @@ class IntruderProblem(ExplicitProblem):
     def detections(self, state: int, observation: int) -> tuple[Detection, ...]:
         return ()
 
+
+def _places(places: dict[str, Any], georeference: Georeference | None) -> dict[str, list[Cell]]:
+    """The cells of the ``sensitive`` (``{cells: [[row, col], ...]}`` or ``{polygon: [[x, y], ...]}``),
+    ``hiding`` and ``start`` (``{cell: [row, col]}`` or ``{point: [x, y]}``) keys given, by map letter;
+    metric forms need a georeferenced map."""
+    out: dict[str, list[Cell]] = {}
+    for key, mark in PLACE_KEYS.items():
+        spec = places.get(key)
+        if spec is None:
+            continue
+        forms = ("cells", "polygon") if key == "sensitive" else ("cell", "point")
+        if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in forms:
+            raise ModelError(f"intruder.{key}: {spec!r} must be {{{forms[0]}: ...}} or {{{forms[1]}: ...}}")
+        form, value = next(iter(spec.items()))
+        if form in ("polygon", "point") and georeference is None:
+            raise ModelError(f"intruder.{key}: a {form} in metres needs a map_file (an ASCII map has no "
+                             f"georeference; give {forms[0]})")
+        if form == "polygon":
+            cells = georeference.polygon_cells(value)
+        else:
+            try:
+                numbers = [[float(v) for v in pair] for pair in (value if form == "cells" else [value])]
+            except (TypeError, ValueError):
+                raise ModelError(f"intruder.{key}: {spec!r} is not {form} of numbers") from None
+            if not all(len(pair) == 2 for pair in numbers):
+                raise ModelError(f"intruder.{key}: {spec!r}: each {form[:4]} has two numbers")
+            if form == "point":
+                cell = georeference.cell_of(*numbers[0])
+                if cell is None:
+                    raise ModelError(f"intruder.{key}: point {value!r} is outside the map ({georeference.describe()})")
+                cells = [cell]
+            else:
+                cells = [(int(r), int(c)) for r, c in numbers]
+        if not cells:
+            raise ModelError(f"intruder.{key}: {spec!r} names no cell")
+        out[mark] = cells
+    return out

@@ -18,3 +18,9 @@ thresholds: {human: 0.9, animal: 0.9}  # lambda per class
 prior: {human: 0.5, animal: 0.5}       # b_hat(s_hat)
 horizon: 6            # H
 cost_bound: 8         # D (null: no bound)
+# A site's Nav2 map instead of `map` (docs/field.md): a map_server YAML file (PGM or PNG image); its
+# resolution and origin are then the georeference. With it, give the special cells below.
+map_file: ""
+sensitive: null       # S_green: {cells: [[row, col], ...]} or {polygon: [[x, y], ...]} (metres); null: the 'G's
+hiding: null          # {cell: [row, col]} or {point: [x, y]}; null: the 'H'
+start: null           # {cell: [row, col]} or {point: [x, y]}; null: the 'S'

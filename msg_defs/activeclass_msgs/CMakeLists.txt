@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlannedAction.msg"
   "msg/ClassificationDecision.msg"
   "msg/GroundTruth.msg"
+  "msg/TargetPosition.msg"
   "srv/ResetEpisode.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )
