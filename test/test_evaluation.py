@@ -129,7 +129,7 @@ def test_one_summary_counts_goal_correct_and_wrong_apart():
     assert (s["episodes"], s["classified"], s["correct"], s["wrong"]) == (4, 2, 1, 1)
     assert (s["classified_rate"], s["correct_rate"], s["wrong_rate"]) == (0.5, 0.25, 0.25)
     assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "HORIZON_REACHED": 0, "COST_EXHAUSTED": 0,
-                             "TIMEOUT": 1, "ABORTED": 0}
+                             "TIMEOUT": 1, "ABORTED": 0, "MODEL_MISMATCH": 0}
     assert s["mean_cost"] == pytest.approx(7.0 / 3) and s["mean_steps"] == pytest.approx(7 / 3)  # decided only
     assert s["decisions"] == 4 and s["mean_simulations"] == pytest.approx(35 / 4)
     assert s["latency_max"] == 0.4 and s["latency_p50"] == pytest.approx(0.25)

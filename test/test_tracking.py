@@ -402,7 +402,7 @@ def test_episode_log_summary():
     assert (s["correct_rate"], s["classified_rate"], s["wrong_rate"]) == (0.25, 0.5, 0.25)
     assert s["correct_ci90"] == pytest.approx([0.0579, 0.6438], abs=1e-4)  # Wilson, 1 of 4, z = 1.645
     assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "HORIZON_REACHED": 0, "COST_EXHAUSTED": 0,
-                             "TIMEOUT": 1, "ABORTED": 0}
+                             "TIMEOUT": 1, "ABORTED": 0, "MODEL_MISMATCH": 0}
     assert s["mean_steps"] == 2.0 and s["mean_cost"] == 2.0  # the three decided episodes
     assert s["latency_p50"] == pytest.approx(0.02) and s["latency_max"] == pytest.approx(0.03)
     assert s["planning_time_p95"] == pytest.approx(0.005)
@@ -415,7 +415,8 @@ def test_constants_match_the_messages():
     assert {o.name: c for o, c in DECISION_OUTCOMES.items()} == {
         "CLASSIFIED": msg.ClassificationDecision.CLASSIFIED, "UNSAFE": msg.ClassificationDecision.UNSAFE,
         "COST_EXHAUSTED": msg.ClassificationDecision.COST_EXHAUSTED,
-        "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED, "ABORTED": msg.ClassificationDecision.ABORTED}
+        "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED, "ABORTED": msg.ClassificationDecision.ABORTED,
+        "MODEL_MISMATCH": msg.ClassificationDecision.MODEL_MISMATCH}
     for outcome, constant in DECISION_OUTCOMES.items():
         assert decision_outcome(msg.ClassificationDecision(outcome=constant)) == outcome
     assert (BeliefStatus.OK, BeliefStatus.REJECTED, BeliefStatus.TERMINAL) == (

@@ -100,7 +100,7 @@ class EpisodeResult:
     @property
     def decided(self) -> bool:
         """The episode ended with a decision (not timed out or aborted)."""
-        return self.outcome not in (Outcome.TIMEOUT, Outcome.ABORTED, Outcome.OPEN)
+        return self.outcome not in (Outcome.TIMEOUT, Outcome.ABORTED, Outcome.MODEL_MISMATCH, Outcome.OPEN)
 
 
 def play_episode(problem: ClassificationProblem, planner: Planner, world: ModelWorld,

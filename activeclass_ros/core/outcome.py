@@ -17,9 +17,10 @@ nodes at once; every planner, the belief graph, the exact solver, the online tra
 evaluation call it.  The compiled kernels store and compare the integer values of
 :class:`Outcome` (the ``*_CODE`` constants below: numba folds them as compile-time ints).
 
-Two more members describe a *target episode* online, never a node: ``TIMEOUT`` (no decision
-arrived in time) and ``ABORTED`` (the episode was cut short, for example because the
-simulator restarted).  The ``outcome`` constants of ``activeclass_msgs/ClassificationDecision``
+Three more members describe a *target episode* online, never a node: ``TIMEOUT`` (no decision
+arrived in time), ``ABORTED`` (the episode was cut short, for example because the
+simulator restarted) and ``MODEL_MISMATCH`` (position mode: the target's positions were impossible
+under every model more often than ``mismatch_limit`` allows, ``docs/field.md``).  The ``outcome`` constants of ``activeclass_msgs/ClassificationDecision``
 map to this enum in one place, :mod:`activeclass_ros.nodes.messages`.
 """
 
@@ -42,6 +43,7 @@ class Outcome(IntEnum):
     COST_EXHAUSTED = 4  # no affordable action
     TIMEOUT = 5  # online only: no decision arrived
     ABORTED = 6  # online only: the episode was cut short
+    MODEL_MISMATCH = 7  # online only (position mode): the target moved unlike every model too often
 
     @property
     def value_of_node(self) -> float:
@@ -51,7 +53,7 @@ class Outcome(IntEnum):
 
 #: The ways an episode fails, in the order the rule tests them (then the online-only ones).
 FAILURES: tuple[Outcome, ...] = (Outcome.UNSAFE, Outcome.HORIZON_REACHED, Outcome.COST_EXHAUSTED,
-                                 Outcome.TIMEOUT, Outcome.ABORTED)
+                                 Outcome.TIMEOUT, Outcome.ABORTED, Outcome.MODEL_MISMATCH)
 
 #: One line per terminal outcome: why no planning happens at such a node.
 REASONS = {

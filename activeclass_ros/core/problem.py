@@ -325,6 +325,12 @@ class ClassificationProblem(ABC):
             )
         return joint / total
 
+    def resynchronised(self, node: Node, action: int, next_state: int) -> Node:
+        """The node after a transition no model explains, where the world is trusted over the model
+        (the position mode's mismatch policy, ``docs/field.md``): the state is the observed one, the
+        belief is kept (eq. (2) is undefined at zero likelihood), cost (eq. (3)) and step advance."""
+        return self.step_node(node, action, next_state, -1, node.belief)
+
     def observe(self, node: Node, action: int, next_state: int, observation: int) -> Node:
         """The one belief step of every online loop: the node reached from ``node`` after ``action``
         when ``next_state`` and ``observation`` are observed -- the posterior of eq. (2) and the

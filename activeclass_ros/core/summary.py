@@ -9,7 +9,7 @@ Fields (rates are over ``episodes``; documented in ``docs/semantics.md``):
 * ``wrong`` / ``wrong_rate`` -- classified, with a value the true model does not have;
 * ``outcomes`` -- episodes per :class:`~activeclass_ros.core.outcome.Outcome` name (every
   terminal outcome listed, zeros included): ``CLASSIFIED``, the failure causes ``UNSAFE``,
-  ``HORIZON_REACHED``, ``COST_EXHAUSTED``, and online ``TIMEOUT`` / ``ABORTED``;
+  ``HORIZON_REACHED``, ``COST_EXHAUSTED``, and online ``TIMEOUT`` / ``ABORTED`` / ``MODEL_MISMATCH``;
 * ``mean_cost`` / ``mean_steps`` -- over the decided episodes (``None`` if there is none);
 * ``decisions`` -- planner calls; ``mean_simulations`` -- simulations per decision;
 * ``latency_p50`` / ``latency_p95`` / ``latency_max`` -- seconds per decision (planner time

@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -61,7 +61,9 @@ from ..core.model import THRESHOLD_TOLERANCE, Task
 from ..core.problem import ClassificationProblem, Expansion, Node, _cost_slack
 from .config import ConfigReader
 from .env import Detection
+from .georef import Georeference
 from .grid import MOVES, Cell, Grid, line_cells, line_of_sight, random_obstacles
+from .nav2_map import SiteMap, load_nav2_map
 from .wildlife_kernels import _accuracies, _default_action, _expand, _likelihood_table, _pair_accuracy, _rollout
 
 TYPES = ("kangaroo", "other")
@@ -69,7 +71,7 @@ ANIMALS = ("animal_1", "animal_2")
 ACTIONS = tuple(name for name, _ in MOVES)
 ATTRIBUTES = ("joint",) + ANIMALS
 CONFIG_KEYS = {"name", "grid_size", "obstacle_density", "seed", "attribute", "threshold", "kangaroo_prior",
-               "max_accuracy", "accuracy_decay", "horizon", "cost_bound"}
+               "max_accuracy", "accuracy_decay", "horizon", "cost_bound", "map_file"}
 #: The largest grid whose joint state fits the int64 encoding comfortably.
 MAX_GRID_SIZE = 1000
 #: The default policy's cache of distance fields: at most this many targets' fields ...
@@ -107,15 +109,27 @@ class WildlifeLayout:
     animal_starts: tuple[Cell, Cell]
     animal_axes: tuple[int, int]
     animal_headings: tuple[int, int]  # 0: towards +row/+col, 1: towards -row/-col
+    #: Where the grid lies in the map frame, for a ``map_file`` map; ``None`` for a drawn grid.
+    georeference: Georeference | None = None
 
     @staticmethod
     def random(size: int, density: float, seed: int) -> "WildlifeLayout":
         """Draw a layout; the UAV starts in the largest connected free region."""
         rng = np.random.default_rng(seed)
-        grid = random_obstacles(size, density, rng)
+        return WildlifeLayout.on_grid(random_obstacles(size, density, rng), rng, f"seed {seed} gives a grid")
+
+    @staticmethod
+    def on_site(site: SiteMap, seed: int) -> "WildlifeLayout":
+        """A Nav2 map's obstacles (:mod:`.nav2_map`: occupied and unknown cells), the starts drawn from ``seed``."""
+        layout = WildlifeLayout.on_grid(Grid(site.blocked), np.random.default_rng(seed), f"map_file {str(site.path)!r} has")
+        return replace(layout, georeference=site.georeference)
+
+    @staticmethod
+    def on_grid(grid: Grid, rng: np.random.Generator, where: str) -> "WildlifeLayout":
+        """The UAV's start in the largest connected free region, the animals' starts, axes and headings."""
         free = grid.free_cells
         if len(free) == 0:
-            raise ValueError(f"wildlife: seed {seed} gives a grid without free cells (lower obstacle_density)")
+            raise ValueError(f"wildlife: {where} without free cells (lower obstacle_density)")
         labels = grid.components()
         largest = np.bincount(labels[free]).argmax()
         uav = grid.cell(rng.choice(free[labels[free] == largest]))
@@ -348,7 +362,17 @@ class WildlifeProblem(ClassificationProblem):
         read = ConfigReader(config, "wildlife")
         read.check_keys(CONFIG_KEYS)
         size = read.integer("grid_size", 2, MAX_GRID_SIZE)
-        layout = WildlifeLayout.random(size, read.number("obstacle_density", 0.0, 0.9), read.integer("seed"))
+        map_file = read.config.get("map_file") or ""
+        if not isinstance(map_file, str):
+            raise read.fail("map_file", f"{map_file!r} is not a file name")
+        if map_file:  # the site's obstacles instead of grid_size and obstacle_density
+            site = load_nav2_map(map_file)
+            if max(site.blocked.shape) > MAX_GRID_SIZE:
+                raise read.fail("map_file", f"{site.blocked.shape[0]}x{site.blocked.shape[1]} cells: at most "
+                                            f"{MAX_GRID_SIZE} a side")
+            layout = WildlifeLayout.on_site(site, read.integer("seed"))
+        else:
+            layout = WildlifeLayout.random(size, read.number("obstacle_density", 0.0, 0.9), read.integer("seed"))
         detection = DetectionModel(read.number("max_accuracy", 0.5, 1.0), read.number("accuracy_decay", 0.0))
         attribute = read.raw("attribute")
         if attribute not in ATTRIBUTES:

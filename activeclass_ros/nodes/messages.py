@@ -27,6 +27,7 @@ DECISION_OUTCOMES = {
     Outcome.COST_EXHAUSTED: ClassificationDecision.COST_EXHAUSTED,
     Outcome.HORIZON_REACHED: ClassificationDecision.HORIZON_REACHED,
     Outcome.ABORTED: ClassificationDecision.ABORTED,
+    Outcome.MODEL_MISMATCH: ClassificationDecision.MODEL_MISMATCH,
 }
 _OUTCOMES_BY_CONSTANT = {constant: outcome for outcome, constant in DECISION_OUTCOMES.items()}
 

@@ -16,7 +16,12 @@ everything else happens on the loop's one planning thread:
 * every :data:`EXPIRE_PERIOD` seconds the sessions silent for ``session_timeout`` end ``ABORTED``;
 * a retune (new planner settings or thresholds, :meth:`PlanningLoop.retune`) applies between
   two decisions;
-* latencies (arrival -> action), simulations and counts go to :class:`PlanningStats`.
+* latencies (arrival -> action), simulations and counts go to :class:`PlanningStats`;
+* in position mode (``positions``, :mod:`~activeclass_ros.online.positions`) each arrival is a
+  tracker's position: the :class:`~activeclass_ros.online.positions.PositionFeed` checks it and
+  makes it the target's next step (or rejects it), the tracker re-synchronises a step impossible
+  under every model (counted as a mismatch) and answers the positions of a decided episode
+  ``terminal`` (counted as ignored); each accepted step goes to :meth:`LoopOutput.position_step`.
 
 What the loop produces goes to a :class:`LoopOutput` (the node publishes it as messages); the
 loop itself never touches ROS, so it runs and is tested in plain Python.
@@ -34,6 +39,7 @@ from ..core.planner import PlanResult
 from ..core.problem import ClassificationProblem
 from ..core.solvers import PlannerSettings, make_planner
 from .deadlines import PlanQueue
+from .positions import PositionFeed, PositionInput, PositionRejected, PositionReport
 from .reports import TargetReport
 from .tracking import DEFAULT_MAX_TARGETS, BeliefStatus, Decision, Tracker, Update
 
@@ -55,13 +61,15 @@ class Arrival(Generic[Message]):
     """One report as it arrived: what it says, its reception time (``perf_counter``, and ns since
     the epoch) and the message it came in (kept for the output, e.g. to log it)."""
 
-    report: TargetReport
+    report: TargetReport | PositionReport
     perf: float
     received_ns: int
     msg: Message | None = None
+    #: Position mode: the position this arrival was (``report`` is then the step it made).
+    position: PositionReport | None = None
 
 
-def arrival_of(report: TargetReport, msg: Message, info: Any) -> Arrival[Message]:
+def arrival_of(report: TargetReport | PositionReport, msg: Message, info: Any) -> Arrival[Message]:
     """When ``msg`` (carrying ``report``) arrived: the middleware's reception stamp
     (``info["received_timestamp"]``, ns), mapped onto ``perf_counter``; now when the middleware
     gives none (or one from the future)."""
@@ -90,6 +98,8 @@ class PlanningStats:
     dropped: int = 0  # reports dropped: inbox overflow, and what the middleware says it lost
     deadline_misses: int = 0  # actions published after their deadline
     failures: int = 0  # plans that raised
+    mismatches: int = 0  # position mode: steps impossible under every model (re-synchronised)
+    ignored: int = 0  # position mode: positions of an episode already decided
     latencies: deque = field(default_factory=lambda: deque(maxlen=STATS_WINDOW))  # arrival -> action, s
     simulations: deque = field(default_factory=lambda: deque(maxlen=STATS_WINDOW))
 
@@ -121,6 +131,10 @@ class LoopOutput(Protocol):
         """Log ``text`` at ``level`` (``info``, ``warning``, ``error``); a warning with ``throttle`` at most
         once per ``throttle`` seconds."""
 
+    def position_step(self, arrival: Arrival) -> Any:
+        """Position mode only: publish the step that the position ``arrival.position`` made
+        (``arrival.report``), before its answer."""
+
 
 class PlanningLoop:
     """The classifier's scheduler: inbox, belief updates, earliest-deadline planning, expiry, retuning.
@@ -130,14 +144,18 @@ class PlanningLoop:
     per-report deadline.  ``target_ids``, ``max_targets`` and ``session_timeout`` go to the
     :class:`~activeclass_ros.online.tracking.Tracker`.  :meth:`start` runs the planning thread,
     :meth:`stop` ends it; :meth:`submit`, :meth:`clear`, :meth:`retune`, :meth:`count_dropped`
-    and :meth:`stats_copy` may be called from any thread.
+    and :meth:`stats_copy` may be called from any thread.  With ``positions`` the loop takes
+    positions (:class:`~activeclass_ros.online.positions.PositionReport` arrivals) instead of reports.
     """
 
     def __init__(self, problem: ClassificationProblem, settings: PlannerSettings, output: LoopOutput, *,
                  target_ids: tuple[str, ...] = (), max_targets: int = DEFAULT_MAX_TARGETS,
-                 session_timeout: float | None = None):
+                 session_timeout: float | None = None, positions: PositionInput | None = None):
         self.problem, self.settings, self.output = problem, settings, output
-        self.tracker = Tracker(problem, self._planner_of, target_ids, max_targets, session_timeout)
+        self.tracker = Tracker(problem, self._planner_of, target_ids, max_targets, session_timeout,
+                               mismatch_limit=None if positions is None else positions.mismatch_limit)
+        self.feed = None if positions is None else PositionFeed(problem, positions.georeference, positions.map_frame,
+                                                                session_timeout, self.tracker.clock)
         self.inbox_limit = INBOX_PER_TARGET * max_targets
         self._wakeup = threading.Condition()
         self._inbox: deque[Arrival] = deque()
@@ -265,14 +283,20 @@ class PlanningLoop:
             return
         self.settings, self.problem = settings, problem
         self.tracker.retune(problem)
+        if self.feed is not None:
+            self.feed.retune(problem)
         thresholds = ", ".join(f"{v} >= {t:g}" for v, t in problem.task.thresholds.items())
         self.output.log("info", f"planning with {settings.planner}, {settings.samples} samples, deadline "
                         f"{settings.time_limit or 0:g} s, thresholds {thresholds}")
 
     def _receive(self, arrival: Arrival, pending: PlanQueue[PendingPlan]) -> None:
         """Update the belief of one report; answer it now unless its target is to be planned."""
+        if isinstance(arrival.report, PositionReport) and not self._step_of(arrival):
+            return
         report = arrival.report
         update = self.tracker.observe(report)
+        if arrival.position is not None:
+            self._count_position(arrival, update)
         if update.superseded is not None:
             self._decide(update.superseded)
         if update.resend is not None:
@@ -291,6 +315,41 @@ class PlanningLoop:
             pending.push(report.target_id, PendingPlan(arrival, update), deadline)
         else:
             self._answer(arrival, update, None)
+
+    def _step_of(self, arrival: Arrival) -> bool:
+        """Position mode: make ``arrival``'s position its target's step report (true), or reject it
+        and answer (false)."""
+        position = arrival.position = arrival.report
+        if self.feed is None:
+            raise TypeError("a position arrived at a planning loop in report mode")
+        try:
+            arrival.report = self.feed.report(position, self.tracker)
+            return True
+        except PositionRejected as err:
+            arrival.report = TargetReport(position.target_id, 0, 0, "", run_id=self.feed.run_id, stamp=position.stamp)
+            session = self.tracker.sessions.get(position.target_id)
+            belief = None if session is None or session.node is None else session.snapshot(BeliefStatus.REJECTED,
+                                                                                            str(err))
+            with self._stats_lock:
+                self.stats.rejected += 1
+            self.output.log("warning", f"rejected position: {err}")
+            self._answer(arrival, Update(position.target_id, BeliefStatus.REJECTED, str(err), belief), None)
+            return False
+
+    def _count_position(self, arrival: Arrival, update: Update) -> None:
+        """Position mode: the feed takes an accepted (or ignored) step; mismatches and ignored positions are counted."""
+        if update.status == BeliefStatus.REJECTED:
+            return
+        self.feed.taken(arrival.report)
+        ignored = update.status == BeliefStatus.TERMINAL and update.decision is None
+        with self._stats_lock:
+            self.stats.mismatches += update.mismatch
+            self.stats.ignored += ignored
+        if update.mismatch:
+            self.output.log("warning", update.detail if update.status == BeliefStatus.OK else
+                            f"target {update.target_id!r}: {update.detail}")
+        if not ignored:
+            self.output.position_step(arrival)
 
     def _plan_one(self, pending: PlanQueue[PendingPlan]) -> None:
         """Plan the target with the earliest deadline in its share of the time left."""

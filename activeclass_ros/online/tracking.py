@@ -123,7 +123,8 @@ class Update:
     that repeats the deciding report, or that belongs to an episode this tracker cannot
     follow: ``ABORTED``).  ``superseded`` is the ``ABORTED`` decision of the open episode
     this report's new episode (or run) cut short.  ``resend`` is the last action of the
-    current step, to publish again for a re-sent report.  ``belief`` is ``None`` only for a
+    current step, to publish again for a re-sent report.  ``mismatch`` says the report was
+    impossible under every model and taken by re-synchronising (``mismatch_limit``).  ``belief`` is ``None`` only for a
     target the tracker holds no belief of.
     """
 
@@ -135,6 +136,7 @@ class Update:
     plan_next: bool = False
     superseded: Decision | None = None
     resend: PlanResult | None = None
+    mismatch: bool = False  # the report was impossible under every model and re-synchronised the state
 
 
 class Rejected(ValueError):
@@ -161,6 +163,8 @@ class TargetSession:
         self.last_plan: PlanResult | None = None  # the answer at the current step
         self.stamp = 0.0  # header stamp of the last accepted report
         self.heard = 0.0  # tracker clock at the last accepted report
+        self.mismatches = 0  # reports of this episode impossible under every model (re-synchronised)
+        self.mismatch = ""  # why the last report was one of them; empty when it was not
 
     @property
     def is_open(self) -> bool:
@@ -175,17 +179,28 @@ class TargetSession:
         self.run_id, self.episode = run_id, episode
         self.node = Node(decoded.state, self.problem.priors.copy(), 0.0, 0)
         self.decision, self.last_report, self.last_plan = None, decoded, None
+        self.mismatches, self.mismatch = 0, ""
 
-    def advance(self, step: int, decoded: Decoded) -> None:
-        """Apply the observed transition of step ``step`` (eq. (2)); raises :class:`Rejected`."""
+    def advance(self, step: int, decoded: Decoded, resynchronise: bool = False) -> None:
+        """Apply the observed transition of step ``step`` (eq. (2)); raises :class:`Rejected`.
+
+        A transition impossible under every model is rejected, or with ``resynchronise`` taken by
+        :meth:`~activeclass_ros.core.problem.ClassificationProblem.resynchronised` (the state moves to
+        the observed one, the belief is kept) and counted in :attr:`mismatches`."""
         expected = self.node.step + 1
         if step != expected:
             word = "repeats" if step < expected else "skips (a report was lost or forged)"
             raise Rejected(f"target {self.target_id!r}: step {step} {word} (expected step {expected})")
+        self.mismatch = ""
         try:
             self.node = self.problem.observe(self.node, decoded.action, decoded.state, decoded.observation)
         except ImpossibleObservation as err:
-            raise Rejected(f"target {self.target_id!r}: impossible observation: {err}") from None
+            if not resynchronise:
+                raise Rejected(f"target {self.target_id!r}: impossible observation: {err}") from None
+            self.node = self.problem.resynchronised(self.node, decoded.action, decoded.state)
+            self.mismatches += 1
+            self.mismatch = (f"target {self.target_id!r} step {step}: model mismatch {self.mismatches}: {err}; "
+                             "re-synchronised to the observed state, belief kept")
         self.last_report, self.last_plan = decoded, None
 
     def finish(self, outcome: Outcome, detail: str = "") -> Decision:
@@ -232,12 +247,18 @@ class Tracker:
     ``make_planner(target_id)`` builds the planner of a new target.  With ``expected_targets``
     only those ids are accepted; otherwise any id announced by a step-0 report is, up to
     ``max_targets`` at once.  ``session_timeout`` (seconds of ``clock``; ``None``: never) is
-    the silence after which :meth:`expire` aborts an open episode.
+    the silence after which :meth:`expire` aborts an open episode.  With ``mismatch_limit`` (position
+    mode, ``docs/field.md``) a report impossible under every model re-synchronises the state instead
+    of being rejected, and the ``mismatch_limit``-th such report of an episode ends it
+    ``MODEL_MISMATCH``; ``None`` (report mode): such a report is rejected.
     """
 
     def __init__(self, problem: ClassificationProblem, make_planner: Callable[[str], Planner],
                  expected_targets: tuple[str, ...] = (), max_targets: int = DEFAULT_MAX_TARGETS,
-                 session_timeout: float | None = None, clock: Callable[[], float] = time.monotonic):
+                 session_timeout: float | None = None, clock: Callable[[], float] = time.monotonic,
+                 mismatch_limit: int | None = None):
+        if mismatch_limit is not None and mismatch_limit < 1:
+            raise ValueError(f"mismatch_limit must be at least 1, got {mismatch_limit}")
         if max_targets < 1:
             raise ValueError(f"max_targets must be at least 1, got {max_targets}")
         self.problem = problem
@@ -247,6 +268,7 @@ class Tracker:
         self.max_targets = max_targets
         self.session_timeout = session_timeout
         self.clock = clock
+        self.mismatch_limit = mismatch_limit
         self.sessions: OrderedDict[str, TargetSession] = OrderedDict()  # least recently heard first
         self.ended: OrderedDict[str, Decision] = OrderedDict()  # last decision of an evicted session
 
@@ -285,12 +307,18 @@ class Tracker:
             outcome = Outcome.ABORTED
             detail = (f"the world ended the episode at step {session.node.step}, before the belief did "
                       f"(H={self.problem.horizon})")
+        mismatch = session.mismatch if report.step > 0 else ""
+        if outcome == Outcome.OPEN and mismatch and session.mismatches >= self.mismatch_limit:
+            outcome = Outcome.MODEL_MISMATCH
+            detail = (f"{session.mismatches} steps impossible under every model (mismatch_limit "
+                      f"{self.mismatch_limit}); the last: {mismatch}")
         if outcome == Outcome.OPEN:
-            return Update(report.target_id, BeliefStatus.OK, "", session.snapshot(BeliefStatus.OK), plan_next=True,
-                          superseded=superseded)
+            return Update(report.target_id, BeliefStatus.OK, mismatch, session.snapshot(BeliefStatus.OK, mismatch),
+                          plan_next=True, superseded=superseded, mismatch=bool(mismatch))
         decision = session.finish(outcome, detail)
         return Update(report.target_id, BeliefStatus.TERMINAL, detail or outcome.name,
-                      session.snapshot(BeliefStatus.TERMINAL, outcome.name), decision, superseded=superseded)
+                      session.snapshot(BeliefStatus.TERMINAL, outcome.name), decision, superseded=superseded,
+                      mismatch=bool(mismatch))
 
     def _start(self, session: TargetSession | None, report: TargetReport,
                decoded: Decoded) -> tuple[TargetSession, Decision | None]:
@@ -335,7 +363,7 @@ class Tracker:
             if report.episode != session.episode:
                 raise Rejected(f"target {target_id!r}: episode {report.episode} is not the current episode "
                                f"{session.episode}")
-            session.advance(report.step, decoded)
+            session.advance(report.step, decoded, resynchronise=self.mismatch_limit is not None)
             return None
         return self._lost(session, report)
 

@@ -65,7 +65,7 @@ BAR_LABEL_Y = 0.8
 UAV_CROSS = 0.45
 #: Marker of each outcome's decisions on the belief plot.
 OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Cross", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down",
-                   "ABORTED": "Asterisk"}
+                   "ABORTED": "Asterisk", "MODEL_MISMATCH": "Diamond"}
 
 
 def target_colour(index: int) -> tuple[int, int, int]:

@@ -12,3 +12,4 @@ max_accuracy: 0.95      # detection accuracy max(max_accuracy - exp(-accuracy_de
 accuracy_decay: 4.0
 horizon: 20             # H
 cost_bound: null        # D (every move costs 1; null: no bound)
+map_file: ""            # a site's Nav2 map_server YAML (docs/field.md): its obstacles replace grid_size and obstacle_density
