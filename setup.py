@@ -17,6 +17,7 @@ NODE_SCRIPTS = {
     "activeclass-classifier": ("classifier", "activeclass_ros.nodes.classifier_node:main"),
     "activeclass-recorder": ("recorder", "activeclass_ros.nodes.recorder_node:main"),
     "activeclass-bag-player": ("bag_player", "activeclass_ros.nodes.bag_player_node:main"),
+    "activeclass-example-tracker": ("example_tracker", "activeclass_ros.nodes.example_tracker:main"),
 }
 
 

@@ -67,7 +67,7 @@ def test_ros2_run_executables_start(workspace):
     lib = workspace / "install" / "activeclass_ros" / "lib" / "activeclass_ros"
     executables = sorted(p.name for p in lib.iterdir())
     # the short `ros2 run` names here; the package-prefixed ones (activeclass-classifier, ...) only in bin/
-    assert set(executables) == {"activeclass", "simulator", "classifier", "recorder", "bag_player"}, executables
+    assert set(executables) == {"activeclass", "simulator", "classifier", "recorder", "bag_player", "example_tracker"}, executables
     for exe in executables:
         result = _run_installed(workspace, f"{lib / exe} --help")
         assert result.returncode == 0, f"{exe}: {result.stderr[-2000:]}"

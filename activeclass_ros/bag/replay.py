@@ -15,7 +15,9 @@ shows how yesterday's data would have been classified.
 The observations were produced by the recorded actions, so the replayed belief follows the
 recorded trajectory; a replayed action that differs is what the other planner *would* have
 done.  An episode the replay decides earlier is marked decided at that step; one it has not
-decided when the recorded observations end is ``UNDECIDED``.
+decided when the recorded observations end is ``UNDECIDED``.  A position-mode bag
+(``docs/field.md``) replays the classifier's position steps (``activeclass/position_steps``: the
+cell and the action in force of each accepted position) under the same mismatch policy.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ from ..online.tracking import Tracker
 from .errors import BagError
 from .reader import Bag
 from .scenario import rebuild_problem
-from ..online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, OBSERVATION_TYPE
+from ..online.interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, OBSERVATION_TYPE, POSITION_STEPS_TOPIC
+from ..online.positions import DEFAULT_MISMATCH_LIMIT
 
 #: Largest difference of a belief probability still counted as "agrees".
 BELIEF_TOLERANCE = 1e-9
@@ -129,6 +132,16 @@ class ReplayReport:
                 "differences": self.differences()}
 
 
+def recorded_mismatch_limit(bag: Bag) -> int | None:
+    """A position-mode bag (it has the classifier's position steps) replays with the recorded
+    classifier's ``mismatch_limit`` (``run_parameters``; the default 3 when not recorded), a report-mode
+    bag without the mismatch policy (``None``)."""
+    counts = bag.topic_counts()
+    if not any(topic.endswith(POSITION_STEPS_TOPIC) and counts[topic] for topic in counts):
+        return None
+    return int(bag.run.parameters.get("mismatch_limit", DEFAULT_MISMATCH_LIMIT))
+
+
 def _decision_text(outcome: str, value: str, steps: int) -> str:
     return f"{outcome}{' ' + value if value else ''}@{steps}"
 
@@ -141,7 +154,7 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
     settings = settings or recorded
     problem = rebuild_problem(bag.run, overrides)
     outputs = _recorded_outputs(bag)
-    tracker = Tracker(problem, target_planners(settings, problem))
+    tracker = Tracker(problem, target_planners(settings, problem), mismatch_limit=recorded_mismatch_limit(bag))
     report = ReplayReport(settings, recorded, dict(overrides or {}))
     replayed_decisions: dict[tuple[str, int], str] = {}
     episode_order: list[tuple[str, int]] = []

@@ -79,6 +79,28 @@ class Georeference:
                 if _inside(self.centre((r, c)), corners)]
 
 
+#: The classifier's ``map_resolution`` and ``map_origin`` defaults: a grid in grid units at the origin.
+DEFAULT_RESOLUTION, DEFAULT_ORIGIN = 1.0, (0.0, 0.0)
+
+
+def grid_georeference(map_georeference: Georeference | None, n_rows: int, n_cols: int, resolution: float,
+                      origin: Sequence[float]) -> Georeference:
+    """Where a scenario's grid lies: the georeference of its ``map_file`` map, else the one that
+    ``resolution`` and ``origin`` give its ``n_rows x n_cols`` grid.  With a map file, ``resolution``
+    and ``origin`` must be the defaults or agree with the map's (two georeferences: one error)."""
+    if len(origin) != 2:
+        raise ModelError(f"map origin {list(origin)!r}: must be [x, y] (metres)")
+    origin = (float(origin[0]), float(origin[1]))
+    if map_georeference is None:
+        return Georeference(float(resolution), origin, n_rows, n_cols)
+    given = (float(resolution), origin)
+    if given != (DEFAULT_RESOLUTION, DEFAULT_ORIGIN) and given != (map_georeference.resolution, map_georeference.origin):
+        raise ModelError(f"map_resolution {resolution:g} and map_origin {list(origin)} disagree with the map_file's "
+                         f"resolution {map_georeference.resolution:g} and origin {list(map_georeference.origin)}: "
+                         "leave them unset with a map_file")
+    return map_georeference
+
+
 def _inside(point: Point2, corners: np.ndarray) -> bool:
     """Even-odd rule: does a ray east from ``point`` cross the polygon's edges an odd number of times?"""
     x, y = point

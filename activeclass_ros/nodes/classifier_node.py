@@ -15,6 +15,13 @@ observation it receives and every message it publishes to rerun
 (:meth:`ClassifierNode.on_set_parameters`).  Parameters: ``config/params/classifier.yaml``,
 ``docs/ros.md``, :mod:`~activeclass_ros.nodes.classifier_params`.
 
+With ``input:=position`` (``docs/field.md``) it takes an outside tracker's positions instead:
+``activeclass/position`` (``TargetPosition``) and, for one target, ``activeclass/point``
+(``PointStamped``), each one step (:mod:`~activeclass_ros.online.positions`), and publishes the
+step each accepted position made on ``activeclass/position_steps``.  On a grid it draws its
+targets on ``activeclass/markers/targets`` in ``map_frame`` (deleted when an episode ends) and,
+in wildlife, publishes the UAV's next cell as a ``PoseStamped`` on ``activeclass/uav_goal``.
+
 Timing: the subscription callback only stamps each report with its arrival (the middleware's
 reception time) and hands it to the ROS-free :class:`~activeclass_ros.online.planning_loop.PlanningLoop`,
 whose one planning thread updates the beliefs and plans the open targets earliest deadline
@@ -39,17 +46,22 @@ from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
 
-from activeclass_msgs.msg import Belief, ClassificationDecision, PlannedAction, TargetObservation
+from activeclass_msgs.msg import Belief, ClassificationDecision, PlannedAction, TargetObservation, TargetPosition
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
 
 from . import ros_interface as ri
 from ..core.planner import PlanResult
 from ..core.solvers import PlannerSettings
 from ..online.planning_loop import Arrival, PlanningLoop, PlanningStats, arrival_of
+from ..online.positions import position_from_msg, position_from_point
 from ..online.reports import report_from_msg
-from ..online.tracking import Decision, Update
-from . import diagnostics, messages
-from .classifier_params import CLASSIFIER_SPECS, NODE_NAME, effective_overrides, open_rerun_logger
+from ..online.tracking import BeliefStatus, Decision, Update
+from . import diagnostics, markers, messages
+from .classifier_params import (CLASSIFIER_SPECS, NODE_NAME, effective_overrides, georeference, open_rerun_logger,
+                                position_input)
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import ParameterError, declare, load_selected_problem, validated
@@ -79,6 +91,9 @@ class ClassifierNode(ManagedNode):
         self.rerun_logger: LiveRerunLogger | None = None
         self.loop: PlanningLoop | None = None  # configured
         self.observation_sub = None  # configured
+        self.position_subs: list = []  # configured, position mode
+        self.georeference = None  # configured: where the grid lies in map_frame (None: no grid)
+        self.marker_ids: dict[str, int] = {}  # target -> its marker id, while its episode is open
         self.active = False
         self.lifecycle_publishers: list = []  # configured
         self.diagnostics_timer = None  # active
@@ -92,22 +107,28 @@ class ClassifierNode(ManagedNode):
         """Load the problem, build the planning loop, warm the planner up; publishers and planning thread."""
         values = self.values
         problem = load_selected_problem(values, effective_overrides(values))
+        self.georeference = georeference(values, problem)
+        positions = position_input(values, problem)
         self.loop = PlanningLoop(problem, PlannerSettings.from_parameters(values), self,
                                  target_ids=values["target_ids"], max_targets=values["max_targets"],
-                                 session_timeout=values["session_timeout"] or None)
+                                 session_timeout=values["session_timeout"] or None, positions=positions)
         self.get_logger().info(f"planner warmed up in {self.loop.warm_up():.2f} s")
         self.rerun_logger = open_rerun_logger(problem, values["rerun"])
-        # The observation subscription first: a simulator that sees this node's action
+        # The input subscription first: a simulator that sees this node's action
         # publisher can then count on its observations being heard (once active).
-        self.observation_sub = self.create_subscription(
-            TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
+        if positions is None:
+            self.observation_sub = self.create_subscription(
+                TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
+        else:
+            self.create_position_subscriptions()
         self.action_pub = self.create_lifecycle_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
         self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
         self.decision_pub = self.create_lifecycle_publisher(ClassificationDecision, ri.DECISION_TOPIC,
                                                             ri.DECISION_QOS)
         self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, ri.DIAGNOSTICS.name, ri.DIAGNOSTICS.qos)
         self.lifecycle_publishers = [self.action_pub, self.belief_pub, self.decision_pub, self.diagnostics_pub]
+        self.create_field_publishers(positions is not None)
         self.reported = PlanningStats()
         self.loop.start()
         task = problem.task
@@ -116,7 +137,37 @@ class ClassifierNode(ManagedNode):
             + ", ".join(f"{v} >= {t:g}" for v, t in task.thresholds.items())
             + f"; H={task.horizon}, D={task.cost_bound:g}) with {values['planner']}, "
             f"{values['samples']} samples, deadline {values['deadline']:g} s"
-            + (f"; logging to rerun ({values['rerun']})" if values["rerun"] else ""))
+            + (f"; logging to rerun ({values['rerun']})" if values["rerun"] else "")
+            + ("" if positions is None else f"; positions in {values['map_frame']!r}, grid "
+               f"{self.georeference.describe()}"))
+
+    def create_position_subscriptions(self) -> None:
+        """Position mode: the tracker's ``TargetPosition`` topic and one target's ``PointStamped`` topic."""
+        qos = QoSProfile(history=ri.POSITION_QOS.history, depth=ri.POSITION_QOS.depth,
+                         durability=ri.POSITION_QOS.durability,
+                         reliability=(ReliabilityPolicy.BEST_EFFORT if self.values["position_qos"] == "best_effort"
+                                      else ReliabilityPolicy.RELIABLE))
+        events = SubscriptionEventCallbacks(message_lost=self.on_message_lost)
+        self.position_subs = [
+            self.create_subscription(TargetPosition, ri.POSITION_TOPIC, self.on_position, qos, event_callbacks=events),
+            self.create_subscription(PointStamped, ri.POINT_TOPIC, self.on_point, qos, event_callbacks=events)]
+
+    def create_field_publishers(self, positions: bool) -> None:
+        """The classifier's markers (a grid problem), the position steps (position mode) and the UAV's
+        goal (wildlife)."""
+        self.marker_ids, self.next_marker_id = {}, 0
+        self.markers_pub = self.steps_pub = self.goal_pub = None
+        if self.georeference is None:
+            return
+        self.markers_pub = self.create_lifecycle_publisher(MarkerArray, ri.TARGET_MARKERS.name, ri.TARGET_MARKERS.qos)
+        self.lifecycle_publishers.append(self.markers_pub)
+        if positions:
+            self.steps_pub = self.create_lifecycle_publisher(TargetObservation, ri.POSITION_STEPS.name,
+                                                             ri.POSITION_STEPS.qos)
+            self.lifecycle_publishers.append(self.steps_pub)
+        if hasattr(self.loop.problem, "next_states"):  # the wildlife UAV: a flight controller's goal
+            self.goal_pub = self.create_lifecycle_publisher(PoseStamped, ri.UAV_GOAL.name, ri.UAV_GOAL.qos)
+            self.lifecycle_publishers.append(self.goal_pub)
 
     def activate(self) -> None:
         """Take observations and publish diagnostics (the lifecycle enables the publishers)."""
@@ -147,7 +198,9 @@ class ClassifierNode(ManagedNode):
             self.destroy_lifecycle_publisher(publisher)
         if self.observation_sub is not None:
             self.destroy_subscription(self.observation_sub)
-        self.lifecycle_publishers, self.observation_sub, self.loop = [], None, None
+        for subscription in self.position_subs:
+            self.destroy_subscription(subscription)
+        self.lifecycle_publishers, self.observation_sub, self.loop, self.position_subs = [], None, None, []
 
     def publish_diagnostics(self) -> None:
         """The planning status on ``/diagnostics``: counts since configure; the level from the last period
@@ -166,6 +219,9 @@ class ClassifierNode(ManagedNode):
             health.warn(f"{stats.rejected - last.rejected} report(s) rejected {period}")
         if stats.dropped > last.dropped:
             health.warn(f"{stats.dropped - last.dropped} report(s) dropped {period}")
+        if stats.mismatches > last.mismatches:
+            health.warn(f"{stats.mismatches - last.mismatches} position(s) impossible under every model "
+                        f"(re-synchronised) {period}")
         latencies, simulations = list(stats.latencies), list(stats.simulations)
         values = {
             "targets open": stats.open_targets, "decisions": stats.decisions, "episodes decided": stats.decided,
@@ -175,7 +231,10 @@ class ClassifierNode(ManagedNode):
             "deadline (s)": loop.deadline or 0.0, "planner": loop.settings.planner,
             "samples": loop.settings.samples,
             "simulations per decision": float(np.mean(simulations)) if simulations else 0.0,
+            "input": self.values["input"],
         }
+        if loop.feed is not None:
+            values.update({"model mismatches": stats.mismatches, "positions ignored (decided)": stats.ignored})
         ok = (f"{decided} decisions {period}, all within the deadline" if decided else "waiting for reports")
         self.diagnostics_pub.publish(diagnostics.diagnostic_array(
             self, diagnostics.diagnostic_status(self, "planning", health, ok, values)))
@@ -185,6 +244,16 @@ class ClassifierNode(ManagedNode):
         """Hand the report with its arrival time to the planning loop (inactive: ignored)."""
         if self.active:
             self.loop.submit(arrival_of(report_from_msg(msg), msg, info))
+
+    def on_position(self, msg: TargetPosition, info: dict) -> None:
+        """Position mode: hand the position with its arrival time to the planning loop (inactive: ignored)."""
+        if self.active:
+            self.loop.submit(arrival_of(position_from_msg(msg), msg, info))
+
+    def on_point(self, msg: PointStamped, info: dict) -> None:
+        """Position mode: a ``PointStamped`` is a position of the target ``point_target_id``."""
+        if self.active:
+            self.loop.submit(arrival_of(position_from_point(msg, self.values["point_target_id"]), msg, info))
 
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self.loop.count_dropped(info.total_count_change, "the middleware lost them")
@@ -222,18 +291,65 @@ class ClassifierNode(ManagedNode):
                                   loop.problem.action_names[result.action], loop.settings.planner, result,
                                   self.get_clock().now().to_msg())
         self.action_pub.publish(msg)
+        if self.goal_pub is not None:
+            self.publish_uav_goal(update.target_id, result.action, msg.header.stamp)
         return msg
+
+    def publish_uav_goal(self, target_id: str, action: int, stamp) -> None:
+        """Wildlife: the cell the UAV's move leads to (its centre in ``map_frame``), for a flight controller."""
+        problem, session = self.loop.problem, self.loop.tracker.sessions[target_id]
+        cell = problem.sensor_cell(int(problem.next_states(np.array([session.node.state]), action)[0]))
+        goal = PoseStamped()
+        goal.header.stamp, goal.header.frame_id = stamp, self.values["map_frame"]
+        goal.pose.position.x, goal.pose.position.y = self.georeference.centre(cell)
+        goal.pose.orientation.w = 1.0
+        self.goal_pub.publish(goal)
+
+    def position_step(self, arrival: Arrival) -> TargetObservation:
+        """Position mode: the step report an accepted position made, for the recorder, replay and view."""
+        msg = messages.observation_msg(arrival.report, self.get_clock().now().to_msg())
+        self.steps_pub.publish(msg)
+        return msg
+
+    def publish_target_markers(self, arrival: Arrival, update: Update, stamp) -> None:
+        """The target at its position (position mode: as measured; else its cell's centre, in wildlife the
+        UAV's), coloured by its belief and labelled; deleted when its episode ends."""
+        target_id, belief = update.target_id, update.belief
+        if self.markers_pub is None or belief is None or update.status == BeliefStatus.REJECTED:
+            return
+        frame = self.values["map_frame"]
+        if update.decision is not None or update.status == BeliefStatus.TERMINAL:
+            marker_id = self.marker_ids.pop(target_id, None)
+            if marker_id is not None:
+                self.markers_pub.publish(markers.deleted_target_markers(marker_id, frame, stamp))
+            return
+        if arrival.position is not None:
+            where = arrival.position.x, arrival.position.y
+        else:
+            state = self.loop.tracker.sessions[target_id].node.state
+            cells = self.loop.problem.target_cells(state) if arrival.report.row >= 0 else ()
+            where = self.georeference.centre(cells[0] if len(cells) == 1 else self.loop.problem.sensor_cell(state))
+        if target_id not in self.marker_ids:
+            self.marker_ids[target_id], self.next_marker_id = self.next_marker_id, self.next_marker_id + 1
+        self.markers_pub.publish(markers.target_markers(target_id, self.marker_ids[target_id], where,
+                                                        belief.marginals, belief.values,
+                                                        self.georeference.resolution, frame, stamp))
 
     def belief(self, arrival: Arrival, update: Update) -> Belief:
         stamp = self.get_clock().now().to_msg()
         msg = (messages.rejection_msg(arrival.report, update.detail, stamp) if update.belief is None
                else messages.belief_msg(update.belief, stamp))
         self.belief_pub.publish(msg)
+        self.publish_target_markers(arrival, update, stamp)
         return msg
 
     def decision(self, decision: Decision) -> ClassificationDecision:
         msg = messages.decision_msg(decision, self.get_clock().now().to_msg())
         self.decision_pub.publish(msg)
+        marker_id = self.marker_ids.pop(decision.target_id, None)  # an expired or superseded session
+        if marker_id is not None:
+            self.markers_pub.publish(markers.deleted_target_markers(marker_id, self.values["map_frame"],
+                                                                    msg.header.stamp))
         return msg
 
     def answered(self, arrival: Arrival, published: list) -> None:

@@ -21,6 +21,8 @@ from rclpy.parameter import Parameter
 from ..core.problem import ClassificationProblem
 from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES
 from ..domains.scenarios import parse_overrides
+from ..domains.georef import DEFAULT_ORIGIN, DEFAULT_RESOLUTION, Georeference, grid_georeference
+from ..online.positions import DEFAULT_MISMATCH_LIMIT, PositionInput, supports_positions
 from ..online.tracking import DEFAULT_MAX_TARGETS
 from .params import PROBLEM_SPECS, ParameterError, Spec, load_selected_problem, params_file_values, spec_defaults
 
@@ -28,6 +30,8 @@ if TYPE_CHECKING:
     from ..viz.live import LiveRerunLogger
 
 NODE_NAME = "classifier"
+#: The classifier's inputs: the simulator's step reports, or an outside tracker's positions.
+INPUTS = ("report", "position")
 
 CLASSIFIER_SPECS = PROBLEM_SPECS + (
     Spec("planner", "mcts", "planner: exact policy, CB-AMS, MCTS or the domain's heuristic", choices=PLANNER_NAMES,
@@ -54,7 +58,42 @@ CLASSIFIER_SPECS = PROBLEM_SPECS + (
     Spec("session_timeout", 30.0, "seconds without a report after which an open episode ends ABORTED; 0: never",
          low=0.0, high=1e6),
     Spec("rerun", "", "live rerun logging: empty = off; 'spawn' (a new viewer), a rerun+http:// URL or a .rrd path"),
+    Spec("input", "report", "report: the simulator's step reports (activeclass/observation); position: a tracker's "
+         "positions (activeclass/position, activeclass/point; docs/field.md)", choices=INPUTS),
+    Spec("map_frame", "map", "frame of the positions and of the classifier's markers (REP 105 map: x east, y north, m)"),
+    Spec("map_resolution", DEFAULT_RESOLUTION, "metres per grid cell (a map_file's own resolution wins)",
+         low=1e-6, high=1e6),
+    Spec("map_origin", list(DEFAULT_ORIGIN), "[x, y] (metres, doubles) of the grid's lower-left corner in map_frame; "
+         "row 0 is the northern row"),
+    Spec("point_target_id", "target", "position mode: the target id of the points on activeclass/point"),
+    Spec("mismatch_limit", DEFAULT_MISMATCH_LIMIT, "position mode: steps impossible under every model (re-synchronised) that end an "
+         "episode MODEL_MISMATCH", low=1, high=10**6),
+    Spec("position_qos", "reliable", "position mode: reliability of the position subscriptions (best_effort also "
+         "takes a sensor-data publisher)", choices=("reliable", "best_effort")),
 )
+
+
+def georeference(values: dict[str, Any], problem: ClassificationProblem) -> Georeference | None:
+    """Where the problem's grid lies in ``map_frame`` (``None``: no grid); :class:`ParameterError` if the
+    parameters disagree with a map_file."""
+    layout = getattr(problem, "layout", None)
+    if layout is None:
+        return None
+    try:
+        return grid_georeference(layout.georeference, layout.grid.n_rows, layout.grid.n_cols,
+                                 values["map_resolution"], values["map_origin"])
+    except ValueError as err:
+        raise ParameterError(f"parameters map_resolution/map_origin: {err}") from None
+
+
+def position_input(values: dict[str, Any], problem: ClassificationProblem) -> PositionInput | None:
+    """The planning loop's position mode (``input:=position``), ``None`` in report mode."""
+    if values["input"] != "position":
+        return None
+    if not supports_positions(problem):
+        raise ParameterError(f"parameter input: position mode takes the intruder world, not {problem.name!r} "
+                             "(its state is not one target cell; docs/field.md)")
+    return PositionInput(georeference(values, problem), values["map_frame"], values["mismatch_limit"])
 
 
 def task_overrides(values: dict[str, Any], problem: ClassificationProblem) -> dict[str, Any]:

@@ -48,9 +48,10 @@ def belief_colour(marginals: Sequence[float] | None) -> ColorRGBA:
     return colour(mixed)
 
 
-def _marker(ns: str, marker_id: int, kind: int, stamp, rgba: ColorRGBA, size: tuple[float, float, float]) -> Marker:
+def _marker(ns: str, marker_id: int, kind: int, stamp, rgba: ColorRGBA, size: tuple[float, float, float],
+            frame: str = FRAME_ID) -> Marker:
     marker = Marker(ns=ns, id=marker_id, type=kind, action=Marker.ADD, color=rgba)
-    marker.header.frame_id, marker.header.stamp = FRAME_ID, stamp
+    marker.header.frame_id, marker.header.stamp = frame, stamp
     marker.pose.orientation.w = 1.0
     marker.scale.x, marker.scale.y, marker.scale.z = size
     return marker
@@ -102,3 +103,34 @@ def scene_markers(report: TargetReport, index: int, marginals: Sequence[float] |
         animals.points = [Point(x=d.position[0], y=d.position[1], z=0.3) for d in report.detections]
         markers += [uav, animals]
     return MarkerArray(markers=markers)
+
+
+#: Namespaces of the classifier's own markers (``activeclass/markers/targets``).
+TARGET_NAMESPACES = ("classified_targets", "classified_labels")
+
+
+def target_markers(target_id: str, marker_id: int, where: tuple[float, float], marginals: Sequence[float],
+                   values: Sequence[str], size: float, frame: str, stamp) -> MarkerArray:
+    """The classifier's marker of one target in ``frame`` (metres): a sphere of ``size`` at ``where``
+    coloured by the belief (``marginals`` over ``values``) and a label with the id, the leading value
+    and its mass."""
+    x, y = where
+    sphere = _marker(TARGET_NAMESPACES[0], marker_id, Marker.SPHERE, stamp, belief_colour(marginals),
+                     (0.7 * size, 0.7 * size, 0.7 * size), frame)
+    sphere.pose.position = Point(x=float(x), y=float(y), z=0.5 * size)
+    label = _marker(TARGET_NAMESPACES[1], marker_id, Marker.TEXT_VIEW_FACING, stamp, colour((0, 0, 0)),
+                    (0.0, 0.0, 0.4 * size), frame)
+    label.pose.position = Point(x=float(x), y=float(y), z=1.2 * size)
+    best = max(range(len(marginals)), key=lambda j: marginals[j]) if marginals else None
+    label.text = target_id + ("" if best is None else f" {values[best]} {marginals[best]:.2f}")
+    return MarkerArray(markers=[sphere, label])
+
+
+def deleted_target_markers(marker_id: int, frame: str, stamp) -> MarkerArray:
+    """DELETE of one target's markers (its session ended)."""
+    out = []
+    for ns in TARGET_NAMESPACES:
+        marker = Marker(ns=ns, id=marker_id, action=Marker.DELETE)
+        marker.header.frame_id, marker.header.stamp = frame, stamp
+        out.append(marker)
+    return MarkerArray(markers=out)

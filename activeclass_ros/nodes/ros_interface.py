@@ -36,7 +36,8 @@ from ..online.interface import (ACTION_TOPIC, ACTION_TYPE, BELIEF_TOPIC, BELIEF_
                                 CLOCK_TYPE, DECISION_TOPIC, DECISION_TYPE, DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, GROUND_TRUTH_TOPIC,
                                 GROUND_TRUTH_TYPE, MAP_MARKERS_TOPIC, MARKER_ARRAY_TYPE, OBSERVATION_TOPIC,
                                 OBSERVATION_TYPE, PARAMETER_EVENTS_TOPIC, PARAMETER_EVENTS_TYPE, RESET_EPISODE_SERVICE,
-                                SCENE_MARKERS_TOPIC)
+                                SCENE_MARKERS_TOPIC, POINT_TOPIC, POINT_TYPE, POSE_STAMPED_TYPE, POSITION_STEPS_TOPIC,
+                                POSITION_TOPIC, POSITION_TYPE, TARGET_MARKERS_TOPIC, UAV_GOAL_TOPIC)
 
 #: Queue depth of every topic: enough for a burst of many targets, or many latched episodes.
 DEPTH = 1000
@@ -85,9 +86,21 @@ DIAGNOSTICS = Topic(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, _reliable(DurabilityPol
 MAP_MARKERS = Topic(MAP_MARKERS_TOPIC, MARKER_ARRAY_TYPE, _reliable(DurabilityPolicy.TRANSIENT_LOCAL, depth=1))
 SCENE_MARKERS = Topic(SCENE_MARKERS_TOPIC, MARKER_ARRAY_TYPE, _reliable(DurabilityPolicy.VOLATILE))
 
-#: What the recorder writes: the interface topics and, beside them, the markers, parameter events
-#: and diagnostics.
-RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (MAP_MARKERS, SCENE_MARKERS, PARAMETER_EVENTS, DIAGNOSTICS)
+#: Position mode (``docs/field.md``): a tracker's positions (reliable like the reports, keep the last
+#: 1000; the classifier's ``position_qos:=best_effort`` takes a best-effort tracker's instead), one
+#: target's points, and the classifier's reading of each accepted position as a step report.
+POSITION_QOS = _reliable(DurabilityPolicy.VOLATILE)
+POSITIONS = Topic(POSITION_TOPIC, POSITION_TYPE, POSITION_QOS)
+POINTS = Topic(POINT_TOPIC, POINT_TYPE, POSITION_QOS)
+POSITION_STEPS = Topic(POSITION_STEPS_TOPIC, OBSERVATION_TYPE, _reliable(DurabilityPolicy.VOLATILE))
+#: The classifier's markers of its targets (map_frame) and, in wildlife, the UAV's goal for a flight controller.
+TARGET_MARKERS = Topic(TARGET_MARKERS_TOPIC, MARKER_ARRAY_TYPE, _reliable(DurabilityPolicy.VOLATILE))
+UAV_GOAL = Topic(UAV_GOAL_TOPIC, POSE_STAMPED_TYPE, _reliable(DurabilityPolicy.VOLATILE, depth=10))
+
+#: What the recorder writes: the interface topics and, beside them, the markers, parameter events,
+#: diagnostics and the position mode's topics.
+RECORDED_TOPICS: tuple[Topic, ...] = TOPICS + (MAP_MARKERS, SCENE_MARKERS, PARAMETER_EVENTS, DIAGNOSTICS, POSITIONS,
+                                               POINTS, POSITION_STEPS, TARGET_MARKERS, UAV_GOAL)
 
 #: ``/clock`` as rosbag2's player offers it and rclpy's time source takes it (best effort, the latest).
 CLOCK = Topic(CLOCK_TOPIC, CLOCK_TYPE, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))

@@ -24,6 +24,17 @@ BELIEF_TYPE = "activeclass_msgs/msg/Belief"
 DECISION_TYPE = "activeclass_msgs/msg/ClassificationDecision"
 GROUND_TRUTH_TYPE = "activeclass_msgs/msg/GroundTruth"
 
+# Position mode (``docs/field.md``): an outside tracker's positions in, the classifier's reading of
+# each accepted position as a step report out (recorded, so ``replay`` and ``view`` take the bag).
+POSITION_TOPIC = "activeclass/position"
+POSITION_TYPE = "activeclass_msgs/msg/TargetPosition"
+POINT_TOPIC = "activeclass/point"  # one target's geometry_msgs/PointStamped (id: point_target_id)
+POINT_TYPE = "geometry_msgs/msg/PointStamped"
+POSITION_STEPS_TOPIC = "activeclass/position_steps"  # of OBSERVATION_TYPE
+# The classifier's own markers (in map_frame, metres) and, in wildlife, the UAV's next cell as a goal.
+TARGET_MARKERS_TOPIC = "activeclass/markers/targets"
+UAV_GOAL_TOPIC = "activeclass/uav_goal"
+POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
 
 # The simulator's RViz/Foxglove markers (relative, like the interface): the latched map and each
 # step's targets and UAV (``nodes/markers.py``).

@@ -11,7 +11,8 @@ each position into the :class:`~activeclass_ros.online.reports.TargetReport` the
   (:class:`~activeclass_ros.domains.georef.Georeference`) and in a cell that is a state (not an
   obstacle, unknown space or a pocket the target cannot reach).  A position that fails is
   rejected with the reason and changes nothing;
-* the cell that contains it is the target's state (any position inside a cell is that cell);
+* the cell that contains it is the target's state (any position inside a cell is that cell); the
+  step report names it as the simulator's do (``row``/``col``, the centre in grid units);
 * **each accepted position is one model step** (no resampling by time: a tracker that sends
   faster than the target moves a cell reports "stays" that the models must explain);
 * **sessions**: a target id's first position (or its first after ``session_timeout`` seconds
@@ -46,11 +47,13 @@ from typing import Any, Callable
 
 from ..core.problem import ClassificationProblem
 from ..domains.georef import Georeference
-from .reports import TargetReport
+from .reports import TargetReport, point
 from .tracking import ENDED_MEMORY, Tracker
 
 #: Marker of the position mode's run ids (``position-`` and 12 hex digits).
 RUN_PREFIX = "position-"
+#: The classifier's default ``mismatch_limit``.
+DEFAULT_MISMATCH_LIMIT = 3
 
 
 @dataclass(frozen=True)
@@ -92,7 +95,7 @@ class PositionInput:
 
     georeference: Georeference
     map_frame: str = "map"
-    mismatch_limit: int = 3
+    mismatch_limit: int = DEFAULT_MISMATCH_LIMIT
 
 
 @dataclass
@@ -146,7 +149,7 @@ class PositionFeed:
             episode, step, action = session.episode, session.step + 1, self._in_force(session, tracker, position)
         return TargetReport(target_id=position.target_id, episode=episode, step=step,
                             state=self.problem.state_name(self.states[cell]), last_action=action,
-                            row=cell[0], col=cell[1], run_id=self.run_id, stamp=position.stamp)
+                            row=cell[0], col=cell[1], position=point(cell), run_id=self.run_id, stamp=position.stamp)
 
     def taken(self, report: TargetReport) -> None:
         """``report`` (of :meth:`report`) was taken by the tracker (accepted, or ignored as decided)."""

@@ -23,4 +23,11 @@
     max_targets: 100        # targets tracked at once (a planner each); a decided one is evicted for a new one
     session_timeout: 30.0   # seconds without a report before an open episode ends ABORTED; 0: never
     rerun: ""               # live rerun logging: "" off | spawn | rerun+http://127.0.0.1:9876/proxy | run.rrd
+    input: report           # report: the simulator's step reports | position: a tracker's positions (docs/field.md)
+    map_frame: map          # frame of the positions and of the classifier's markers (x east, y north, metres)
+    map_resolution: 1.0     # metres per cell (a map_file's own resolution and origin win)
+    map_origin: [0.0, 0.0]  # [x, y] of the grid's lower-left corner in map_frame (row 0 is the northern row)
+    point_target_id: target # position mode: the id of the points on activeclass/point (PointStamped)
+    mismatch_limit: 3       # position mode: steps impossible under every model that end an episode MODEL_MISMATCH
+    position_qos: reliable  # position mode: reliable | best_effort (a sensor-data publisher)
     autostart: true         # configure and activate at start; false: wait for `ros2 lifecycle set`
