@@ -18,10 +18,14 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PointStamped  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+from activeclass_ros.bag import read_bag  # noqa: E402
+from activeclass_ros.bag.replay import replay_bag  # noqa: E402
 from activeclass_ros.domains.georef import Georeference  # noqa: E402
 from activeclass_ros.domains.scenarios import load_problem  # noqa: E402
 from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
 from activeclass_ros.nodes.episode_driver import IsolatedNode  # noqa: E402
+from activeclass_ros.nodes.recorder_node import recorder_subscribed  # noqa: E402
+from activeclass_ros.viz.convert import bag_to_rrd  # noqa: E402
 
 FIELD = Georeference(2.0, (10.0, -5.0), 8, 8)
 RATE = 5.0  # positions per second and target
@@ -173,9 +177,10 @@ def _write_map(directory):
     return path
 
 
-def test_point_stamped_positions_on_a_nav2_map(domain, start, tmp_path):
+def test_point_stamped_positions_on_a_nav2_map_recorded_replayed_and_viewed(domain, start, tmp_path):
     """One target's PointStamped topic (a remapped tracker topic) on a site's map_server map, the
-    special cells given in metres: its episodes are decided."""
+    special cells given in metres: its episode is decided; the recorded bag holds the positions and
+    the position steps, replays identically (exact planner) and converts for the viewer."""
     path = _write_map(tmp_path)
     overrides = [f"map_file={path}", "sensitive={polygon: [[10, 7], [14, 7], [14, 11], [10, 11]]}",
                  "hiding={point: [25.0, -4.0]}", "start={cell: [3, 5]}"]
@@ -184,12 +189,26 @@ def test_point_stamped_positions_on_a_nav2_map(domain, start, tmp_path):
                                         "hiding": {"point": [25.0, -4.0]}, "start": {"cell": [3, 5]}})
     classifier = start("classifier", scenario="intruder", planner="exact", input="position", point_target_id="intruder",
                        overrides=overrides)
+    bag_path = tmp_path / "field.mcap"
+    recorder = start("recorder", scenario="intruder", planner="exact", output=str(bag_path), overrides=overrides)
     with Tracker(domain, problem, problem.layout.georeference, point_id="intruder") as tracker:
-        assert tracker.spin_until(lambda: tracker.point_pub.get_subscription_count() > 0
-                                  and tracker.belief_sub.get_publisher_count() > 0, 60.0), classifier.tail()
+        assert tracker.spin_until(lambda: tracker.point_pub.get_subscription_count() > 1  # classifier, recorder
+                                  and tracker.belief_sub.get_publisher_count() > 0
+                                  and recorder_subscribed(tracker.node), 60.0), classifier.tail()
         tracker.settle()
         tracker.add("intruder", model=0)
         tracker.run()
         assert tracker.spin_until(lambda: "intruder" in tracker.decisions, 60.0), classifier.tail()
-    assert tracker.steps and all(s.target_id == "intruder" for s in tracker.steps)
+        steps = len(tracker.steps)
+        assert tracker.spin_until(lambda: len(tracker.steps) == tracker.decisions["intruder"].steps + 1, 10.0)
+    assert steps and all(s.target_id == "intruder" for s in tracker.steps)
     assert tracker.decisions["intruder"].outcome_name != "ABORTED"
+    recorder.stop()
+    bag = read_bag(bag_path)
+    counts = bag.topic_counts()
+    assert counts["/" + ri.POINT_TOPIC] >= len(tracker.steps) and counts["/" + ri.POSITION_STEPS_TOPIC] == len(tracker.steps)
+    report = replay_bag(bag)
+    assert report.identical, report.differences()
+    assert [e.recorded for e in report.episodes] == [e.replayed for e in report.episodes] and report.episodes
+    conversion = bag_to_rrd(bag, tmp_path / "field.rrd")
+    assert (tmp_path / "field.rrd").stat().st_size > 0 and conversion
