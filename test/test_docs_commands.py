@@ -66,6 +66,7 @@ NOT_RUN: dict[str, str] = {
     "activeclass-simulator": "a node: it spins until interrupted (test_nodes.py runs it)",
     "activeclass-classifier": "a node: it spins until interrupted (test_nodes.py runs it)",
     "activeclass_ros.nodes.recorder_node": "a node: it spins until interrupted (test_recorder.py runs it)",
+    "activeclass_ros.nodes.example_tracker": "a node: it publishes until interrupted (test_field_nodes.py runs it)",
     "activeclass view --screenshot": "renders through a Vulkan driver (a GPU or Mesa lavapipe; test_view.py)",
     "activeclass evaluate --scheduler": "needs a running Dask scheduler (test_scaleout.py starts one)",
     "dask": "a Dask scheduler or worker: it serves until stopped (test_scaleout.py runs them)",

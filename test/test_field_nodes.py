@@ -8,6 +8,10 @@ conditions (spin_until), never on fixed sleeps.
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -212,3 +216,27 @@ def test_point_stamped_positions_on_a_nav2_map_recorded_replayed_and_viewed(doma
     assert [e.recorded for e in report.episodes] == [e.replayed for e in report.episodes] and report.episodes
     conversion = bag_to_rrd(bag, tmp_path / "field.rrd")
     assert (tmp_path / "field.rrd").stat().st_size > 0 and conversion
+
+
+def test_the_example_tracker_drives_a_classifier(domain, start, tmp_path):
+    """The package's example tracker (a CSV of metric positions) and a position-mode classifier:
+    the walk of docs/field.md gets its decision."""
+    csv_path = tmp_path / "walk.csv"
+    csv_path.write_text("time,target_id,x,y\n0.0,t1,21.3,4.6\n0.2,t1,19.4,4.2\n0.4,t1,17.7,3.1\n0.6,t1,15.2,4.8\n"
+                        "0.8,t1,14.6,6.3\n1.0,t1,15.5,8.9\n1.2,t1,15.1,10.4\n")
+    classifier = start("classifier", scenario="intruder", planner="exact", input="position", map_resolution=2.0,
+                       map_origin=[10.0, -5.0])
+    decisions: list[ClassificationDecision] = []
+    with IsolatedNode("watch", domain) as watch:
+        watch.node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, decisions.append, ri.DECISION_QOS)
+        beliefs = watch.node.create_subscription(Belief, ri.BELIEF_TOPIC, lambda m: None, ri.BELIEF_QOS)
+        assert watch.spin_until(lambda: beliefs.get_publisher_count() > 0, 60.0), classifier.tail()
+        tracker = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.example_tracker", "--ros-args",
+                                    "-p", f"positions:={csv_path}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        try:
+            assert watch.spin_until(lambda: decisions, 60.0), classifier.tail()
+        finally:
+            tracker.send_signal(signal.SIGINT)
+            output = tracker.communicate(timeout=10)[0].decode()
+    assert tracker.returncode == 0 and "publishing 7 positions of 1 target(s)" in output, output
+    assert decisions[0].target_id == "t1" and decisions[0].outcome_name != "ABORTED"

@@ -2,7 +2,8 @@
 
 A stand-in for a real tracker, and the pattern to copy into one: each row ``time,target_id,x,y``
 (seconds from the first row; metres in ``frame_id``, REP 105 ``map``: x east, y north) is
-published at its time on ``activeclass/position`` with ``header.stamp`` = the time it is sent
+published at its time (counted from when ``min_subscribers`` subscribers listen) on
+``activeclass/position`` with ``header.stamp`` = the time it is sent
 and ``header.frame_id`` = ``frame_id``.  A classifier with ``input:=position`` takes each row as
 one step of that target.  With ``loop:=true`` the file starts again after its last row (the ids
 stay, so after ``session_timeout`` of the classifier a new episode starts).  A real tracker does
@@ -37,6 +38,8 @@ SPECS = (
     Spec("positions", "", "CSV file of time,target_id,x,y rows (seconds from the first row; metres)"),
     Spec("frame_id", "map", "frame of the positions (the classifier's map_frame)"),
     Spec("loop", False, "start the file again after its last row"),
+    Spec("min_subscribers", 1, "subscribers (the classifier, a recorder) to wait for before the first row",
+         low=0, high=100),
 )
 
 
@@ -71,13 +74,17 @@ class ExampleTracker(Node):
             raise ParameterError("parameter positions: give a CSV file (-p positions:=walk.csv)")
         self.rows = read_positions(str(Path(self.values["positions"]).expanduser()))
         self.publisher = self.create_publisher(TargetPosition, ri.POSITION_TOPIC, ri.POSITION_QOS)
-        self.next, self.started = 0, self.get_clock().now()
+        self.next, self.started = 0, None  # the clock starts when min_subscribers listen
         self.timer = self.create_timer(0.01, self.publish_due)
         self.get_logger().info(f"publishing {len(self.rows)} positions of "
                                f"{len({r[1] for r in self.rows})} target(s) from {self.values['positions']}")
 
     def publish_due(self) -> None:
-        """Publish every row whose time has come."""
+        """Publish every row whose time has come (none before ``min_subscribers`` subscribed)."""
+        if self.started is None:
+            if self.publisher.get_subscription_count() < self.values["min_subscribers"]:
+                return
+            self.started = self.get_clock().now()
         elapsed = (self.get_clock().now() - self.started).nanoseconds * 1e-9
         first = self.rows[0][0]
         while self.next < len(self.rows) and self.rows[self.next][0] - first <= elapsed:
