@@ -125,7 +125,7 @@ def test_constants():
     assert msg.Belief.STATUS_REJECTED == "rejected"
     assert msg.Belief.STATUS_TERMINAL == "terminal"
     d = msg.ClassificationDecision
-    assert (d.CLASSIFIED, d.UNSAFE, d.COST_EXHAUSTED, d.HORIZON_REACHED, d.ABORTED, d.MODEL_MISMATCH) == (0, 1, 2, 3, 4, 5)
+    assert (d.CLASSIFIED, d.UNSAFE, d.COST_EXHAUSTED, d.HORIZON_REACHED, d.ABORTED) == (0, 1, 2, 3, 4)
     assert set(d.get_fields_and_field_types()) >= {"outcome", "outcome_name"}
 
 

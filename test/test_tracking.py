@@ -416,9 +416,10 @@ def test_constants_match_the_messages():
         "CLASSIFIED": msg.ClassificationDecision.CLASSIFIED, "UNSAFE": msg.ClassificationDecision.UNSAFE,
         "COST_EXHAUSTED": msg.ClassificationDecision.COST_EXHAUSTED,
         "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED, "ABORTED": msg.ClassificationDecision.ABORTED,
-        "MODEL_MISMATCH": msg.ClassificationDecision.MODEL_MISMATCH}
+        "MODEL_MISMATCH": msg.ClassificationDecision.ABORTED}  # no constant of its own: the name tells
     for outcome, constant in DECISION_OUTCOMES.items():
-        assert decision_outcome(msg.ClassificationDecision(outcome=constant)) == outcome
+        assert decision_outcome(msg.ClassificationDecision(outcome=constant, outcome_name=outcome.name)) == outcome
+    assert decision_outcome(msg.ClassificationDecision(outcome=msg.ClassificationDecision.ABORTED)) == Outcome.ABORTED
     assert (BeliefStatus.OK, BeliefStatus.REJECTED, BeliefStatus.TERMINAL) == (
         msg.Belief.STATUS_OK, msg.Belief.STATUS_REJECTED, msg.Belief.STATUS_TERMINAL)
 

@@ -20,21 +20,27 @@ from ..online.tracking import BeliefSnapshot, Decision
 FRAME_ID = "map"
 
 #: :class:`~activeclass_ros.core.outcome.Outcome` <-> the ``outcome`` constants of
-#: ``ClassificationDecision``: the one place the two encodings meet.
+#: ``ClassificationDecision``: the one place the two encodings meet.  ``MODEL_MISMATCH`` (position
+#: mode) has no constant of its own: a new constant would change the message's definition, and bags
+#: recorded with the old one would no longer be read; it travels as ``ABORTED`` (the episode was cut
+#: short) with ``outcome_name`` ``MODEL_MISMATCH``, which :func:`decision_outcome` reads first.
 DECISION_OUTCOMES = {
     Outcome.CLASSIFIED: ClassificationDecision.CLASSIFIED,
     Outcome.UNSAFE: ClassificationDecision.UNSAFE,
     Outcome.COST_EXHAUSTED: ClassificationDecision.COST_EXHAUSTED,
     Outcome.HORIZON_REACHED: ClassificationDecision.HORIZON_REACHED,
     Outcome.ABORTED: ClassificationDecision.ABORTED,
-    Outcome.MODEL_MISMATCH: ClassificationDecision.MODEL_MISMATCH,
+    Outcome.MODEL_MISMATCH: ClassificationDecision.ABORTED,
 }
-_OUTCOMES_BY_CONSTANT = {constant: outcome for outcome, constant in DECISION_OUTCOMES.items()}
+_OUTCOMES_BY_CONSTANT = {constant: outcome for outcome, constant in DECISION_OUTCOMES.items()
+                         if outcome != Outcome.MODEL_MISMATCH}
 
 
 def decision_outcome(msg: ClassificationDecision) -> Outcome:
-    """The :class:`Outcome` a decision message carries."""
-    return _OUTCOMES_BY_CONSTANT[msg.outcome]
+    """The :class:`Outcome` a decision message carries: its ``outcome_name`` where that names one
+    that the constant stands for (``MODEL_MISMATCH`` under ``ABORTED``), else the constant's."""
+    named = Outcome.__members__.get(msg.outcome_name)
+    return named if named is not None and DECISION_OUTCOMES.get(named) == msg.outcome else _OUTCOMES_BY_CONSTANT[msg.outcome]
 
 
 def seconds(stamp: Time) -> float:

@@ -6,8 +6,6 @@ uint8 HORIZON_REACHED=3
 # Cut short before the belief could end it (the simulator restarted, the classifier lost the
 # episode, the world stopped early, no report arrived in time): detail says why.
 uint8 ABORTED=4
-# Position mode: the target moved unlike every model too often (detail says how often).
-uint8 MODEL_MISMATCH=5
 
 std_msgs/Header header
 
