@@ -240,3 +240,29 @@ def test_the_example_tracker_drives_a_classifier(domain, start, tmp_path):
             output = tracker.communicate(timeout=10)[0].decode()
     assert tracker.returncode == 0 and "publishing 7 positions of 1 target(s)" in output, output
     assert decisions[0].target_id == "t1" and decisions[0].outcome_name != "ABORTED"
+
+
+def test_wildlife_publishes_the_uav_move_as_a_goal_in_the_map_frame(domain, start):
+    """Each planned UAV move is a PoseStamped goal: the centre, in metres, of a cell next to the UAV's
+    (or its own, a blocked move) in the georeferenced grid."""
+    from activeclass_ros.nodes.episode_driver import EpisodeDriver
+    from geometry_msgs.msg import PoseStamped
+
+    problem = load_problem("wildlife")
+    georeference = Georeference(2.0, (10.0, -5.0), problem.layout.grid.n_rows, problem.layout.grid.n_cols)
+    nodes = [start("simulator", scenario="wildlife", auto_episodes=1),
+             start("classifier", scenario="wildlife", planner="mcts", samples=100, map_resolution=2.0,
+                   map_origin=[10.0, -5.0])]
+    goals: list[PoseStamped] = []
+    observations: list[TargetObservation] = []
+    with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
+        driver.node.create_subscription(PoseStamped, ri.UAV_GOAL.name, goals.append, ri.UAV_GOAL.qos)
+        driver.node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC, observations.append,
+                                        ri.OBSERVATION_QOS)
+        assert driver.spin_until(lambda: len(goals) >= 2, 60.0), nodes[1].tail()
+    first = observations[0]
+    uav = (int(first.sensor_position.y), int(first.sensor_position.x))  # the report's cell centre, grid units
+    goal = goals[0]
+    cell = georeference.cell_of(goal.pose.position.x, goal.pose.position.y)
+    assert goal.header.frame_id == "map" and georeference.centre(cell) == (goal.pose.position.x, goal.pose.position.y)
+    assert abs(cell[0] - uav[0]) + abs(cell[1] - uav[1]) <= 1
