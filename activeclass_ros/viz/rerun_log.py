@@ -65,7 +65,7 @@ BAR_LABEL_Y = 0.8
 UAV_CROSS = 0.45
 #: Marker of each outcome's decisions on the belief plot (a wrong classification: :data:`WRONG_MARKER`).
 OUTCOME_MARKERS = {"CLASSIFIED": "Circle", "UNSAFE": "Diamond", "COST_EXHAUSTED": "Square", "HORIZON_REACHED": "Down",
-                   "ABORTED": "Asterisk"}
+                   "ABORTED": "Asterisk", "MODEL_MISMATCH": "Plus"}
 #: A classification that contradicts the ground truth: a red cross, whatever the value.
 WRONG_MARKER, WRONG_COLOUR = "Cross", (255, 30, 30)
 #: Stage colours of the medical timeline: safe states, then unsafe ones (each its own shade).
