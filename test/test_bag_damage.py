@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 from activeclass_ros.bag import BagError, BagWriter, read_bag
 from activeclass_ros.bag.recovery import RECOVERY_RECORD, bag_summary, recover_bag
 from activeclass_ros.bag.schemas import message_definition
-from activeclass_ros.cli import main
+from activeclass_ros.cli import EXIT_DATA_LOST, main
 from test_bag import OBS_TOPIC, BELIEF_TOPIC, observation, typestore
 from activeclass_ros.online.interface import BELIEF_TYPE, OBSERVATION_TYPE
 
@@ -62,7 +62,7 @@ def test_a_flipped_byte_in_an_early_chunk_costs_only_that_chunk(tmp_path):
     assert bag.losses[0].end_ns == 10**9 + (first + lost - 1) * 10**7
 
     out = tmp_path / "fixed.mcap"
-    assert main(["bag", "recover", str(bad), "-o", str(out)]) == 1  # written, but data was lost
+    assert main(["bag", "recover", str(bad), "-o", str(out)]) == EXIT_DATA_LOST  # written, but data was lost
     fixed = read_bag(out)
     assert fixed.complete and steps_of(fixed) == steps
     record = fixed.metadata[RECOVERY_RECORD]
@@ -80,13 +80,13 @@ def test_info_tells_corruption_from_truncation(tmp_path, capsys):
     chunks = chunked_bag(tmp_path / "run.mcap")
     offset, length = chunks[2]
     flipped(tmp_path / "run.mcap", tmp_path / "bad.mcap", offset + length // 2)
-    assert main(["bag", "info", "--verify", str(tmp_path / "bad.mcap")]) == 0
+    assert main(["bag", "info", "--verify", str(tmp_path / "bad.mcap")]) == EXIT_DATA_LOST
     out = capsys.readouterr().out
-    assert "INCOMPLETE" in out and "corrupt: bad.mcap bytes" in out and "truncated:" not in out
+    assert "DAMAGED: data lost" in out and "corrupt: bad.mcap bytes" in out and "truncated:" not in out
     assert f"on {OBS_TOPIC} between log times" in out
     cut = tmp_path / "cut.mcap"
     cut.write_bytes((tmp_path / "run.mcap").read_bytes()[:chunks[-3][0] + 50])  # inside a chunk
-    assert main(["bag", "info", str(cut)]) == 0
+    assert main(["bag", "info", str(cut)]) == EXIT_DATA_LOST  # the rest of the cut chunk is gone
     out = capsys.readouterr().out
     assert "truncated: cut.mcap bytes" in out and "corrupt:" not in out
 

@@ -13,7 +13,7 @@ from activeclass_ros.bag import BagError, BagWriter, read_bag
 from activeclass_ros.bag.metadata import RUN_RECORD
 from activeclass_ros.bag.replay import UNDECIDED, recorded_settings, replay_bag
 from activeclass_ros.online.interface import BELIEF_TYPE, DECISION_TYPE
-from activeclass_ros.cli import main
+from activeclass_ros.cli import EXIT_DIFFERS, main
 from activeclass_ros.online.planner_settings import PlannerSettings
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
@@ -121,7 +121,7 @@ def test_cli_replay(capsys):
     record = json.loads(capsys.readouterr().out)
     assert record["overrides"] == {"thresholds.1": 0.55, "thresholds.2": 0.55}
     assert record["identical"] is False and record["differences"]
-    assert main(["replay", path, "--check", "--set", "thresholds.1=0.55", "--set", "thresholds.2=0.55"]) == 1
+    assert main(["replay", path, "--check", "--set", "thresholds.1=0.55", "--set", "thresholds.2=0.55"]) == EXIT_DIFFERS
     capsys.readouterr()
     assert main(["replay", path, "--set", "no_such_key=1"]) == 2
     assert "no_such_key" in capsys.readouterr().err

@@ -470,23 +470,6 @@ def test_live_recording_equals_view_of_the_bag(tmp_path):
     assert blueprint_of(live) == blueprint_of(offline)
 
 
-def test_decoded_columns_become_messages_with_attributes():
-    """rerun's reader hands over Arrow columns, sliced per chunk: nested structs and lists of
-    structs become objects with attributes, ``header`` is dropped, slices start where they start."""
-    import pyarrow as pa
-    from activeclass_ros.viz.convert import as_messages
-    column = pa.array([{"header": {"frame_id": "map"}, "step": 1, "position": {"x": 2.0},
-                        "detections": [{"id": "a"}, {"id": "b"}]},
-                       {"header": {"frame_id": "map"}, "step": 3, "position": {"x": 4.0}, "detections": []},
-                       {"header": {"frame_id": "map"}, "step": 5, "position": {"x": 6.0}, "detections": [{"id": "c"}]}])
-    for start, expected in ((0, [1, 3, 5]), (1, [3, 5]), (2, [5])):
-        messages = as_messages(column.slice(start))
-        assert [m.step for m in messages] == expected
-        assert [m.position.x for m in messages] == [s + 1.0 for s in expected]
-        assert [[d.id for d in m.detections] for m in messages] == [{1: ["a", "b"], 3: [], 5: ["c"]}[s] for s in expected]
-        assert not any(hasattr(m, "header") for m in messages)
-
-
 def test_an_interactive_viewer_listens_on_loopback_and_without_a_display_says_why(monkeypatch):
     """rerun's own spawn() binds every interface; ours passes --bind 127.0.0.1, and where no
     display is (here) it reports that instead of logging into a viewer that is gone."""

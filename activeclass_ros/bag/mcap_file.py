@@ -82,7 +82,8 @@ class Segment:
 class Damage:
     """A byte range that was not read, and what it held as far as the file still tells."""
 
-    kind: str                       # "corrupt" (bad bytes, data after it kept) or "truncated" (file ends)
+    kind: str                       # "corrupt" (bad bytes, data after it kept), "truncated" (file ends)
+                                    # or "appended" (bytes after the end of a finished file)
     offset: int
     length: int
     reason: str
@@ -148,7 +149,11 @@ def open_mcap(path: Path) -> McapFile:
     file.profile, pos = _string(body, 0)
     file.library, _ = _string(body, pos)
     if not _read_summary(file, size):
-        _scan(file, header[2], size)
+        end = _end_of_mcap(data, size)  # bytes appended after a finished file: its summary is still read
+        if end is not None and _read_summary(file, end):
+            file.damage.append(_appended(end, size))
+        else:
+            _scan(file, header[2], size)
     return file
 
 
@@ -282,7 +287,7 @@ def _read_summary(file: McapFile, size: int) -> bool:
     """Fill ``file`` from its summary section; False (nothing changed) unless it is intact."""
     data = file._data
     footer_at = size - len(MAGIC) - 9 - FOOTER_LENGTH
-    if footer_at < len(MAGIC) or data[size - len(MAGIC):] != MAGIC:
+    if footer_at < len(MAGIC) or data[size - len(MAGIC):size] != MAGIC:
         return False
     opcode, length = _RECORD_HEAD.unpack_from(data, footer_at)
     if opcode != OP_FOOTER or length != FOOTER_LENGTH:
@@ -388,10 +393,14 @@ def _scan(file: McapFile, pos: int, size: int) -> None:
             elif opcode == OP_METADATA:
                 file.metadata.append(_metadata(data[start:end]))
             elif opcode in (OP_DATA_END, OP_FOOTER):
-                file.has_footer = _has_footer(data, size)
-                if not file.has_footer:
+                file_end = _summary_end(data, pos, size)
+                file.has_footer = file_end is not None
+                if file_end is None:
                     file.damage.append(Damage("truncated", end, size - end, "the file ends inside its summary "
-                                              "section (the writer did not finish)", counts={}))
+                                              "section (the writer did not finish; every message is there)",
+                                              counts={}))
+                elif file_end < size:
+                    file.damage.append(_appended(file_end, size))
                 return
             pos = end
         except (SegmentError, struct.error, UnicodeDecodeError) as err:
@@ -463,6 +472,32 @@ def _next_valid_record(data, pos: int, size: int) -> int:
     return best
 
 
-def _has_footer(data, size: int) -> bool:
-    return size >= 2 * len(MAGIC) + 9 + FOOTER_LENGTH and data[size - len(MAGIC):] == MAGIC
+def _summary_end(data, pos: int, size: int) -> int | None:
+    """Where the file ends (after footer and magic) when the records from ``pos`` (the data end
+    record) run intact through the summary to the footer; None if they do not."""
+    try:
+        while True:
+            opcode, _, end = _record_at(data, pos)
+            if opcode == OP_FOOTER:
+                return end + len(MAGIC) if data[end:end + len(MAGIC)] == MAGIC else None
+            pos = end
+    except SegmentError:
+        return None
+
+
+def _end_of_mcap(data, size: int) -> int | None:
+    """The end of a finished MCAP file followed by other bytes: just after the last footer
+    record and magic before ``size`` (None if there is none)."""
+    at = data.rfind(MAGIC, len(MAGIC), size - 1)
+    while at >= len(MAGIC) + 9 + FOOTER_LENGTH:
+        footer_at = at - 9 - FOOTER_LENGTH
+        if _RECORD_HEAD.unpack_from(data, footer_at) == (OP_FOOTER, FOOTER_LENGTH):
+            return at + len(MAGIC)
+        at = data.rfind(MAGIC, len(MAGIC), at)
+    return None
+
+
+def _appended(end: int, size: int) -> Damage:
+    return Damage("appended", end, size - end, f"{size - end} bytes after the end of the MCAP file, "
+                  "not part of the bag (appended to it)", counts={})
 

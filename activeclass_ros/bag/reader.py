@@ -31,7 +31,7 @@ from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from .errors import BagError
 from .mcap_file import McapFile, McapFormatError, Segment, SegmentError, chunk_message_counts, open_mcap
 from .metadata import RUN_RECORD, RunMetadata
-from .schemas import SchemaError, message_definition
+from .schemas import SchemaError, definition_problem, message_definition
 
 #: The rosbag2 directory's description of its files.
 ROSBAG2_METADATA_FILE = "metadata.yaml"
@@ -67,7 +67,8 @@ class BagMessage(NamedTuple):
 class Loss:
     """Part of a bag that could not be read, and what it held as far as the file still tells."""
 
-    kind: str                        # "corrupt" (later data kept) or "truncated" (the file ends)
+    kind: str                        # "corrupt" (later data kept), "truncated" (the file ends) or
+                                     # "appended" (bytes after the end of a finished file: no loss)
     file: Path
     offset: int
     length: int
@@ -75,6 +76,12 @@ class Loss:
     messages: dict[str, int] | None  # lost messages per topic; None when the file no longer says
     start_ns: int | None = None
     end_ns: int | None = None
+
+    @property
+    def lost_data(self) -> bool:
+        """Whether messages were lost: some counted, or unknown ones in bytes that were not read
+        (not a missing or cut summary, which repeats what the data section holds, nor appended bytes)."""
+        return bool(self.messages) or (self.messages is None and self.length > 0)
 
     def describe(self) -> str:
         if self.messages is None:
@@ -110,6 +117,11 @@ class Bag:
     def complete(self) -> bool:
         """Every file was finished by its writer and nothing found so far is damaged."""
         return all(f.has_footer for f in self.files) and not self.losses
+
+    @property
+    def lost_data(self) -> bool:
+        """Whether any message found so far could not be read (see :attr:`Loss.lost_data`)."""
+        return any(loss.lost_data for loss in self.losses)
 
     @property
     def damage(self) -> str:
@@ -237,6 +249,26 @@ class Bag:
             out[topic] = out.get(topic, 0) + n
         return out
 
+    def foreign_topics(self) -> dict[str, str]:
+        """The topics this package cannot decode, with why (:func:`foreign_reason`): the tools pass
+        over their messages (``bag recover`` copies them as they are)."""
+        out: dict[str, str] = {}
+        for channel in self.channels.values():
+            reason = foreign_reason(channel)
+            if reason:
+                out.setdefault(channel.topic, reason)
+        return out
+
+    def foreign_note(self) -> str:
+        """One line naming the foreign topics and their messages ("" when there are none)."""
+        foreign = self.foreign_topics()
+        if not foreign:
+            return ""
+        counts = self.topic_counts()
+        total = sum(counts.get(topic, 0) for topic in foreign)
+        named = "; ".join(f"{topic} ({counts.get(topic, 0)} messages: {why})" for topic, why in foreign.items())
+        return f"passed over {total} messages on {len(foreign)} foreign topic(s): {named}"
+
     def require(self, type_names: Iterable[str], purpose: str) -> None:
         """:class:`BagError` unless every type has messages whose definition this version reads."""
         type_names = list(type_names)
@@ -282,11 +314,9 @@ class Bag:
 
     @cached_property
     def _typestore(self):
-        definitions = tuple(sorted({(c.type_name, c.definition) for c in self.channels.values()
-                                    if c.schema_encoding == SchemaEncoding.ROS2}))
-        for channel in self.channels.values():
-            self._types_of(channel)  # one clear error for an unreadable schema
-        return _typestore_for(definitions)
+        """The types of every channel that is not foreign (those are never decoded)."""
+        return _typestore_for(tuple(sorted({(c.type_name, c.definition) for c in self.channels.values()
+                                            if not foreign_reason(c)})))
 
     def encode(self, value: Any, type_name: str) -> bytes:
         """CDR bytes of a decoded (possibly modified) message, by the bag's definition of its type."""
@@ -299,6 +329,17 @@ class Bag:
         except Exception as err:  # noqa: BLE001 - rosbags raises several kinds on bad bytes
             raise BagError(f"{self.path}: cannot decode a {message.channel.type_name} message on "
                            f"{message.topic}: {err}") from None
+
+
+def foreign_reason(channel: BagChannel) -> str:
+    """Why this package cannot decode the channel's messages ("" when it can): not ``cdr`` with a
+    ``ros2msg`` schema (protobuf, JSON, no schema), or a ``ros2msg`` schema that does not parse or
+    lacks a type it uses."""
+    if not channel.schema_encoding:
+        return f"{channel.message_encoding or 'unknown'} messages without a schema"
+    if channel.message_encoding != MessageEncoding.CDR or channel.schema_encoding != SchemaEncoding.ROS2:
+        return f"{channel.message_encoding} messages with a {channel.schema_encoding} schema"
+    return definition_problem(channel.type_name, channel.definition)
 
 
 @lru_cache(maxsize=64)

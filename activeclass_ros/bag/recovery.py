@@ -18,6 +18,8 @@ from .errors import BagError
 from .reader import Bag, Loss
 from .writer import open_writer
 
+#: What a long-running writer (the recorder) adds to its output's name until it finishes.
+PARTIAL_SUFFIX = ".partial"
 #: Metadata record of a recovered bag: its source, whether data was lost, and the losses (JSON).
 RECOVERY_RECORD = "activeclass_recovery"
 
@@ -30,18 +32,22 @@ class Recovery:
     output: Path
     messages: int
     losses: tuple[Loss, ...]   # what the source lacked or could not give
+    unhashed: dict[str, str]   # topics copied without a topic_type_hash, and why
 
     @property
     def lost_data(self) -> bool:
         """Whether bytes of the source could not be used (not merely a missing footer)."""
-        return any(loss.length or loss.messages for loss in self.losses)
+        return any(loss.lost_data for loss in self.losses)
 
 
 def default_recovery_path(source: Path) -> Path:
-    """``run.mcap`` -> ``run.recovered.mcap``; a rosbag2 directory ``run`` -> ``run.recovered``."""
+    """``run.mcap`` (or a killed recorder's ``run.mcap.partial``) -> ``run.recovered.mcap``; a rosbag2
+    directory ``run`` (or ``run.partial``) -> ``run.recovered``."""
+    name = source.name.removesuffix(PARTIAL_SUFFIX)
     if source.is_dir():
-        return source.with_name(f"{source.name}.recovered")
-    return source.with_name(f"{source.stem}.recovered{source.suffix or '.mcap'}")
+        return source.with_name(f"{name}.recovered")
+    stem = name.removesuffix(".mcap")
+    return source.with_name(f"{stem}.recovered.mcap")
 
 
 def recover_bag(bag: Bag, output: str | Path, file_stem: str | None = None) -> Recovery:
@@ -67,10 +73,11 @@ def recover_bag(bag: Bag, output: str | Path, file_stem: str | None = None) -> R
         losses = tuple(bag.losses)
         writer.add_metadata(RECOVERY_RECORD, {
             "source": str(bag.path), "messages": str(written),
-            "lost_data": json.dumps(any(loss.length or loss.messages for loss in losses)),
+            "lost_data": json.dumps(any(loss.lost_data for loss in losses)),
             "losses": json.dumps([loss.to_json() for loss in losses]),
         })
-    return Recovery(bag.path, output, written, losses)
+        unhashed = dict(writer.unhashed)
+    return Recovery(bag.path, output, written, losses, unhashed)
 
 
 def bag_summary(bag: Bag, verify: bool = False) -> dict:
@@ -85,15 +92,18 @@ def bag_summary(bag: Bag, verify: bool = False) -> dict:
     else:
         counts = bag.topic_counts()
     span = bag.time_span()
+    foreign = bag.foreign_topics()
     topics = {}
     for channel in bag.channels.values():
         topics.setdefault(channel.topic, {"topic": channel.topic, "type": channel.type_name,
                                           "messages": counts[channel.topic],
-                                          "type_hash": channel.metadata.get("topic_type_hash", "")})
+                                          "type_hash": channel.metadata.get("topic_type_hash", ""),
+                                          "foreign": foreign.get(channel.topic, "")})
     return {
         "path": str(bag.path),
         "files": [str(f.path) for f in bag.files],
         "complete": bag.complete,
+        "lost_data": bag.lost_data,
         "verified": verify,
         "from_summary": all(f.from_summary for f in bag.files),
         "damage": bag.damage,

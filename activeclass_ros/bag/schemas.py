@@ -86,3 +86,30 @@ def message_definition(type_name: str) -> str:
         return out
 
     return with_dependencies(*root)
+
+
+@lru_cache(maxsize=64)
+def type_hash(type_name: str, definition: str) -> str:
+    """The RIHS01 type hash of a ``ros2msg`` definition (what rosidl writes in its type description);
+    :func:`definition_problem` says first whether it can be computed."""
+    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.msg import get_types_from_msg
+
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(definition, type_name))
+    return store.hash_rihs01(type_name)
+
+
+@lru_cache(maxsize=64)
+def definition_problem(type_name: str, definition: str) -> str:
+    """Why a ``ros2msg`` definition cannot be used to decode ``type_name`` ("" when it can): it does
+    not parse, or it uses a type it does not define (a missing dependency)."""
+    from rosbags.typesys.base import TypesysError
+
+    try:
+        type_hash(type_name, definition)  # walks every type the definition uses
+    except KeyError as err:
+        return f"its ros2msg schema uses {err.args[0]}, which it does not define"
+    except (TypesysError, ValueError) as err:
+        return f"its ros2msg schema does not parse ({err})"
+    return ""

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import os
 import time
-from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
@@ -29,7 +28,7 @@ from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from .metadata import ROSBAG2_RECORD, package_version, ros_distro
-from .schemas import message_definition
+from .schemas import definition_problem, message_definition, type_hash
 
 DEFAULT_FLUSH_INTERVAL = 0.5  # seconds
 DEFAULT_CHUNK_SIZE = 64 * 1024  # bytes of uncompressed messages per chunk, at most
@@ -49,17 +48,6 @@ def offered_qos_profiles(*, reliable: bool, transient_local: bool, depth: int, k
         f"  liveliness_lease_duration: {zero}",
         "  avoid_ros_namespace_conventions: false",
     ])
-
-
-@lru_cache(maxsize=64)
-def type_hash(type_name: str, definition: str) -> str:
-    """The RIHS01 type hash of a ``ros2msg`` definition (what rosidl writes in its type description)."""
-    from rosbags.typesys import Stores, get_typestore
-    from rosbags.typesys.msg import get_types_from_msg
-
-    store = get_typestore(Stores.EMPTY)
-    store.register(get_types_from_msg(definition, type_name))
-    return store.hash_rihs01(type_name)
 
 
 class BagWriter:
@@ -85,6 +73,7 @@ class BagWriter:
         self.counts: dict[int, int] = {}
         self._pending = False
         self._closed = False
+        self.unhashed: dict[str, str] = {}  # topic -> why it has no topic_type_hash
         self.flush()
 
     def add_topic(self, topic: str, type_name: str, *, definition: str | None = None,
@@ -92,15 +81,24 @@ class BagWriter:
                   channel_metadata: dict[str, str] | None = None) -> int:
         """Register a channel; ``definition`` defaults to the installed ``ros2msg`` text of the type.
 
-        The channel metadata gains ``topic_type_hash`` unless it has one (or the schema is not ros2msg).
+        The channel metadata gains ``topic_type_hash`` unless it has one, the schema is not ros2msg
+        or the hash cannot be computed from it (a definition lacking a type it uses: such a channel
+        is written without a hash and named in :attr:`unhashed`).  ``type_name`` "" with
+        ``schema_encoding`` "" is a channel without a schema (MCAP schema id 0).
         """
         text = message_definition(type_name) if definition is None else definition
         key = (type_name, text)
-        if key not in self._schema_ids:
+        if not type_name and not schema_encoding:
+            self._schema_ids[key] = 0
+        elif key not in self._schema_ids:
             self._schema_ids[key] = self._mcap.register_schema(type_name, schema_encoding, text.encode())
         channel_metadata = dict(channel_metadata or {})
         if schema_encoding == SchemaEncoding.ROS2 and "topic_type_hash" not in channel_metadata:
-            channel_metadata["topic_type_hash"] = type_hash(type_name, text)
+            problem = definition_problem(type_name, text)
+            if problem:
+                self.unhashed[topic] = problem
+            else:
+                channel_metadata["topic_type_hash"] = type_hash(type_name, text)
         channel_id = self._mcap.register_channel(topic, message_encoding, self._schema_ids[key], channel_metadata)
         self._sequence[channel_id] = 0
         self.counts[channel_id] = 0
@@ -177,8 +175,8 @@ class Rosbag2Writer:
         self._topics: list[tuple[str, str, dict]] = []       # (topic, type name, add_topic options)
         self._channels: list[int] = []                       # channel id in the current file, per topic
         self._done: list[dict] = []                          # the finished files' entries of metadata.yaml
-        self._hashes: dict[int, str] = {}
         self.counts: dict[int, int] = {}
+        self.unhashed: dict[str, str] = {}  # topic -> why it has no topic_type_hash
         self.message_count = 0
         self._writer = self._open_file()
 
@@ -192,6 +190,7 @@ class Rosbag2Writer:
         """Register a topic in every file; the id to :meth:`write` it with."""
         self._topics.append((topic, type_name, options))
         self._channels.append(self._writer.add_topic(topic, type_name, **options))
+        self.unhashed.update(self._writer.unhashed)
         self.counts[len(self._topics)] = 0
         return len(self._topics)
 
@@ -234,12 +233,15 @@ class Rosbag2Writer:
         start = min(started, default=0)
         topics = []
         for index, (topic, type_name, options) in enumerate(self._topics, start=1):
-            definition = options.get("definition") or message_definition(type_name)
+            definition = options.get("definition")
+            definition = message_definition(type_name) if definition is None else definition
             channel_metadata = options.get("channel_metadata") or {}
+            ros2msg = options.get("schema_encoding", SchemaEncoding.ROS2) == SchemaEncoding.ROS2
             topics.append({"topic_metadata": {
                 "name": topic, "type": type_name, "serialization_format": options.get("message_encoding", "cdr"),
                 "offered_qos_profiles": yaml.safe_load(channel_metadata.get("offered_qos_profiles", "")) or [],
-                "type_description_hash": channel_metadata.get("topic_type_hash") or type_hash(type_name, definition),
+                "type_description_hash": channel_metadata.get("topic_type_hash")
+                or ("" if not ros2msg or definition_problem(type_name, definition) else type_hash(type_name, definition)),
             }, "message_count": self.counts[index]})
         info = {"rosbag2_bagfile_information": {
             "version": 9, "storage_identifier": "mcap",

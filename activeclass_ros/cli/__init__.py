@@ -1,7 +1,16 @@
 """The ``activeclass`` command line: one module per subcommand, registered in :data:`COMMANDS`.
 
 Every error is reported as one line on stderr with a non-zero exit status, never a traceback
-(set ``ACTIVECLASS_DEBUG=1`` to see one).
+(set ``ACTIVECLASS_DEBUG=1`` to see one).  Exit statuses, the same for every command
+(docs/recording.md, "Exit status"):
+
+* :data:`EXIT_OK` (0) -- done, nothing lost;
+* :data:`EXIT_DATA_LOST` (1) -- done (the output written, the report printed), but part of the
+  input could not be read; what was lost is said on stderr;
+* :data:`EXIT_BAD_INPUT` (2) -- bad input or usage, or an output refused: one error line, nothing written;
+* :data:`EXIT_INTERNAL` (3) -- an internal error (a bug): one line naming the exception;
+* :data:`EXIT_DIFFERS` (4) -- ``replay --check``: the replay differs from the recording;
+* 130 / 143 -- interrupted (SIGINT / SIGTERM); temporary outputs are removed.
 """
 
 from __future__ import annotations
@@ -9,7 +18,15 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+
+EXIT_OK = 0
+EXIT_DATA_LOST = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_DIFFERS = 4
+EXIT_TERMINATED = 128 + signal.SIGTERM
 
 #: Subcommand name -> module under ``activeclass_ros.cli`` with ``add_arguments(p)`` and ``run(args)``.
 COMMANDS = {
@@ -26,6 +43,14 @@ COMMANDS = {
 
 class CommandError(Exception):
     """A user-facing error: printed as one line, exit status 2."""
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised where the command is, so its ``finally`` blocks (temporary outputs) run."""
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated()
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -59,20 +84,33 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     command = argv[0] if argv and argv[0] in COMMANDS else None
     args = build_parser(command).parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate) if _main_thread() else None
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("activeclass: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("activeclass: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except (CommandError, ValueError, OSError) as err:  # ModelError is a ValueError
         if os.environ.get("ACTIVECLASS_DEBUG"):
             raise
         print(f"activeclass {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except Exception as err:  # noqa: BLE001 - the CLI promises one line, not a traceback
         if os.environ.get("ACTIVECLASS_DEBUG"):
             raise
         print(f"activeclass {args.command}: internal error: {type(err).__name__}: {err}", file=sys.stderr)
-        return 1
+        return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 

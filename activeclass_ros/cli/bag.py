@@ -4,8 +4,11 @@
 from the bag's summary when it has one (--verify also reads every chunk); `activeclass bag
 recover BAG [-o OUT] [--force]` writes everything readable as a complete bag (default OUT:
 BAG.recovered.mcap; a name without .mcap: a rosbag2 directory).  BAG is an .mcap file or a
-rosbag2 directory.  Exit status of recover: 0 nothing lost, 1 written but data was lost
-(listed, and recorded in OUT's metadata), 2 error (nothing written).
+rosbag2 directory.  Exit status: 0 nothing lost (at most the summary or footer was missing),
+1 data was lost (info: listed; recover: OUT written with the rest, the losses listed and
+recorded in its metadata), 2 error (nothing written), 3 internal error.  Topics of other
+encodings (protobuf, no schema, a ros2msg schema lacking a type) are listed as foreign; recover
+copies them as they are.
 """
 
 from __future__ import annotations
@@ -14,8 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
-#: ``bag recover`` exit status when the output was written but part of the source was unreadable.
-DATA_LOST = 1
+from . import EXIT_DATA_LOST, EXIT_OK
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
         with safe_output(output, inputs=[args.bag], force=args.force,
                          directory=is_directory_form(output)) as temporary:
             result = recover_bag(bag, temporary, file_stem=output.name)
+        for topic, why in result.unhashed.items():
+            print(f"warning: {topic}: copied without a topic_type_hash ({why})", file=sys.stderr)
         if args.json:
             from .common import print_json  # it imports the planner stack: only for --json
             print_json({"source": str(result.source), "output": str(output), "messages": result.messages,
@@ -54,23 +58,27 @@ def run(args: argparse.Namespace) -> int:
         else:
             state = "nothing lost" if not result.losses else "; ".join(loss.describe() for loss in result.losses)
             print(f"{output}: {result.messages} messages recovered from {result.source} ({state})")
-        return DATA_LOST if result.lost_data else 0
+        return EXIT_DATA_LOST if result.lost_data else EXIT_OK
     bag = read_bag(args.bag)
     summary = bag_summary(bag, verify=args.verify)
+    status = EXIT_DATA_LOST if bag.lost_data else EXIT_OK
     if args.json:
         from .common import print_json
         print_json(summary)
-        return 0
+        return status
     if summary["complete"]:
         state = "complete" + (", every chunk verified" if args.verify else " (summary read; --verify reads the chunks)")
+    elif bag.lost_data:
+        state = "DAMAGED: data lost (activeclass bag recover keeps the rest)"
     else:
-        state = "INCOMPLETE (activeclass bag recover)"
+        state = "INCOMPLETE, nothing lost (activeclass bag recover)"
     print(f"{summary['path']}: {summary['messages']} messages over {summary['duration_s']:.3f} s, {state}")
     for loss in bag.losses:
         print(f"  {loss.describe()}")
     width = max((len(t["topic"]) for t in summary["topics"]), default=0)
     for topic in summary["topics"]:
-        print(f"  {topic['topic']:<{width}}  {topic['messages']:>7}  {topic['type']}")
+        foreign = f"  (foreign: {topic['foreign']})" if topic["foreign"] else ""
+        print(f"  {topic['topic']:<{width}}  {topic['messages']:>7}  {topic['type'] or '(no schema)'}{foreign}")
     run_record = summary["metadata"].get(RUN_RECORD)
     if run_record:
         for key in ("scenario", "model", "planner", "seed", "overrides", "parameters", "package_version",
@@ -78,5 +86,5 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {key}: {run_record.get(key, '')}")
     else:
         print(f"  (no {RUN_RECORD} metadata: not recorded by activeclass)", file=sys.stderr)
-    return 0
+    return status
 

@@ -4,7 +4,9 @@ Feeds the bag's observations to the belief and planner (the classifier node's ow
 with the problem rebuilt from the bag's metadata.  By default the recorded planner, seed,
 samples and deadline are used, and the replay should be identical; give --planner, --seed,
 --samples, --deadline or --set (thresholds.<value>=..., horizon=..., any scenario key) to
-see what another setting would have done with the same data.
+see what another setting would have done with the same data.  Exit status: 0, or with
+--check 4 when the replay differs from the recording; 1 when part of the bag could not be read
+(said on stderr: only the rest was replayed); 2 bad input.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import replace
 
 from ..core.solvers import PLANNER_NAMES
 from ..domains.scenarios import parse_overrides
+from . import EXIT_DATA_LOST, EXIT_DIFFERS, EXIT_OK
 from .common import add_planner_option_arguments, planner_options, print_json
 
 
@@ -28,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a scenario or task setting (repeatable), e.g. --set thresholds.human=0.8")
     p.add_argument("--json", action="store_true", help="print one JSON line")
-    p.add_argument("--check", action="store_true", help="exit with status 1 unless the replay is identical")
+    p.add_argument("--check", action="store_true", help="exit with status 4 unless the replay is identical")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,13 +45,17 @@ def run(args: argparse.Namespace) -> int:
     settings = replace(settings, **planner_options(args, settings.planner))
     report = replay_bag(bag, settings, parse_overrides(args.set))
     if args.json:
-        print_json({"bag": str(bag.path), "complete": bag.complete, **report.to_json()})
+        print_json({"bag": str(bag.path), "complete": bag.complete, "lost_data": bag.lost_data,
+                    "losses": [loss.to_json() for loss in bag.losses], "foreign_topics": bag.foreign_topics(),
+                    **report.to_json()})
     else:
-        print_report(str(bag.path), bag.run.scenario, bag.damage, report)
-    return 1 if args.check and not report.identical else 0
+        print_report(str(bag.path), bag.run.scenario, bag.damage, report, bag.foreign_note())
+    if args.check and not report.identical:
+        return EXIT_DIFFERS
+    return EXIT_DATA_LOST if bag.lost_data else EXIT_OK
 
 
-def print_report(path: str, scenario: str, damage: str, report) -> None:
+def print_report(path: str, scenario: str, damage: str, report, foreign: str = "") -> None:
     s, r, c = report.settings, report.recorded_settings, report.counts()
 
     def describe(x) -> str:
@@ -58,7 +65,9 @@ def print_report(path: str, scenario: str, damage: str, report) -> None:
     print(f"{path}: {scenario}, recorded with {describe(r)}")
     print(f"  replayed with {describe(s)}" + (f", --set {report.overrides}" if report.overrides else ""))
     if damage:
-        print(f"note: {path}: {damage}; replaying what is readable", file=sys.stderr)
+        print(f"note: {path}: {damage}; replayed what is readable", file=sys.stderr)
+    if foreign:
+        print(f"note: {path}: {foreign}", file=sys.stderr)
     print(f"  decisions  {c['decisions_agree']}/{c['decisions']} agree")
     print(f"  actions    {c['actions_agree']}/{c['actions']} agree")
     print(f"  beliefs    {c['beliefs_agree']}/{c['beliefs']} agree (max |difference| {c['max_belief_difference']:.3g})")

@@ -5,7 +5,9 @@ target's (and UAV's) trajectory, the belief in every class with its threshold, t
 belief as bars and the actions and decisions as a text log share the recording's time line;
 the medical example shows stage and treatment timelines instead of a map.  With a display
 the viewer opens; without one (or with --rrd) the recording is written to a file to open
-later with `rerun FILE.rrd`.  --screenshot renders it headless to a PNG.
+later with `rerun FILE.rrd`.  --screenshot renders it headless to a PNG.  A damaged bag is
+shown as far as it is readable: what was lost is said on stderr and the exit status is 1;
+foreign topics are passed over (named on stderr).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import CommandError
+from . import EXIT_DATA_LOST, EXIT_OK, CommandError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
     bag = read_bag(args.bag)
     if not bag.complete:
         print(f"note: {bag.path}: {bag.damage or 'unfinished'}; showing what is readable", file=sys.stderr)
+    if bag.foreign_note():
+        print(f"note: {bag.path}: {bag.foreign_note()}", file=sys.stderr)
+    found_before = len(bag.losses)
     if rrd is None:
         problem = viewable_problem(bag)  # a bad bag fails before a viewer opens
         recording = new_recording(bag)
@@ -58,11 +63,12 @@ def run(args: argparse.Namespace) -> int:
         result = log_bag(bag, recording, problem, args.episode)
         recording.flush()
         print(f"{bag.path}: {result.messages} messages of {result.targets} target(s) sent to the viewer")
-        return 0
+        return _report_losses(bag, found_before)
     with safe_output(rrd, inputs=[args.bag], force=args.force) as temporary:
         result = bag_to_rrd(bag, temporary, args.episode)
     print(f"{rrd}: {result.messages} messages of {result.targets} target(s)"
           + ("" if args.rrd or args.screenshot else " (no display: open it with `rerun " + rrd + "`)"))
+    status = _report_losses(bag, found_before)
     if args.screenshot:
         try:
             span = bag.time_span()
@@ -75,4 +81,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"{args.screenshot}: screenshot")
         except ViewerUnavailable as err:
             raise CommandError(f"--screenshot: {err}") from None
-    return 0
+    return status
+
+
+def _report_losses(bag, found_before: int) -> int:
+    """Say what reading the chunks found lost (a finished file's summary cannot show it); the exit status."""
+    for loss in bag.losses[found_before:]:
+        print(f"note: {bag.path}: {loss.describe()}; shown without it", file=sys.stderr)
+    return EXIT_DATA_LOST if bag.lost_data else EXIT_OK
