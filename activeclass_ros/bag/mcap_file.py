@@ -236,18 +236,29 @@ def _chunk_records(data, pos: int) -> bytes:
     raw = data[p + 8:end]
     try:
         if compression == "zstd":
-            records = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+            records = _zstd_records(raw, size)
         elif compression == "lz4":
             records = lz4.frame.decompress(raw)
         elif compression == "":
             records = bytes(raw)
         else:
             raise SegmentError(f"the chunk at byte {pos} uses unknown compression {compression!r}")
-    except (zstandard.ZstdError, RuntimeError) as err:
-        raise SegmentError(f"the chunk at byte {pos} does not decompress ({err})") from None
-    if len(records) != size or (crc and zlib.crc32(records) != crc):
+    except (zstandard.ZstdError, RuntimeError, MemoryError, OverflowError) as err:
+        raise SegmentError(f"the chunk at byte {pos} does not decompress ({type(err).__name__}: {err})") from None
+    if len(records) != size:
+        raise SegmentError(f"the chunk at byte {pos} decompresses to {len(records)} bytes, not the {size} "
+                           "its header says")
+    if crc and zlib.crc32(records) != crc:
         raise SegmentError(f"the chunk at byte {pos} fails its CRC check")
     return records
+
+
+def _zstd_records(raw, size: int) -> bytes:
+    """A zstd frame decompressed: at once into ``size`` bytes when its header declares that size
+    too, else streamed (never allocating what a damaged size field claims)."""
+    if zstandard.frame_content_size(raw) == size:
+        return zstandard.ZstdDecompressor().decompress(raw)
+    return zstandard.ZstdDecompressor().decompressobj().decompress(raw)
 
 
 def _add_definition(file: McapFile, opcode: int, body) -> None:
