@@ -107,3 +107,37 @@ def test_notes_go_to_stderr(tmp_path, capsys):
     captured = capsys.readouterr()
     assert "note:" not in captured.out and "killed.rrd: " in captured.out
     assert captured.err.startswith(f"note: {killed}: truncated: killed.mcap bytes")
+
+
+# One test per command that writes a file (docs/recording.md, "Outputs are never destroyed");
+# evaluate --out and experiment: test_scaleout.py; the recorder: test_recorder.py.
+def test_export_refuses_an_existing_file_and_its_input(tmp_path, capsys):
+    """Issue 23: `export intruder --out config/models/medical.yaml` replaced the shipped model, exit 0."""
+    model = tmp_path / "medical.yaml"
+    model.write_text("# the shipped model\n")
+    assert main(["export", "intruder", "--out", str(model)]) == 2
+    assert "medical.yaml: exists; give --force" in capsys.readouterr().err
+    assert model.read_text() == "# the shipped model\n"
+    assert main(["export", "intruder", "--out", str(model), "--force"]) == 0
+    capsys.readouterr()
+    assert "intruder" in model.read_text()
+    assert main(["export", str(model), "--out", str(model), "--force"]) == 2  # never the model it reads
+    assert "would destroy the input" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["medical.yaml"]  # no temporary left
+
+
+@pytest.mark.parametrize("option", ["--record", "--rerun"])
+def test_demo_refuses_an_existing_recording_before_any_node_starts(tmp_path, capsys, option):
+    out = tmp_path / ("run.mcap" if option == "--record" else "live.rrd")
+    out.write_bytes(b"yesterday's run")
+    assert main(["demo", "--scenario", "medical", "--episodes", "1", option, str(out)]) == 2
+    assert "exists; give --force" in capsys.readouterr().err
+    assert out.read_bytes() == b"yesterday's run" and [p.name for p in tmp_path.iterdir()] == [out.name]
+
+
+def test_view_refuses_an_existing_screenshot(tmp_path, capsys):
+    shot = tmp_path / "view.png"
+    shot.write_bytes(b"a picture")
+    assert main(["view", str(BAGS / "medical.mcap"), "--rrd", str(tmp_path / "v.rrd"), "--screenshot", str(shot)]) == 2
+    assert "view.png: exists; give --force" in capsys.readouterr().err
+    assert shot.read_bytes() == b"a picture" and [p.name for p in tmp_path.iterdir()] == ["view.png"]
