@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -34,7 +35,7 @@ def copy_bag(source: Path, target: Path, keep=lambda message: True, cut_fraction
     return target
 
 
-@pytest.mark.parametrize("name", ["intruder", "medical"])
+@pytest.mark.parametrize("name", ["intruder", "medical", "wildlife"])
 def test_same_planner_and_seed_reproduce_the_recording(name):
     bag = read_bag(BAGS / f"{name}.mcap")
     report = replay_bag(bag)
@@ -46,12 +47,42 @@ def test_same_planner_and_seed_reproduce_the_recording(name):
     assert report.settings == recorded_settings(bag)
 
 
-def test_wildlife_beliefs_and_decisions_follow_the_observations():
-    """The beliefs and stopping rule depend on the observations only; MCTS actions on the search."""
-    report = replay_bag(read_bag(BAGS / "wildlife.mcap"))
+@pytest.mark.parametrize("name", ["intruder", "medical", "wildlife"])
+def test_every_shipped_bag_replays_with_check(name, capsys):
+    """Issue 23: `replay bags/wildlife.mcap --check` exited 1, 5 of 10 actions differing."""
+    assert main(["replay", str(BAGS / f"{name}.mcap"), "--check"]) == 0
+    assert "identical to the recording" in capsys.readouterr().out
+
+
+def test_searches_cut_short_by_a_deadline_are_named():
+    """Replayed with a deadline that stops every search early, the differing actions are each
+    explained: this step's search ran another number of simulations, or an earlier one did."""
+    bag = read_bag(BAGS / "wildlife.mcap")
+    recorded = recorded_settings(bag)
+    report = replay_bag(bag, dataclasses.replace(recorded, deadline=1e-6))
     counts = report.counts()
-    assert counts["decisions"] == counts["decisions_agree"] >= 1
-    assert counts["beliefs"] == counts["beliefs_agree"] == counts["actions"]
+    assert counts["cut_short"] == counts["actions"] - 2  # every planned step; the 2 deciding ones plan nothing
+    assert all(s.replayed_simulations < recorded.samples == s.recorded_simulations for s in report.steps if s.cut_short)
+    actions = [line for line in report.differences() if "recorded action" in line]
+    assert all("the deadline cut a search short: recorded after 50 simulations, replayed after" in line
+               for line in actions)
+    assert replay_bag(bag).counts()["cut_short"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+def test_a_fresh_recording_with_a_deadline_replays_or_says_which_searches_were_cut_short(tmp_path):
+    """`demo --record` with MCTS and a 0.1 s deadline: identical, or every differing action
+    explained by a search of another length (issue 23: 1-2 actions differed, unexplained)."""
+    path = tmp_path / "run.mcap"
+    demo = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "demo", "--scenario", "intruder",
+                           "--planner", "mcts", "--deadline", "0.1", "--episodes", "4", "--record", str(path)],
+                          capture_output=True, text=True, timeout=240)
+    assert demo.returncode == 0, demo.stdout + demo.stderr
+    report = replay_bag(read_bag(path))
+    differing = [line for line in report.differences() if "recorded action" in line]
+    assert all("cut a search short" in line or "after the search cut short" in line for line in differing), differing
+    assert report.identical or report.counts()["cut_short"] > 0
 
 
 def test_lower_threshold_decides_earlier():

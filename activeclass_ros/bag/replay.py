@@ -7,10 +7,14 @@ each target's planner built by the same :class:`~activeclass_ros.online.planner_
 no ROS is involved (the messages are decoded by rosbags, never rclpy).  Each step's replayed
 belief and action, and each episode's decision, are compared with what the classifier
 published at the time.
-With the recorded planner, seed and settings the replay is identical (up to a planner whose
-search the *deadline* cut short, which depends on the machine: replay with ``deadline`` 0
-to take the sample budget alone).  With another planner, threshold or model setting it
-shows how yesterday's data would have been classified.
+The planner is warmed up first, as the classifier node warms its own (one throw-away decision
+at the root), so the first decision is planned alike.  With the recorded planner, seed and
+settings the replay is identical -- up to a search the *deadline* cut short, which depends on
+the machine: each step's simulations are compared with the recorded ones, and a differing
+action is said to come from searches of different lengths (that step) or to follow one (a
+later step: the planner's random stream and statistics differ from there); replay with
+``deadline`` 0 to take the sample budget alone.  With another planner, threshold or model
+setting it shows how yesterday's data would have been classified.
 
 The observations were produced by the recorded actions, so the replayed belief follows the
 recorded trajectory; a replayed action that differs is what the other planner *would* have
@@ -60,10 +64,19 @@ class StepComparison:
     recorded_action: str | None
     replayed_action: str | None
     belief_difference: float | None  # max |recorded - replayed| over the model probabilities
+    recorded_simulations: int | None = None  # the searches' lengths (PlannedAction.simulations)
+    replayed_simulations: int | None = None
 
     @property
     def action_agrees(self) -> bool:
         return self.recorded_action == self.replayed_action
+
+    @property
+    def cut_short(self) -> bool:
+        """The recorded and the replayed search ran different numbers of simulations: a deadline
+        stopped one of them at another point."""
+        return (self.recorded_simulations is not None and self.replayed_simulations is not None
+                and self.recorded_simulations != self.replayed_simulations)
 
     @property
     def belief_agrees(self) -> bool:
@@ -104,6 +117,7 @@ class ReplayReport:
             "beliefs": len(differences),
             "beliefs_agree": sum(s.belief_agrees for s in self.steps),
             "max_belief_difference": max(differences, default=0.0),
+            "cut_short": sum(s.cut_short for s in self.steps),
         }
 
     @property
@@ -116,10 +130,14 @@ class ReplayReport:
         """One line per disagreeing episode and step, in recorded order."""
         lines = [f"{e.target_id} episode {e.episode}: recorded {e.recorded}, replay {e.replayed}"
                  for e in self.episodes if not e.agrees]
+        first_cut: dict[str, StepComparison] = {}  # per target, the first search cut short
         for s in self.steps:
             where = f"{s.target_id} episode {s.episode} step {s.step}"
+            if s.cut_short:
+                first_cut.setdefault(s.target_id, s)
             if not s.action_agrees:
-                lines.append(f"{where}: recorded action {s.recorded_action or '-'}, replay {s.replayed_action or '-'}")
+                lines.append(f"{where}: recorded action {s.recorded_action or '-'}, replay {s.replayed_action or '-'}"
+                             + _why(s, first_cut.get(s.target_id)))
             if not s.belief_agrees:
                 diff = "no recorded belief" if s.belief_difference is None else f"belief differs by {s.belief_difference:.3g}"
                 lines.append(f"{where}: {diff}")
@@ -129,6 +147,17 @@ class ReplayReport:
         return {"settings": asdict(self.settings), "recorded_settings": asdict(self.recorded_settings),
                 "overrides": self.overrides, **self.counts(), "identical": self.identical,
                 "differences": self.differences()}
+
+
+def _why(step: StepComparison, first_cut: StepComparison | None) -> str:
+    """What explains a differing action: its own search cut short, or one before it."""
+    if step.cut_short:
+        return (f" (the deadline cut a search short: recorded after {step.recorded_simulations} simulations, "
+                f"replayed after {step.replayed_simulations})")
+    if first_cut is not None:
+        return (f" (after the search cut short at episode {first_cut.episode} step {first_cut.step}: "
+                "the planner's random stream and statistics differ from there)")
+    return ""
 
 
 def _decision_text(outcome: str, value: str, steps: int) -> str:
@@ -143,6 +172,7 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
     settings = settings or recorded
     problem = rebuild_problem(bag.run, overrides)
     outputs = _recorded_outputs(bag)
+    settings.warm_up(problem)  # as the classifier node does before its first target
     tracker = Tracker(problem, lambda target_id: settings.make(problem, target_id))
     report = ReplayReport(settings, recorded, dict(overrides or {}))
     replayed_decisions: dict[tuple[str, int], str] = {}
@@ -154,9 +184,10 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
             episode_order.append(key)
         deadline = None if settings.time_limit is None else time.perf_counter() + settings.time_limit
         update = tracker.observe(observation)
-        action = None
+        action = simulations = None
         if update.plan_next:
-            action = problem.action_names[tracker.plan(observation.target_id, deadline).action]
+            result = tracker.plan(observation.target_id, deadline)
+            action, simulations = problem.action_names[result.action], result.simulations
         if update.decision is not None:
             d = update.decision
             replayed_decisions[key] = _decision_text(d.outcome.name, d.value, d.steps)
@@ -167,7 +198,10 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
             replayed = update.belief.probabilities
             difference = (max(abs(a - b) for a, b in zip(recorded_belief, replayed))
                           if len(recorded_belief) == len(replayed) else math.inf)
-        report.steps.append(StepComparison(*step_key, outputs["actions"].get(step_key), action, difference))
+        recorded_action = outputs["actions"].get(step_key)
+        report.steps.append(StepComparison(*step_key, None if recorded_action is None else recorded_action[0], action,
+                                           difference, None if recorded_action is None else recorded_action[1],
+                                           simulations))
     for key in episode_order:
         report.episodes.append(EpisodeComparison(*key, outputs["decisions"].get(key, UNDECIDED),
                                                  replayed_decisions.get(key, UNDECIDED)))
@@ -181,7 +215,7 @@ def _recorded_outputs(bag: Bag) -> dict[str, dict]:
     out: dict[str, dict] = {"actions": {}, "beliefs": {}, "decisions": {}}
     for message in bag.messages(ACTION_TYPE):
         m = bag.decode(message)
-        out["actions"].setdefault((m.target_id, m.episode, m.step), m.action)
+        out["actions"].setdefault((m.target_id, m.episode, m.step), (m.action, int(m.simulations)))
     for message in bag.messages(BELIEF_TYPE):
         m = bag.decode(message)
         if len(m.probabilities):

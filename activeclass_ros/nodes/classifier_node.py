@@ -221,10 +221,8 @@ class ClassifierNode(ManagedNode):
 
     def warm_up(self) -> None:
         """One throw-away decision at the root, so compilation and caches do not delay the first target."""
-        started = time.perf_counter()
-        planner = self.planner_settings.make(self.problem, "")
-        planner.plan(self.problem.root(), None if self.deadline is None else started + self.deadline)
-        self.get_logger().info(f"planner warmed up in {time.perf_counter() - started:.2f} s")
+        seconds = self.planner_settings.warm_up(self.problem)
+        self.get_logger().info(f"planner warmed up in {seconds:.2f} s")
 
     def publish_diagnostics(self) -> None:
         """The planning status on ``/diagnostics``: counts since configure; the level from the last period

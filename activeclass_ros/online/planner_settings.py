@@ -7,6 +7,7 @@ metadata; :meth:`PlannerSettings.make` is the per-target factory the
 
 from __future__ import annotations
 
+import time
 import zlib
 from dataclasses import dataclass
 
@@ -49,6 +50,15 @@ class PlannerSettings:
     def options(self) -> dict:
         """The options the chosen planner takes, with their values."""
         return {name: getattr(self, name) for name in PLANNER_OPTIONS[self.planner]}
+
+    def warm_up(self, problem: ClassificationProblem) -> float:
+        """One throw-away decision at the root (a planner of its own, within the deadline), so
+        that compilation and the problem's caches do not cut the first real decision short;
+        the seconds it took.  The classifier node does it when configured, the offline replay
+        before replaying, so both plan their first decision alike."""
+        started = time.perf_counter()
+        self.make(problem, "").plan(problem.root(), None if self.time_limit is None else started + self.time_limit)
+        return time.perf_counter() - started
 
     def make(self, problem: ClassificationProblem, target_id: str) -> Planner:
         """The planner of ``target_id``, seeded with :func:`planner_seed`."""
