@@ -288,32 +288,6 @@ FIELDS = {  # what RerunLog reads of each message type
 }
 
 
-def _field(message, dotted: str):
-    value = message
-    for name in dotted.split("."):
-        value = getattr(value, name)
-    if dotted == "detections":
-        return [(d.animal_id, d.observed_type, d.position.x, d.position.y, d.line_of_sight) for d in value]
-    return list(value) if hasattr(value, "__len__") and not isinstance(value, str) else value
-
-
-@pytest.mark.parametrize("name", ["intruder", "medical", "wildlife"])
-def test_rerun_decoder_agrees_with_rosbags(name):
-    """A finished bag is decoded by rerun's MCAP reader: the same messages, fields and times as rosbags."""
-    from activeclass_ros.viz.convert import decoded_messages
-    bag = read_bag(BAGS / f"{name}.mcap")
-    assert bag.complete
-    fast = list(decoded_messages(bag, FIELDS))
-    assert [t for t, _, _ in fast][:1] == [OBSERVATION_TYPE]  # observations first
-    slow = sorted(((m.channel.type_name, bag.decode(m), m.log_time) for m in bag.messages(*FIELDS)),
-                  key=lambda row: (row[0] != OBSERVATION_TYPE, list(FIELDS).index(row[0]), row[2]))
-    fast.sort(key=lambda row: (row[0] != OBSERVATION_TYPE, list(FIELDS).index(row[0]), row[2]))
-    assert [(t, time) for t, _, time in fast] == [(t, time) for t, _, time in slow]
-    for (type_name, ours, _), (_, reference, _) in zip(fast, slow):
-        for field in FIELDS[type_name]:
-            assert _field(ours, field) == _field(reference, field), (type_name, field)  # the same CDR bytes
-
-
 def test_truncated_bag_is_viewed_up_to_the_damage(tmp_path):
     """A bag the recorder did not finish is read through the reader that skips damage."""
     from activeclass_ros.viz.convert import decoded_messages

@@ -24,10 +24,11 @@ from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from operator import itemgetter
 from pathlib import Path
-from typing import Any, Iterable, Iterator, NamedTuple
+from typing import Any, Callable, Iterable, Iterator, NamedTuple
 
 import yaml
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+from .cdr import CdrError, record_decoder
 from .errors import BagError
 from .mcap_file import McapFile, McapFormatError, Segment, SegmentError, chunk_message_counts, open_mcap
 from .metadata import RUN_RECORD, RunMetadata
@@ -321,6 +322,23 @@ class Bag:
     def encode(self, value: Any, type_name: str) -> bytes:
         """CDR bytes of a decoded (possibly modified) message, by the bag's definition of its type."""
         return bytes(self._typestore.serialize_cdr(value, type_name))
+
+    def reader_of(self, channel: BagChannel) -> Callable[[BagMessage], Any]:
+        """A fast, read-only decoder of ``channel``'s messages: records with the fields of its
+        recorded definition (:mod:`.cdr`); :meth:`decode` where that module cannot (or for a
+        foreign channel, whose messages it refuses alike)."""
+        fast = None if foreign_reason(channel) else record_decoder(channel.type_name, channel.definition)
+        if fast is None:
+            return self.decode
+
+        def read(message: BagMessage) -> Any:
+            try:
+                return fast(message.data)
+            except CdrError as err:
+                raise BagError(f"{self.path}: cannot decode a {channel.type_name} message on "
+                               f"{channel.topic}: {err}") from None
+
+        return read
 
     def decode(self, message: BagMessage) -> Any:
         """The message as an object with the fields of its recorded definition."""

@@ -7,7 +7,9 @@ rebuilt from the bag's run metadata.
 
 Every bag is read by the package's own reader (:meth:`~activeclass_ros.bag.reader.Bag.messages`,
 the one every tool uses), which skips what is damaged and lists it in
-:attr:`~activeclass_ros.bag.reader.Bag.losses`; foreign topics are never decoded.
+:attr:`~activeclass_ros.bag.reader.Bag.losses`; foreign topics are never decoded.  Messages are
+decoded read-only into records (:mod:`activeclass_ros.bag.cdr`), several times faster than
+rosbags' objects.
 """
 
 from __future__ import annotations
@@ -91,9 +93,15 @@ def bag_to_rrd(bag: Bag, rrd_path: str | Path, episode: int | None = None) -> Co
 
 
 def decoded_messages(bag: Bag, type_names: Iterable[str]) -> Iterator[tuple[str, Any, int]]:
-    """``(type name, message, log time)`` of every message of ``type_names``, in log-time order."""
+    """``(type name, message, log time)`` of every message of ``type_names``, in log-time order,
+    decoded read-only (:meth:`~activeclass_ros.bag.reader.Bag.reader_of`)."""
+    readers: dict[int, Any] = {}
     for message in bag.messages(*type_names):
-        yield message.channel.type_name, bag.decode(message), message.log_time
+        channel = message.channel
+        read = readers.get(channel.id)
+        if read is None:
+            read = readers[channel.id] = bag.reader_of(channel)
+        yield channel.type_name, read(message), message.log_time
 
 
 @contextmanager
