@@ -269,7 +269,10 @@ def test_sample_bags_are_small_complete_and_self_describing(name):
     bag = read_bag(path)
     assert bag.complete
     assert bag.run.scenario == name
-    assert all(count > 0 for count in bag.topic_counts().values()), bag.topic_counts()
+    counts = bag.topic_counts()
+    interface = {c.topic for c in bag.channels.values() if c.type_name.startswith("activeclass_msgs/")}
+    # every interface topic has messages (/parameter_events has none when no parameter changed)
+    assert len(interface) == 5 and all(counts[topic] > 0 for topic in interface), counts
     rebuild_problem(bag.run)
 
 
