@@ -5,8 +5,8 @@ For each size a bag of that many messages (the episodes of bags/intruder.mcap re
 wall time, CPU time (user + system, all its threads) and peak resident set size (``wait4``'s
 ``ru_maxrss``) are recorded, with the load average: on a shared machine the wall time
 measures the other jobs too, the CPU time much less.  Targets
-(issue 13): at 1,000,000 messages at least 50,000 messages/s and a peak RSS under 500 MB, and
-memory that does not grow with the bag (streaming).
+(issues 13 and 23): at 1,000,000 messages at least 50,000 messages per second of CPU time
+(``rate_met``) and a peak RSS under 500 MB, and memory that does not grow with the bag (streaming).
 
 Usage: benchmarks/bench_view.py [--sizes 10000 100000] [--keep-dir DIR]
        benchmarks/bench_view.py --sizes 1000000      # the target case (~1 minute to build the bag)
@@ -67,7 +67,7 @@ def main() -> None:
             rrd.unlink()
     largest = max(cases, key=lambda c: c["messages"])
     targets = {"messages": largest["messages"],
-               "rate_met": largest["messages_per_second"] >= TARGET_RATE,
+               "rate_met": largest["messages_per_cpu_second"] >= TARGET_RATE,  # of CPU time (issue 23)
                "rss_met": largest["peak_rss_mb"] < TARGET_RSS_MB,
                "target_rate": TARGET_RATE, "target_peak_rss_mb": TARGET_RSS_MB}
     print(json.dumps({"benchmark": "view", "cases": cases, "targets": targets}))
