@@ -58,3 +58,13 @@ def test_bytes_that_do_not_decode_are_one_clear_error():
             record_decoder(message.channel.type_name, message.channel.definition)(bad)
         with pytest.raises(BagError, match="cannot decode a activeclass_msgs/msg/Belief message on /activeclass/belief"):
             read(message._replace(data=bad))
+
+
+def test_big_endian_messages_are_read_by_rosbags():
+    bag = read_bag(BAGS / "medical.mcap")
+    message = next(bag.messages("activeclass_msgs/msg/Belief"))
+    value = bag.decode(message)
+    big = bytes(bag._typestore.serialize_cdr(value, message.channel.type_name, little_endian=False))
+    assert big[:2] == b"\x00\x00"
+    read = bag.reader_of(message.channel)
+    assert list(read(message._replace(data=big)).marginals) == list(value.marginals)

@@ -332,6 +332,8 @@ class Bag:
             return self.decode
 
         def read(message: BagMessage) -> Any:
+            if message.data[1:2] == b"\x00":  # big-endian CDR: rosbags reads it
+                return self.decode(message)
             try:
                 return fast(message.data)
             except CdrError as err:
