@@ -36,7 +36,7 @@ class Recovery:
 
     @property
     def lost_data(self) -> bool:
-        """Whether bytes of the source could not be used (not merely a missing footer)."""
+        """Whether messages of the source were lost (:attr:`Loss.lost_data`; not a missing summary or footer)."""
         return any(loss.lost_data for loss in self.losses)
 
 
