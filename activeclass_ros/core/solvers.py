@@ -9,6 +9,7 @@ parameters (:meth:`PlannerSettings.from_parameters`), a bag's recorded run -- an
 from __future__ import annotations
 
 import importlib
+import time
 import zlib
 from dataclasses import dataclass, fields, replace
 from typing import Any, Callable, Mapping
@@ -119,3 +120,14 @@ def target_planners(settings: PlannerSettings, problem: ClassificationProblem) -
     """The per-target planner factory of an online loop: target ``t``'s planner is
     ``make_planner(settings.for_target(t), problem)`` (each target its own stable seed)."""
     return lambda target_id: make_planner(settings.for_target(target_id), problem)
+
+
+def warm_up(settings: PlannerSettings, problem: ClassificationProblem) -> float:
+    """One throw-away decision at the root (a planner of its own, within ``time_limit``), so that
+    compilation and the problem's caches do not cut the first real decision short; its seconds.
+    The classifier node does it when configured and the offline replay before replaying, so both
+    plan their first decision alike."""
+    started = time.perf_counter()
+    deadline = None if settings.time_limit is None else started + settings.time_limit
+    make_planner(settings.for_target(""), problem).plan(problem.root(), deadline)
+    return time.perf_counter() - started

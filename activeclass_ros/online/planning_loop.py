@@ -37,7 +37,7 @@ from typing import Any, Generic, Protocol, TypeVar
 
 from ..core.planner import PlanResult
 from ..core.problem import ClassificationProblem
-from ..core.solvers import PlannerSettings, make_planner
+from ..core.solvers import PlannerSettings, make_planner, warm_up
 from .deadlines import PlanQueue
 from .positions import PositionFeed, PositionInput, PositionRejected, PositionReport
 from .reports import TargetReport
@@ -180,12 +180,9 @@ class PlanningLoop:
 
     # ------------------------------------------------------------------ any thread
     def warm_up(self) -> float:
-        """One throw-away decision at the root, so compilation and caches do not delay the first
-        target; its seconds."""
-        started = time.perf_counter()
-        planner = self._planner_of("")
-        planner.plan(self.problem.root(), None if self.deadline is None else started + self.deadline)
-        return time.perf_counter() - started
+        """One throw-away decision at the root (:func:`~activeclass_ros.core.solvers.warm_up`), so
+        compilation and caches do not delay the first target; its seconds."""
+        return warm_up(self.settings, self.problem)
 
     def start(self) -> None:
         """Run the planning thread."""
