@@ -59,7 +59,7 @@ def test_searches_cut_short_by_a_deadline_are_named():
     explained: this step's search ran another number of simulations, or an earlier one did."""
     bag = read_bag(BAGS / "wildlife.mcap")
     recorded = recorded_settings(bag)
-    report = replay_bag(bag, dataclasses.replace(recorded, deadline=1e-6))
+    report = replay_bag(bag, dataclasses.replace(recorded, time_limit=1e-6))
     counts = report.counts()
     assert counts["cut_short"] == counts["actions"] - 2  # every planned step; the 2 deciding ones plan nothing
     assert all(s.replayed_simulations < recorded.samples == s.recorded_simulations for s in report.steps if s.cut_short)

@@ -500,26 +500,41 @@ def test_a_viewer_already_listening_is_used_not_started_again(monkeypatch):
 
 
 def test_decisions_are_judged_against_the_ground_truth_and_ends_say_why(tmp_path, intruder_rrd):
-    """wildlife episode 1 decided kangaroo+kangaroo, truth other+kangaroo: a red cross named WRONG,
-    a WARN line, the verdict in the episode plot's title; intruder's UNSAFE ends name the state
-    entered (r1c1, in the sensitive zone) and its HORIZON ends the bound H = 6."""
+    """wildlife, with episode 1's ground truth changed to kangaroo+kangaroo so that its decision
+    (other+other) is wrong: a red cross named WRONG, a WARN line, the verdict in the episode plot's
+    title, episode 0 right; intruder's UNSAFE ends name the state entered (r1c1, in the sensitive
+    zone) and its HORIZON ends the bound H = 6."""
     from activeclass_ros.viz.rerun_log import WRONG_COLOUR, WRONG_MARKER
-    bag_to_rrd(read_bag(BAGS / "wildlife.mcap"), tmp_path / "wildlife.rrd")
+    source = read_bag(BAGS / "wildlife.mcap")
+
+    def data(message) -> bytes:
+        if message.channel.type_name != GROUND_TRUTH_TYPE or source.decode(message).episode != 1:
+            return message.data
+        truth = source.decode(message)
+        truth.model_name, truth.attribute_values = "kangaroo+kangaroo", ["kangaroo+kangaroo", "kangaroo", "kangaroo"]
+        return source.encode(truth, GROUND_TRUTH_TYPE)
+
+    with BagWriter(tmp_path / "wrong.mcap", metadata=source.metadata) as writer:
+        ids = {c.id: writer.add_topic(c.topic, c.type_name, definition=c.definition, channel_metadata=c.metadata)
+               for c in source.channels.values()}
+        for m in source.messages():
+            writer.write(ids[m.channel.id], data(m), m.log_time, m.publish_time)
+    bag_to_rrd(read_bag(tmp_path / "wrong.mcap"), tmp_path / "wildlife.rrd")
     rrd = read_rrd(tmp_path / "wildlife.rrd")
-    wrong = r"/targets/t0/belief/decisions/CLASSIFIED_kangaroo\+kangaroo_wrong"  # rerun escapes the "+"
+    wrong = r"/targets/t0/belief/decisions/CLASSIFIED_other\+other_wrong"  # rerun escapes the "+"
     right = r"/targets/t0/belief/decisions/CLASSIFIED_other\+kangaroo_right"
-    assert (rrd[wrong]["episode"], rrd[wrong]["Scalars:scalars"]) == ([1], [[pytest.approx(0.95, abs=1e-3)]])
-    assert (rrd[right]["episode"], rrd[right]["Scalars:scalars"]) == ([0], [[pytest.approx(0.97, abs=1e-3)]])
+    assert (rrd[wrong]["episode"], rrd[wrong]["Scalars:scalars"]) == ([1], [[pytest.approx(0.970, abs=1e-3)]])
+    assert (rrd[right]["episode"], rrd[right]["Scalars:scalars"]) == ([0], [[pytest.approx(0.922, abs=1e-3)]])
     style = rrd[f"static:{wrong}"]
-    assert style["SeriesPoints:names"][0] == ["decision: CLASSIFIED joint=kangaroo+kangaroo, WRONG"]
+    assert style["SeriesPoints:names"][0] == ["decision: CLASSIFIED joint=other+other, WRONG"]
     assert style["SeriesPoints:markers"][0] == [list(rr_marker_names()).index(WRONG_MARKER) + 1]
     assert style["SeriesPoints:colors"][0] == [int.from_bytes(bytes([*WRONG_COLOUR, 255]), "big")]
     log = dict(zip(map(tuple, rrd["/targets/t0/log"]["TextLog:text"]), rrd["/targets/t0/log"]["TextLog:level"]))
-    line = "episode 1: CLASSIFIED kangaroo+kangaroo (0.950) after 4 steps: WRONG, truth other+kangaroo, cost 4"
+    line = "episode 1: CLASSIFIED other+other (0.970) after 5 steps: WRONG, truth kangaroo+kangaroo, cost 5"
     assert log[(line,)] == ["WARN"]
     title = [v for v in _views(blueprint_of(tmp_path / "wildlife.rrd"))
              if v["self"]["ViewBlueprint:class_identifier"] == ["TimeSeries"]][0]["self"]["ViewBlueprint:display_name"]
-    assert title == ["t0, episode 1: CLASSIFIED kangaroo+kangaroo (0.950) after 4 steps: WRONG, truth other+kangaroo"]
+    assert title == ["t0, episode 1: CLASSIFIED other+other (0.970) after 5 steps: WRONG, truth kangaroo+kangaroo"]
 
     texts = [t[0] for t in read_rrd(intruder_rrd)["/targets/t0/log"]["TextLog:text"]]
     assert "episode 1: UNSAFE after 6 steps: entered r1c1, outside B_safe, truth animal, cost 8" in texts

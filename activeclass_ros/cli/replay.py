@@ -72,7 +72,7 @@ def print_report(path: str, scenario: str, damage: str, report, foreign: str = "
     print(f"  beliefs    {c['beliefs_agree']}/{c['beliefs']} agree (max |difference| {c['max_belief_difference']:.3g})")
     if c["cut_short"]:
         print(f"  searches   {c['cut_short']}/{c['actions']} ran another number of simulations than recorded "
-              f"(cut short by the {r.deadline:g} s deadline; --deadline 0 replays the sample budget alone)")
+              f"(cut short by the {r.time_limit or 0:g} s deadline; --deadline 0 replays the sample budget alone)")
     differences = report.differences()
     print("  identical to the recording" if report.identical else f"  {len(differences)} differences:")
     for line in differences[:20]:
