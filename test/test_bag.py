@@ -2,73 +2,25 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import shutil
-from pathlib import Path
 
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as Rosbag2Reader
-from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.msg import get_types_from_msg
 
-from activeclass_ros.bag import BagError, BagWriter, RunMetadata, read_bag
+from activeclass_ros.bag import BagError, BagWriter, read_bag
 from activeclass_ros.bag.metadata import BAG_FORMAT, ROSBAG2_RECORD, RUN_RECORD
 from activeclass_ros.bag.playback import playback_schedule
 from activeclass_ros.bag.recovery import RECOVERY_RECORD, bag_summary, default_recovery_path, recover_bag
-from activeclass_ros.bag.scenario import rebuild_problem, run_metadata
+from activeclass_ros.bag.scenario import rebuild_problem
 from activeclass_ros.bag.schemas import SEPARATOR, SchemaError, dependencies, message_definition, share_directories
 from activeclass_ros.online.interface import BELIEF_TYPE, OBSERVATION_TYPE
 from activeclass_ros.bag.writer import Rosbag2Writer, offered_qos_profiles
 from activeclass_ros.cli import main
 
-BAGS = Path(__file__).resolve().parents[1] / "bags"
-OBS_TOPIC = "/activeclass/observation"
-BELIEF_TOPIC = "/activeclass/belief"
-
-
-def typestore():
-    store = get_typestore(Stores.EMPTY)
-    for type_name in (OBSERVATION_TYPE, BELIEF_TYPE):
-        store.register(get_types_from_msg(message_definition(type_name), type_name))
-    return store
-
-
-def observation(store, step: int):
-    """An observation of the installed definition (string, number and flag fields not set here are empty)."""
-    cls = store.types[OBSERVATION_TYPE]
-    point, header, time = (store.types["geometry_msgs/msg/Point"], store.types["std_msgs/msg/Header"],
-                           store.types["builtin_interfaces/msg/Time"])
-    values = dict(header=header(stamp=time(sec=step, nanosec=0), frame_id="map"), target_id="t0", scenario="medical",
-                  episode=1, step=step, state="s1", row=-1, col=-1, position=point(x=0.0, y=0.0, z=0.0),
-                  sensor_position=point(x=0.0, y=0.0, z=0.0), observation="", detections=[],
-                  last_action="a1" if step else "", terminal=False)
-    empty = {"str": "", "int": 0, "float": 0.0, "bool": False}
-    values.update({f.name: empty[f.type] for f in dataclasses.fields(cls) if f.name not in values and f.type in empty})
-    return cls(**values)
-
-
-def write_bag(path: Path, count: int = 50, *, run: RunMetadata | None = None, flush_interval: float = 0.5,
-              close: bool = True) -> BagWriter:
-    """A bag of ``count`` observations 10 ms apart (a clock that advances 0.1 s per message)."""
-    store = typestore()
-    ticks = iter(range(10**9))
-    writer = BagWriter(path, metadata={RUN_RECORD: (run or medical_run()).to_record()},
-                       flush_interval=flush_interval, clock=lambda: next(ticks) * 0.1)
-    channel = writer.add_topic(OBS_TOPIC, OBSERVATION_TYPE, channel_metadata={
-        "offered_qos_profiles": offered_qos_profiles(reliable=True, transient_local=False, depth=50)})
-    writer.add_topic(BELIEF_TOPIC, BELIEF_TYPE)
-    for step in range(count):
-        data = bytes(store.serialize_cdr(observation(store, step), OBSERVATION_TYPE))
-        writer.write(channel, data, 10**9 + step * 10**7, 10**9 + step * 10**7 - 1000)
-    if close:
-        writer.close()
-    return writer
-
-
-def medical_run() -> RunMetadata:
-    return run_metadata("medical", {"horizon": 5}, planner="exact", seed=3, parameters={"samples": 10})
+from bag_helpers import BAGS, BELIEF_TOPIC, OBS_TOPIC, medical_run, observation, typestore, write_bag
 
 
 # ------------------------------------------------------------------------------ schemas

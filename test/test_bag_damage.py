@@ -17,7 +17,7 @@ from activeclass_ros.bag import BagError, BagWriter, read_bag
 from activeclass_ros.bag.recovery import RECOVERY_RECORD, bag_summary, recover_bag
 from activeclass_ros.bag.schemas import message_definition
 from activeclass_ros.cli import EXIT_DATA_LOST, main
-from test_bag import OBS_TOPIC, BELIEF_TOPIC, observation, typestore
+from bag_helpers import BELIEF_TOPIC, OBS_TOPIC, observation, typestore
 from activeclass_ros.online.interface import BELIEF_TYPE, OBSERVATION_TYPE
 
 COUNT = 600  # observations; with 4 kB chunks about 14 chunks, as in the recording

@@ -115,3 +115,17 @@ def test_the_layer_check_sees_function_level_and_relative_imports(tmp_path, monk
                       "from . import problem\nfrom .. import scaleout\n")
     monkeypatch.setattr(sys.modules[__name__], "PACKAGE", tmp_path)
     assert sorted(imported_subpackages(module)) == [(2, "cli"), (3, "nodes"), (4, "core"), (5, "scaleout")]
+
+
+def test_no_test_module_imports_another():
+    """Fixtures live in conftest.py, shared helpers in helper modules (bag_helpers, ros_helpers, ...):
+    a test module never imports another test module."""
+    tests = Path(__file__).parent
+    modules = {p.stem for p in tests.glob("test_*.py")}
+    found = []
+    for path in sorted(tests.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            names = ([node.module] if isinstance(node, ast.ImportFrom) and node.module else
+                     [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            found += [f"{path.name}:{node.lineno} imports {n}" for n in names if n.split(".")[0] in modules]
+    assert found == [], found

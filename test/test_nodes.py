@@ -64,7 +64,7 @@ def test_episodes_complete_and_decisions_match_the_truth(domain, start, planner)
 
 def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
     """``rerun:=<file>.rrd``: the belief of every step is in the recording, each episode from the prior."""
-    from test_view import read_rrd
+    from bag_helpers import read_rrd
 
     problem = load_problem("medical")
     path = tmp_path / "live.rrd"

@@ -14,7 +14,7 @@ import pytest
 from activeclass_ros.bag import BagWriter, read_bag
 from activeclass_ros.cli import main
 from activeclass_ros.files.outputs import OutputError, check_output, safe_output
-from test_bag import OBS_TOPIC, write_bag
+from bag_helpers import OBS_TOPIC, write_bag
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 

@@ -15,24 +15,14 @@ from activeclass_ros.bag.metadata import RUN_RECORD
 from activeclass_ros.bag.replay import UNDECIDED, recorded_settings, replay_bag
 from activeclass_ros.online.interface import BELIEF_TYPE, DECISION_TYPE
 from activeclass_ros.cli import EXIT_DIFFERS, main
+
+from bag_helpers import copy_bag
 from activeclass_ros.core.solvers import PlannerSettings
 
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 
 
-def copy_bag(source: Path, target: Path, keep=lambda message: True, cut_fraction: float | None = None) -> Path:
-    """Rewrite ``source`` with only the messages ``keep`` accepts (or only the first part of the file)."""
-    bag = read_bag(source)
-    with BagWriter(target, metadata=bag.metadata) as writer:
-        ids = {c.id: writer.add_topic(c.topic, c.type_name, definition=c.definition, channel_metadata=c.metadata)
-               for c in bag.channels.values()}
-        for m in bag.messages():
-            if keep(m):
-                writer.write(ids[m.channel.id], m.data, m.log_time, m.publish_time)
-    if cut_fraction is not None:
-        data = target.read_bytes()
-        target.write_bytes(data[:int(len(data) * cut_fraction)])
-    return target
+
 
 
 @pytest.mark.parametrize("name", ["intruder", "medical", "wildlife"])

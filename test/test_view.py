@@ -28,26 +28,7 @@ from activeclass_ros.viz.scene import HIDING_COLOUR, OBSTACLE_COLOUR, SENSITIVE_
 from activeclass_ros.viz.screenshot import screenshot_rrd, vulkan_available
 from activeclass_ros.viz.viewer import ViewerUnavailable, viewer_executable
 
-BAGS = Path(__file__).resolve().parents[1] / "bags"
-TIMELINES = {"time", "episode", "step"}
-
-
-def read_rrd(path: Path) -> dict[str, dict[str, list]]:
-    """``entity -> column -> values`` of the recording store (temporal rows in file order; the
-    timelines as ``time``, ``episode``, ``step``; static entities as ``static:<entity>``)."""
-    columns: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    static: dict[str, dict[str, list]] = defaultdict(dict)
-    for chunk in RrdReader(path).stream().to_chunks():
-        batch = chunk.to_record_batch()
-        for name in batch.schema.names:
-            if ":" in name or name in TIMELINES:
-                column = batch.column(name)
-                values = column.cast("int64").to_pylist() if name in TIMELINES else column.to_pylist()
-                if chunk.is_static:
-                    static[chunk.entity_path][name] = values
-                else:
-                    columns[chunk.entity_path][name].extend(values)
-    return {**{f"static:{k}": v for k, v in static.items()}, **columns}
+from bag_helpers import BAGS, TIMELINES, copy_bag, read_rrd
 
 
 def timelines_of(path: Path) -> dict[str, set[str]]:
@@ -321,7 +302,6 @@ def test_cli_view_writes_rrd(tmp_path, capsys):
 
 
 def test_view_without_observations_is_one_clear_error(tmp_path):
-    from test_replay import copy_bag
     path = copy_bag(BAGS / "medical.mcap", tmp_path / "no_obs.mcap",
                     keep=lambda m: m.channel.type_name != OBSERVATION_TYPE)
     with pytest.raises(BagError, match="view needs them"):
