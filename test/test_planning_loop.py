@@ -195,3 +195,50 @@ def test_the_resend_clock_names_the_silent_undecided_targets():
     now[0] = 4.0
     assert clock.due(["b"]) == ["b"] and clock.resent == 2
     assert ResendClock(0.0, clock=lambda: now[0]).due(["b"]) == []  # 0: never
+
+
+def test_a_clock_jump_back_ends_the_open_episodes_after_the_reports_before_it(running, intruder):
+    loop, out = running()
+    world = SimulatedTarget(intruder, "t0", intruder.horizon)
+    loop.submit(now_arrival(dataclasses.replace(world.reset(0, seed=1, true_model=0), stamp=500.0)))
+    loop.clock_jumped(-12.34)
+    assert out.wait(lambda: out.decisions), out.logs
+    [decision] = out.decisions
+    assert decision.outcome == Outcome.ABORTED and decision.detail == "clock jumped back 12.3 s"
+    assert any("stamp checks start afresh" in text for _, text in out.logs)
+    # the loop goes on: the next episode, with stamps from the jumped-back clock, is planned
+    before = len(out.actions)  # 0 or 1: the jump may come before the first plan
+    loop.submit(now_arrival(dataclasses.replace(world.reset(1, seed=2, true_model=0), stamp=488.0)))
+    assert out.wait(lambda: len(out.actions) == before + 1), out.logs
+    assert loop.stats_copy().decided == 1
+
+
+def test_a_paused_loop_publishes_nothing_and_expires_nothing(running, intruder):
+    """Deactivated (paused) for longer than session_timeout: no decision goes into the void; after
+    resume the session is still open and its re-sent report gets its action."""
+    loop, out = running(session_timeout=0.3)
+    world = SimulatedTarget(intruder, "t0", intruder.horizon)
+    report = world.reset(0, seed=1, true_model=0)
+    loop.submit(now_arrival(report))
+    assert out.wait(lambda: out.actions)
+    loop.pause()
+    published = len(out.actions) + len(out.beliefs) + len(out.decisions)
+    loop.submit(now_arrival(report))  # queued while paused
+    loop.clock_jumped(-3.0)  # queued too: handled after resume
+    assert not out.wait(lambda: len(out.actions) + len(out.beliefs) + len(out.decisions) > published, timeout=1.0)
+    loop.resume()
+    assert out.wait(lambda: len(out.beliefs) == 2 and out.decisions), out.logs
+    assert len(out.actions) == 2  # the re-sent report got its action again
+    assert [d.detail for d in out.decisions] == ["clock jumped back 3.0 s"]  # not "no report for 0.3 s"
+
+
+def test_resent_reports_are_counted_as_duplicates_not_rejections(running, intruder):
+    loop, out = running()
+    report = SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)
+    loop.submit(now_arrival(report))
+    assert out.wait(lambda: out.actions)
+    loop.submit(now_arrival(report))
+    assert out.wait(lambda: len(out.actions) == 2)
+    stats = loop.stats_copy()
+    assert (stats.duplicates, stats.rejected) == (1, 0)
+    assert not any(level == "warning" for level, _ in out.logs), out.logs

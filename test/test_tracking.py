@@ -259,8 +259,11 @@ def test_decision_and_terminal_after_it(medical):
             break
     assert update.decision is not None and update.status == BeliefStatus.TERMINAL
     assert (update.decision.outcome, update.decision.value) == (Outcome.CLASSIFIED, "1")
-    late = tracker.observe(TargetReport("t", 0, step + 1, "s1", last_action="a1"))
-    assert late.status == BeliefStatus.TERMINAL and late.decision is None
+    # a report of the decided episode, whatever its step, brings the decision again (the simulator
+    # missed it): a duplicate, not a new decision
+    for late_step in (step + 1, 1):
+        late = tracker.observe(TargetReport("t", 0, late_step, "s1", last_action="a1"))
+        assert late.status == BeliefStatus.TERMINAL and late.decision is update.decision and late.duplicate
 
 
 def test_world_terminal_report_before_the_belief_ends_it_is_an_abort(intruder):
@@ -465,3 +468,52 @@ def test_retune_applies_new_thresholds_and_planners_from_the_next_step(intruder)
     update = tracker.observe(sim.step("open", tracker.plan("open").action))
     assert update.belief.thresholds == (0.51, 0.51)  # the snapshot reports the new task
     assert tracker.problem is lenient and tracker.sessions["done"].problem is lenient
+
+
+def test_a_clock_jump_back_aborts_the_open_episodes_and_resets_the_stamp_checks(intruder):
+    tracker, report = started(intruder)
+    assert tracker.observe(dataclasses.replace(report, stamp=100.0)).status == BeliefStatus.OK
+    assert tracker.clock_jumped(0.5) == []  # forward, below session_timeout (None: never)
+    [decision] = tracker.clock_jumped(-12.34)
+    assert (decision.outcome, decision.episode, decision.detail) == (Outcome.ABORTED, 0, "clock jumped back 12.3 s")
+    assert not tracker.sessions["t"].is_open and tracker.sessions["t"].stamp == 0.0
+    # the next episode's reports carry the jumped-back stamps, and are accepted
+    step0 = SimulatedTarget(intruder, "t", intruder.horizon).reset(1, seed=2, true_model=0)
+    assert tracker.observe(dataclasses.replace(step0, stamp=0.25)).status == BeliefStatus.OK
+    assert tracker.clock_jumped(-1.0) == [tracker.sessions["t"].decision]  # it too
+    assert tracker.clock_jumped(-1.0) == []  # nothing open
+
+
+def test_a_forward_jump_beyond_session_timeout_or_a_new_time_source_aborts_too(intruder):
+    tracker = Tracker(intruder, lambda target_id: make_planner(PlannerSettings("exact"), intruder),
+                      session_timeout=10.0)
+    world = SimulatedTarget(intruder, "t", intruder.horizon)
+    tracker.observe(world.reset(0, seed=5, true_model=0))
+    assert tracker.clock_jumped(9.0) == []
+    [decision] = tracker.clock_jumped(42.0)
+    assert decision.detail == "clock jumped forward 42.0 s (more than session_timeout 10 s)"
+    tracker.observe(world.reset(1, seed=5, true_model=0))
+    [decision] = tracker.clock_jumped(3.0, "sim time (use_sim_time: /clock)")
+    assert decision.detail == "the clock changed to sim time (use_sim_time: /clock)" and decision.episode == 1
+
+
+def test_the_stamp_check_holds_within_an_episode_only(intruder):
+    """A stamp older than the last report's of its episode is rejected; a new episode starts afresh
+    (so a stamp left by a clock that since went back cannot lock a target out for good)."""
+    tracker, report = started(intruder)
+    assert tracker.observe(dataclasses.replace(report, stamp=50.0)).status == BeliefStatus.OK
+    assert "is older than the last report's" in tracker.observe(dataclasses.replace(report, step=2, stamp=49.0)).detail
+    step0 = SimulatedTarget(intruder, "t", intruder.horizon).reset(1, seed=2, true_model=0)
+    assert tracker.observe(dataclasses.replace(step0, stamp=10.0)).status == BeliefStatus.OK
+
+
+def test_resume_does_not_count_the_time_inactive_as_silence(intruder):
+    now = [0.0]
+    tracker = Tracker(intruder, lambda target_id: make_planner(PlannerSettings("exact"), intruder), session_timeout=5.0,
+                      clock=lambda: now[0])
+    tracker.observe(SimulatedTarget(intruder, "t", intruder.horizon).reset(0, seed=5, true_model=0))
+    now[0] = 60.0  # inactive for a minute
+    tracker.resume()
+    assert tracker.expire() == []
+    now[0] = 65.5
+    assert [d.outcome for d in tracker.expire()] == [Outcome.ABORTED]

@@ -23,6 +23,12 @@ from arrival), so more targets at once mean fewer simulations each, not later ac
 ``PlannedAction.simulations`` says how many ran.  This node is lifecycle, parameters,
 subscriptions and publishing over that loop (it is the loop's
 :class:`~activeclass_ros.online.planning_loop.LoopOutput`).
+
+Its clock is watched (:func:`~activeclass_ros.nodes.clock_jumps.watch_clock`): a jump back, one
+forward of more than ``session_timeout``, or ``use_sim_time`` flipping goes to
+:meth:`PlanningLoop.clock_jumped`, which ends the open episodes ``ABORTED`` and resets the stamp
+checks.  While inactive the planning loop is paused: nothing is published into disabled
+publishers, no session expires.
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import QoSMessageLostInfo
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
 
@@ -49,6 +55,8 @@ from ..online.planning_loop import Arrival, PlanningLoop, PlanningStats, arrival
 from ..online.reports import report_from_msg
 from ..online.tracking import Decision, Update
 from . import diagnostics, messages
+from .clock_jumps import watch_clock
+from .qos_events import QosEvents
 from .classifier_params import CLASSIFIER_SPECS, NODE_NAME, effective_overrides, open_rerun_logger
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
@@ -69,9 +77,10 @@ class ClassifierNode(ManagedNode):
 
     A managed node (:mod:`activeclass_ros.nodes.lifecycle`): *configure* loads the problem, builds
     the planning loop, warms the planner up and creates the publishers and the planning thread;
-    *activate* takes observations and enables the publishers; *deactivate* stops both
-    (reports queued but not answered are dropped: the simulator re-sends them); *cleanup* and
-    *shutdown* stop the planning thread and release everything configure built.
+    *activate* takes observations, enables the publishers and resumes the loop; *deactivate*
+    pauses the loop after the step in progress, then stops both (reports queued but not answered
+    are dropped, counted: the simulator re-sends them); *cleanup* and *shutdown* stop the
+    planning thread and release everything configure built.
     """
 
     def __init__(self, **node_options):
@@ -82,6 +91,8 @@ class ClassifierNode(ManagedNode):
         self.active = False
         self.lifecycle_publishers: list = []  # configured
         self.diagnostics_timer = None  # active
+        self.jump_handle = None  # configured
+        self.qos_events = QosEvents(self)
         self.values = declare(self, CLASSIFIER_SPECS + LIFECYCLE_SPECS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.values["autostart"]:
@@ -99,17 +110,23 @@ class ClassifierNode(ManagedNode):
         self.rerun_logger = open_rerun_logger(problem, values["rerun"])
         # The observation subscription first: a simulator that sees this node's action
         # publisher can then count on its observations being heard (once active).
+        events = self.qos_events
         self.observation_sub = self.create_subscription(
             TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
-        self.action_pub = self.create_lifecycle_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
-        self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
+            event_callbacks=events.subscription(ri.OBSERVATION_TOPIC, message_lost=self.on_message_lost))
+        self.action_pub = self.create_lifecycle_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS,
+                                                          event_callbacks=events.publisher(ri.ACTION_TOPIC))
+        self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS,
+                                                          event_callbacks=events.publisher(ri.BELIEF_TOPIC))
         self.decision_pub = self.create_lifecycle_publisher(ClassificationDecision, ri.DECISION_TOPIC,
-                                                            ri.DECISION_QOS)
+                                                            ri.DECISION_QOS,
+                                                            event_callbacks=events.publisher(ri.DECISION_TOPIC))
         self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, ri.DIAGNOSTICS.name, ri.DIAGNOSTICS.qos)
         self.lifecycle_publishers = [self.action_pub, self.belief_pub, self.decision_pub, self.diagnostics_pub]
         self.reported = PlanningStats()
         self.loop.start()
+        self.loop.pause()  # until activate
+        self.jump_handle = watch_clock(self, self.loop.clock_jumped, self.loop.tracker.session_timeout)
         task = problem.task
         self.get_logger().info(
             f"classifying {problem.name!r} ({task.attribute}: "
@@ -120,13 +137,16 @@ class ClassifierNode(ManagedNode):
 
     def activate(self) -> None:
         """Take observations and publish diagnostics (the lifecycle enables the publishers)."""
+        self.loop.resume()
         self.active = True
         self.diagnostics_timer = self.create_timer(diagnostics.PERIOD, self.publish_diagnostics)
 
     def deactivate(self) -> None:
-        """Ignore observations; drop the reports not yet taken (the simulator re-sends what goes unanswered)."""
+        """Ignore observations; pause the loop after the step in progress (before the publishers are
+        disabled); drop the reports not yet taken, counted (the simulator re-sends what goes unanswered)."""
         self.active = False
         if self.loop is not None:
+            self.loop.pause()
             self.loop.clear()
         if self.diagnostics_timer is not None:
             self.destroy_timer(self.diagnostics_timer)
@@ -135,6 +155,9 @@ class ClassifierNode(ManagedNode):
     def cleanup(self) -> None:
         """Stop the planning thread, send what the rerun logger still buffers, release the problem."""
         self.deactivate()
+        if self.jump_handle is not None:
+            self.jump_handle.unregister()
+            self.jump_handle = None
         if self.loop is not None:
             self.loop.stop()
         if self.rerun_logger is not None:
@@ -151,7 +174,8 @@ class ClassifierNode(ManagedNode):
 
     def publish_diagnostics(self) -> None:
         """The planning status on ``/diagnostics``: counts since configure; the level from the last period
-        (ERROR: a plan raised; WARN: late decisions, rejected or dropped reports)."""
+        (ERROR: a plan raised, or a namesake node is on the graph; WARN: late decisions, rejected or
+        dropped reports, endpoints of incompatible QoS)."""
         loop = self.loop
         stats = loop.stats_copy()
         last, self.reported = self.reported, stats
@@ -159,6 +183,10 @@ class ClassifierNode(ManagedNode):
         period = f"in the last {diagnostics.PERIOD:g} s"
         if stats.failures > last.failures:
             health.error(f"planning failed for {stats.failures - last.failures} target(s) {period}")
+        namesakes = self.namesakes()
+        if namesakes:
+            health.error(f"{namesakes} other node(s) named {self.get_fully_qualified_name()} on the graph: "
+                         "their actions and decisions mix with these")
         late, decided = stats.deadline_misses - last.deadline_misses, stats.decisions - last.decisions
         if late:
             health.warn(f"{late} of {decided} decisions missed the {loop.deadline:g} s deadline {period}")
@@ -166,10 +194,14 @@ class ClassifierNode(ManagedNode):
             health.warn(f"{stats.rejected - last.rejected} report(s) rejected {period}")
         if stats.dropped > last.dropped:
             health.warn(f"{stats.dropped - last.dropped} report(s) dropped {period}")
+        incompatible = sum(self.qos_events.incompatible.values())
+        if incompatible:
+            health.warn(f"endpoints of incompatible QoS (no message passes): {self.qos_events.describe()}")
         latencies, simulations = list(stats.latencies), list(stats.simulations)
         values = {
             "targets open": stats.open_targets, "decisions": stats.decisions, "episodes decided": stats.decided,
-            "rejected reports": stats.rejected, "dropped reports": stats.dropped,
+            "rejected reports": stats.rejected, "re-sent reports": stats.duplicates, "dropped reports": stats.dropped,
+            "incompatible QoS endpoints": incompatible, "namesakes on the graph": namesakes,
             "deadline misses": stats.deadline_misses, "planning failures": stats.failures,
             "latency p95 (s)": float(np.percentile(latencies, 95)) if latencies else 0.0,
             "deadline (s)": loop.deadline or 0.0, "planner": loop.settings.planner,
@@ -182,9 +214,11 @@ class ClassifierNode(ManagedNode):
 
     # ------------------------------------------------------------------ executor thread
     def on_observation(self, msg: TargetObservation, info: dict) -> None:
-        """Hand the report with its arrival time to the planning loop (inactive: ignored)."""
+        """Hand the report with its arrival time to the planning loop (inactive: dropped, counted)."""
         if self.active:
             self.loop.submit(arrival_of(report_from_msg(msg), msg, info))
+        elif self.loop is not None:
+            self.loop.count_dropped(1, "the classifier is inactive")
 
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self.loop.count_dropped(info.total_count_change, "the middleware lost them")

@@ -7,15 +7,20 @@ levels mean:
 * **OK**: the node does its job (every decision of the last period within its deadline, no
   report rejected or dropped; the simulator's reports answered);
 * **WARN**: it works, degraded: decisions late, reports rejected or dropped, reports re-sent
-  because no answer came, or no classifier connected while reports wait;
-* **ERROR**: it fails at its job: planning raised for a target in the last period.
+  because no answer came, no classifier connected while reports wait, or an endpoint of
+  incompatible QoS on one of its topics (re-sent reports answered again are counted, never a
+  warning by themselves);
+* **ERROR**: it fails at its job: planning raised for a target in the last period, or another
+  node of its name is on the graph (their messages mix).
 
 The numbers are the node's counts since it was configured (``values``, as strings) and the
-level is judged on what changed in the last period.
+level is judged on what changed in the last period.  ``hardware_id`` is the host the node runs
+on (:data:`HARDWARE_ID`), so a monitor tells two machines' nodes of one name apart.
 """
 
 from __future__ import annotations
 
+import socket
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +30,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 PERIOD = 1.0
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", DiagnosticStatus.STALE: "STALE"}
+#: The ``hardware_id`` of every status: this host's name.
+HARDWARE_ID = socket.gethostname()
 
 
 @dataclass
@@ -52,7 +59,7 @@ def diagnostic_status(node: Any, task: str, health: Health, ok_message: str, val
         return f"{value:.4g}" if isinstance(value, float) else str(value)
 
     return DiagnosticStatus(level=health.level, name=f"{node.get_fully_qualified_name().lstrip('/')}: {task}",
-                            message=health.message(ok_message), hardware_id="",
+                            message=health.message(ok_message), hardware_id=HARDWARE_ID,
                             values=[KeyValue(key=k, value=text(v)) for k, v in values.items()])
 
 

@@ -12,6 +12,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
+from .lifecycle import ActivationRefused
 from .params import ParameterError, Spec
 
 
@@ -37,8 +38,8 @@ def run_node(make_node: Callable[[], Node], name: str, description: str, specs: 
              args: list[str] | None = None) -> int:
     """Build the node and spin it until Ctrl-C or an external shutdown; the exit status.
 
-    Non-ROS arguments are only ``-h``/``--help``; an invalid parameter logs one fatal line
-    and returns 2.  SIGINT or SIGTERM at any moment, while the node is still being built (the
+    Non-ROS arguments are only ``-h``/``--help``; an invalid parameter, or a namesake on the
+    graph that refuses the autostart's activation, logs one fatal line and returns 2.  SIGINT or SIGTERM at any moment, while the node is still being built (the
     classifier's warm-up) included, is a clean stop: status 0, no traceback.
     """
     argv = parse_node_arguments(name, description, specs, args)
@@ -49,7 +50,7 @@ def run_node(make_node: Callable[[], Node], name: str, description: str, specs: 
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ParameterError as err:
+    except (ParameterError, ActivationRefused) as err:
         rclpy.logging.get_logger(name).fatal(str(err))
         return 2
     except Exception:

@@ -10,9 +10,17 @@ unconfigured and says why.  With the ``autostart`` parameter (default true) the 
 and activates itself at start, so ``classifier`` alone still just runs; with ``autostart:=false``
 it waits in *unconfigured* for ``ros2 lifecycle set`` (``lifecycle_msgs/srv/ChangeState`` on
 ``~/change_state``) or a lifecycle manager.
+
+One name, one node: *activate* refuses (stays inactive, logs why; with ``autostart`` the node
+exits with status 2) while another node of the same fully qualified name is on the ROS graph,
+since two classifiers of one name answer every report twice.  Discovery takes a moment, so
+activation looks for :data:`DISCOVERY_GRACE` seconds after the node was created;
+:meth:`ManagedNode.namesakes` is also what the diagnostics check while active.
 """
 
 from __future__ import annotations
+
+import time
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
@@ -25,12 +33,46 @@ LIFECYCLE_SPECS = (
 )
 
 
+#: Seconds after a node's creation during which activation waits for discovery to show a namesake.
+DISCOVERY_GRACE = 1.0
+#: Seconds between two looks at the graph while waiting.
+GRAPH_POLL = 0.05
+
+
+class ActivationRefused(RuntimeError):
+    """Activation refused: another node of this node's fully qualified name is on the graph."""
+
+
 class ManagedNode(LifecycleNode):
     """A lifecycle node whose transitions call the subclass's ``configure``, ``activate``,
     ``deactivate`` and ``cleanup`` (see the module docstring)."""
 
     configure_error: ParameterError | None = None
+    activate_error: ActivationRefused | None = None
     autostarting = False
+
+    def __init__(self, *args, **kwargs):
+        self.created = time.monotonic()
+        super().__init__(*args, **kwargs)
+
+    def namesakes(self) -> int:
+        """The other nodes on the graph with this node's namespace and name."""
+        me = (self.get_name(), self.get_namespace())
+        return max(0, sum((name, namespace) == me for name, namespace in self.get_node_names_and_namespaces()) - 1)
+
+    def _namesake_error(self) -> ActivationRefused | None:
+        """Why this node must not activate (a namesake on the graph), waiting out :data:`DISCOVERY_GRACE`."""
+        while True:
+            count = self.namesakes()
+            if count or time.monotonic() > self.created + DISCOVERY_GRACE:
+                break
+            time.sleep(GRAPH_POLL)  # the graph is the middleware's: it fills without the executor
+        if not count:
+            return None
+        return ActivationRefused(
+            f"another node named {self.get_fully_qualified_name()} is on the ROS graph ({count} besides this one): "
+            "refusing to activate, their messages would mix; give this one another name or namespace "
+            "(--ros-args -r __node:=NAME or -r __ns:=/NS) or stop the other")
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
@@ -44,6 +86,11 @@ class ManagedNode(LifecycleNode):
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.activate_error = self._namesake_error()
+        if self.activate_error is not None:
+            if not self.autostarting:  # autostart: the node's main() reports it and exits
+                self.get_logger().error(str(self.activate_error))
+            return TransitionCallbackReturn.FAILURE
         result = super().on_activate(state)  # enables the lifecycle publishers
         self.activate()
         self.get_logger().info("active")
@@ -70,11 +117,13 @@ class ManagedNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def autostart(self) -> None:
-        """Configure and activate now; :class:`ParameterError` when configure fails."""
+        """Configure and activate now; :class:`ParameterError` when configure fails,
+        :class:`ActivationRefused` when activation does."""
         self.autostarting = True
         try:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise self.configure_error or ParameterError("configure failed")
-            self.trigger_activate()
+            if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+                raise self.activate_error or ActivationRefused("activate failed")
         finally:
             self.autostarting = False

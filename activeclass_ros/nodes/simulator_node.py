@@ -32,7 +32,7 @@ if __name__ == "__main__":  # a signal during the imports below is a clean stop 
 import sys
 import uuid
 
-from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import QoSMessageLostInfo
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
@@ -46,6 +46,8 @@ from ..online.reports import TargetReport
 from ..online.resend import ResendClock
 from ..online.simulation import RejectedAction, Simulation
 from . import diagnostics, markers, messages
+from .clock_jumps import watch_clock
+from .qos_events import QosEvents
 from ..viz.scene import grid_scene
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
@@ -90,6 +92,9 @@ class SimulatorNode(ManagedNode):
         self.active_entities: list = []  # subscriptions and timers while active
         self.values = declare(self, SIMULATOR_SPECS + LIFECYCLE_SPECS)
         self.run_id = uuid.uuid4().hex[:12]
+        self.qos_events = QosEvents(self)
+        # stamps follow the clock; the classifier ends what a jump leaves open (its own watch)
+        self.jump_handle = watch_clock(self, self.on_clock_jump, None)
         if self.values["autostart"]:
             self.autostart()
 
@@ -133,7 +138,7 @@ class SimulatorNode(ManagedNode):
     def activate(self) -> None:
         self.action_sub = self.create_subscription(
             PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
+            event_callbacks=self.qos_events.subscription(ri.ACTION_TOPIC, message_lost=self.on_message_lost))
         self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
         if self.scene is not None:
             self.map_pub.publish(markers.map_markers(self.scene, self.get_clock().now().to_msg()))
@@ -219,6 +224,11 @@ class SimulatorNode(ManagedNode):
                                       f"{len(late)} target(s) ({self.resend.resent} re-sent in all)",
                                       throttle_duration_sec=5.0)
 
+    def on_clock_jump(self, seconds: float, new_source: str) -> None:
+        self.get_logger().warning(
+            (f"the clock changed to {new_source}" if new_source else f"the clock jumped {seconds:+.1f} s")
+            + ": report stamps follow it; a classifier on this clock ends the open episodes ABORTED")
+
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self.get_logger().warning(f"{info.total_count_change} action(s) lost by the middleware "
                                   f"({info.total_count} in all); unanswered reports are re-sent")
@@ -265,6 +275,12 @@ class SimulatorNode(ManagedNode):
             health.warn(f"{resent} report(s) re-sent {period}: no answer within {self.resend.timeout:g} s")
         if ignored:
             health.warn(f"{ignored} action(s) ignored {period}")
+        namesakes = self.namesakes()
+        if namesakes:
+            health.error(f"{namesakes} other node(s) named {self.get_fully_qualified_name()} on the graph: "
+                         "their reports mix with these")
+        if self.qos_events.incompatible:
+            health.warn(f"endpoints of incompatible QoS (no message passes): {self.qos_events.describe()}")
         values = {"episode": self.sim.episode, "episodes started": self.episodes_started,
                   "targets undecided": len(self.sim.undecided), "reports sent": self.sent,
                   "reports re-sent": self.resend.resent, "actions ignored": self.ignored,

@@ -14,6 +14,12 @@ everything else happens on the loop's one planning thread:
   (:class:`~activeclass_ros.online.deadlines.PlanQueue`); the deadline is ``time_limit``
   seconds from the report's *arrival*, less :data:`PUBLISH_MARGIN` for the update and publishing;
 * every :data:`EXPIRE_PERIOD` seconds the sessions silent for ``session_timeout`` end ``ABORTED``;
+* a clock jump (:meth:`PlanningLoop.clock_jumped`, in order with the reports around it) ends the
+  open episodes as :meth:`~activeclass_ros.online.tracking.Tracker.clock_jumped` says;
+* :meth:`PlanningLoop.pause` (the node is deactivated) waits for the step in progress and holds
+  the thread, so nothing is published while the node cannot publish and no session expires;
+  :meth:`PlanningLoop.resume` goes on where it stopped, the time paused not counted as silence;
+* a re-sent report (one already answered) is counted as a duplicate, not a rejection;
 * a retune (new planner settings or thresholds, :meth:`PlanningLoop.retune`) applies between
   two decisions;
 * latencies (arrival -> action), simulations and counts go to :class:`PlanningStats`.
@@ -71,6 +77,14 @@ def arrival_of(report: TargetReport, msg: Message, info: Any) -> Arrival[Message
     return Arrival(report, perf - min(waited, 60.0), received if waited else now_ns, msg)
 
 
+@dataclass(frozen=True)
+class ClockJump:
+    """The node's clock jumped by ``seconds`` (``new_source``: it now runs on that time source)."""
+
+    seconds: float
+    new_source: str = ""
+
+
 @dataclass
 class PendingPlan:
     """An open target waiting for its action: its report and the update of its report."""
@@ -87,6 +101,7 @@ class PlanningStats:
     decisions: int = 0  # actions planned and published
     decided: int = 0  # episodes ended (decision messages)
     rejected: int = 0  # reports rejected
+    duplicates: int = 0  # reports already answered, answered again (re-sent by the simulator)
     dropped: int = 0  # reports dropped: inbox overflow, and what the middleware says it lost
     deadline_misses: int = 0  # actions published after their deadline
     failures: int = 0  # plans that raised
@@ -129,8 +144,9 @@ class PlanningLoop:
     :meth:`~activeclass_ros.core.solvers.PlannerSettings.for_target`); its ``time_limit`` is the
     per-report deadline.  ``target_ids``, ``max_targets`` and ``session_timeout`` go to the
     :class:`~activeclass_ros.online.tracking.Tracker`.  :meth:`start` runs the planning thread,
-    :meth:`stop` ends it; :meth:`submit`, :meth:`clear`, :meth:`retune`, :meth:`count_dropped`
-    and :meth:`stats_copy` may be called from any thread.
+    :meth:`stop` ends it; :meth:`submit`, :meth:`clock_jumped`, :meth:`pause`, :meth:`resume`,
+    :meth:`clear`, :meth:`retune`, :meth:`count_dropped` and :meth:`stats_copy` may be called from
+    any thread.
     """
 
     def __init__(self, problem: ClassificationProblem, settings: PlannerSettings, output: LoopOutput, *,
@@ -140,9 +156,11 @@ class PlanningLoop:
         self.tracker = Tracker(problem, self._planner_of, target_ids, max_targets, session_timeout)
         self.inbox_limit = INBOX_PER_TARGET * max_targets
         self._wakeup = threading.Condition()
-        self._inbox: deque[Arrival] = deque()
+        self._inbox: deque[Arrival | ClockJump] = deque()
         self._retuned: tuple[PlannerSettings, ClassificationProblem] | None = None
         self._stopping = False
+        self._paused = False
+        self._busy = False  # the planning thread is in a step (it may publish)
         self._thread: threading.Thread | None = None
         self._stats_lock = threading.Lock()
         self.stats = PlanningStats()
@@ -174,7 +192,7 @@ class PlanningLoop:
         """End the planning thread (after the decision in progress)."""
         with self._wakeup:
             self._stopping = True
-            self._wakeup.notify()
+            self._wakeup.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=timeout)
             self._thread = None
@@ -185,15 +203,49 @@ class PlanningLoop:
             self._inbox.append(arrival)
             overflow = len(self._inbox) - self.inbox_limit
             for _ in range(max(0, overflow)):
-                self._inbox.popleft()
-            self._wakeup.notify()
+                self._drop_oldest_arrival()
+            self._wakeup.notify_all()
         if overflow > 0:
             self.count_dropped(overflow, "the planning queue is full")
 
-    def clear(self) -> None:
-        """Drop the reports not yet taken (the node was deactivated; the simulator re-sends them)."""
+    def _drop_oldest_arrival(self) -> None:
+        for k, item in enumerate(self._inbox):
+            if isinstance(item, Arrival):
+                del self._inbox[k]
+                return
+
+    def clock_jumped(self, seconds: float, new_source: str = "") -> None:
+        """The clock of the reports' stamps jumped by ``seconds`` (or, ``new_source`` given, changed to
+        that time source): handled after the reports queued before it, before those after it."""
         with self._wakeup:
-            self._inbox.clear()
+            self._inbox.append(ClockJump(seconds, new_source))
+            self._wakeup.notify_all()
+
+    def pause(self, timeout: float = 30.0) -> None:
+        """Hold the planning thread after the step in progress (which may still publish): until
+        :meth:`resume`, nothing is planned, published or expired; reports and clock jumps queue."""
+        with self._wakeup:
+            self._paused = True
+            self._wakeup.notify_all()
+            self._wakeup.wait_for(lambda: not self._busy, timeout)
+
+    def resume(self) -> None:
+        """Go on after :meth:`pause`; the time paused does not count towards ``session_timeout``."""
+        with self._wakeup:
+            self._paused = False
+            if not self._busy:  # the thread is held: the tracker is this caller's
+                self.tracker.resume()
+            self._wakeup.notify_all()
+
+    def clear(self) -> None:
+        """Drop the reports not yet taken (the node was deactivated; the simulator re-sends them),
+        counted as dropped; queued clock jumps stay."""
+        with self._wakeup:
+            kept = [item for item in self._inbox if isinstance(item, ClockJump)]
+            cleared = len(self._inbox) - len(kept)
+            self._inbox = deque(kept)
+        if cleared:
+            self.count_dropped(cleared, "queued when the classifier was deactivated")
 
     def count_dropped(self, count: int, why: str) -> None:
         """``count`` reports were lost before the loop saw them (``why``): counted and logged."""
@@ -208,7 +260,7 @@ class PlanningLoop:
         next decision on."""
         with self._wakeup:
             self._retuned = settings, problem
-            self._wakeup.notify()
+            self._wakeup.notify_all()
 
     def stats_copy(self) -> PlanningStats:
         with self._stats_lock:
@@ -222,18 +274,25 @@ class PlanningLoop:
         next_expiry = time.monotonic() + EXPIRE_PERIOD
         while True:
             with self._wakeup:
-                while (not self._inbox and not pending and not self._stopping and self._retuned is None
-                       and time.monotonic() < next_expiry):
-                    self._wakeup.wait(timeout=max(0.0, next_expiry - time.monotonic()))
+                self._busy = False
+                self._wakeup.notify_all()  # a pause() waiting for the step to end
+                while not self._stopping and (self._paused or (
+                        not self._inbox and not pending and self._retuned is None
+                        and time.monotonic() < next_expiry)):
+                    self._wakeup.wait(timeout=None if self._paused else max(0.0, next_expiry - time.monotonic()))
                 if self._stopping:
                     return
-                arrivals = list(self._inbox)
+                self._busy = True
+                items = list(self._inbox)
                 self._inbox.clear()
                 retuned, self._retuned = self._retuned, None
             if retuned is not None:
                 self._safely(self._apply, *retuned)
-            for arrival in arrivals:  # one at a time: a failure loses no other report
-                self._safely(self._receive, arrival, pending)
+            for item in items:  # one at a time: a failure loses no other report
+                if isinstance(item, ClockJump):
+                    self._safely(self._jumped, item, pending)
+                else:
+                    self._safely(self._receive, item, pending)
             if pending:
                 self._safely(self._plan_one, pending)
             if time.monotonic() >= next_expiry:
@@ -256,6 +315,18 @@ class PlanningLoop:
             pending.pop(decision.target_id)
             self._decide(decision)
 
+    def _jumped(self, jump: ClockJump, pending: PlanQueue[PendingPlan]) -> None:
+        decisions = self.tracker.clock_jumped(jump.seconds, jump.new_source)
+        for decision in decisions:
+            pending.pop(decision.target_id)
+            self._decide(decision)
+        if decisions:
+            self.output.log("warning", f"{decisions[0].detail}: {len(decisions)} open episode(s) ended ABORTED, "
+                            "stamp checks start afresh")
+        elif jump.new_source or jump.seconds < 0:
+            self.output.log("warning", f"clock {'changed to ' + jump.new_source if jump.new_source else 'jumped back'}"
+                            f" ({jump.seconds:+.1f} s): no episode open, stamp checks start afresh")
+
     def _apply(self, settings: PlannerSettings, problem: ClassificationProblem) -> None:
         """Take a retune, unless its planner cannot be built for ``problem`` (refused, logged)."""
         try:
@@ -275,10 +346,13 @@ class PlanningLoop:
         update = self.tracker.observe(report)
         if update.superseded is not None:
             self._decide(update.superseded)
+        if update.duplicate:
+            with self._stats_lock:
+                self.stats.duplicates += 1
         if update.resend is not None:
             self.output.action(update, report.run_id, update.resend)
             self.output.log("info", f"re-sent the action of target {report.target_id!r} step {report.step}")
-        elif update.status == BeliefStatus.REJECTED:
+        elif update.status == BeliefStatus.REJECTED and not update.duplicate:
             with self._stats_lock:
                 self.stats.rejected += 1
             self.output.log("warning", f"rejected observation (target {report.target_id[:64]!r}, episode "
@@ -318,11 +392,14 @@ class PlanningLoop:
         published = [] if action is None else [action]
         published.append(self.output.belief(arrival, update))
         if update.decision is not None:
-            published.append(self._decide(update.decision))
+            published.append(self._decide(update.decision, again=update.duplicate))
         self.output.answered(arrival, published)
 
-    def _decide(self, d: Decision) -> Any:
+    def _decide(self, d: Decision, again: bool = False) -> Any:
+        """Publish ``d``; counted and logged unless sent ``again`` (for a duplicate report)."""
         msg = self.output.decision(d)
+        if again:
+            return msg
         with self._stats_lock:
             self.stats.decided += 1
         self.output.log("info", f"target {d.target_id!r} episode {d.episode}: {d.outcome.name}"

@@ -17,17 +17,21 @@ The protocol (``docs/ros.md``, "Protocol"), per target:
 * a step-``k+1`` report of the open episode advances its belief by eq. (2);
 * a repeat of the current step with the same content is a re-sent report (the simulator heard
   no action): rejected, and :attr:`Update.resend` asks the node to send the last action again;
-  a repeat of the deciding report brings the decision again;
 * a step > 0 of an episode this tracker never saw start (the classifier restarted, or its
   step 0 was lost) cannot be tracked -- the belief depends on the whole history -- so that
   episode ends ``ABORTED`` at once, and the simulator moves on;
 * an open episode with no accepted report for ``session_timeout`` seconds ends ``ABORTED``
-  (:meth:`Tracker.expire`).
+  (:meth:`Tracker.expire`);
+* when the clock of the stamps jumps -- back, forward by more than ``session_timeout``, or to
+  another time source (``use_sim_time``) -- every open episode ends ``ABORTED`` ("clock jumped
+  back 12.3 s") and the stamp check starts afresh (:meth:`Tracker.clock_jumped`);
+* a report of an episode already decided gets that decision again, whatever its step (the
+  simulator missed it), counted as a duplicate like a re-sent report.
 
 A report is otherwise *rejected* -- the session keeps its last good belief -- when it does not
 decode against the model (see :class:`~activeclass_ros.online.reports.ReportDecoder`), names a
 target not allowed, skips or repeats a step, belongs to another episode of the run, carries a
-stamp older than the target's last one, or is impossible under every model with positive
+stamp older than the last one of its episode, or is impossible under every model with positive
 belief (eq. (2)).  A report after the episode's decision changes nothing either; it gets the
 status ``terminal``.
 
@@ -120,11 +124,12 @@ class Update:
 
     ``plan_next`` is true when the episode is open after an accepted report: call
     :meth:`Tracker.plan`.  ``decision`` is set on the report that ended the episode (or
-    that repeats the deciding report, or that belongs to an episode this tracker cannot
+    that belongs to an episode already decided, or to one this tracker cannot
     follow: ``ABORTED``).  ``superseded`` is the ``ABORTED`` decision of the open episode
     this report's new episode (or run) cut short.  ``resend`` is the last action of the
-    current step, to publish again for a re-sent report.  ``belief`` is ``None`` only for a
-    target the tracker holds no belief of.
+    current step, to publish again for a re-sent report.  ``duplicate`` is true for a report
+    already answered (a re-sent one; its action or decision goes out again): not a rejection.
+    ``belief`` is ``None`` only for a target the tracker holds no belief of.
     """
 
     target_id: str
@@ -135,6 +140,7 @@ class Update:
     plan_next: bool = False
     superseded: Decision | None = None
     resend: PlanResult | None = None
+    duplicate: bool = False
 
 
 class Rejected(ValueError):
@@ -159,7 +165,7 @@ class TargetSession:
         self.decision: Decision | None = None
         self.last_report: Decoded | None = None  # of the current step, to recognise a re-sent one
         self.last_plan: PlanResult | None = None  # the answer at the current step
-        self.stamp = 0.0  # header stamp of the last accepted report
+        self.stamp = 0.0  # header stamp of the last accepted report of this episode
         self.heard = 0.0  # tracker clock at the last accepted report
 
     @property
@@ -261,7 +267,8 @@ class Tracker:
         session = self.sessions.get(report.target_id)
         try:
             decoded = self.decoder.decode(report)
-            if session is not None and session.run_id == report.run_id and report.stamp < session.stamp:
+            if (session is not None and (session.run_id, session.episode) == (report.run_id, report.episode)
+                    and report.stamp < session.stamp):
                 raise Rejected(f"target {report.target_id!r}: stamp {report.stamp:.6f} is older than the last "
                                f"report's ({session.stamp:.6f})")
             if (session is not None and session.is_open and (session.run_id, session.episode, session.node.step)
@@ -324,10 +331,10 @@ class Tracker:
         if why:
             raise Rejected(f"target {target_id!r}: stale report: {why}")
         if last is not None and (last.run_id, last.episode) == (report.run_id, report.episode):
-            again = last if report.step == last.steps else None  # the deciding report, re-sent
+            # the simulator did not get the decision (lost, or published while it could not hear)
             belief = (None if session is None or session.node is None
                       else session.snapshot(BeliefStatus.TERMINAL, "episode already decided"))
-            return Update(target_id, BeliefStatus.TERMINAL, "episode already decided", belief, again)
+            return Update(target_id, BeliefStatus.TERMINAL, "episode already decided", belief, last, duplicate=True)
         if session is not None and session.is_open:
             if session.run_id != report.run_id:
                 raise Rejected(f"target {target_id!r}: a report of run {report.run_id!r} while episode "
@@ -346,7 +353,7 @@ class Tracker:
         session.heard = self.clock()
         detail = f"target {report.target_id!r}: step {report.step} repeated (re-sent report)"
         return Update(report.target_id, BeliefStatus.REJECTED, detail, session.snapshot(BeliefStatus.REJECTED, detail),
-                      resend=session.last_plan)
+                      resend=session.last_plan, duplicate=True)
 
     def _lost(self, session: TargetSession | None, report: TargetReport) -> Update:
         """A step > 0 of an episode this tracker never saw start (and no episode open): it ends ``ABORTED`` now."""
@@ -375,6 +382,34 @@ class Tracker:
                                                            "(the simulator stopped?)"))
         self._release_idle_planners()
         return out
+
+    def clock_jumped(self, seconds: float, new_source: str = "") -> list[Decision]:
+        """The clock of the stamps jumped by ``seconds`` (or, ``new_source`` given, now runs on that
+        time source: ``use_sim_time`` flipped).  A jump back, to another source, or forward by more
+        than ``session_timeout`` ends every open episode ``ABORTED`` with what happened as its detail
+        and starts the stamp check afresh for every target; their decisions.  A smaller forward jump
+        changes nothing (``[]``)."""
+        if new_source:
+            detail = f"the clock changed to {new_source}"
+        elif seconds < 0:
+            detail = f"clock jumped back {-seconds:.1f} s"
+        elif self.session_timeout is not None and seconds > self.session_timeout:
+            detail = f"clock jumped forward {seconds:.1f} s (more than session_timeout {self.session_timeout:g} s)"
+        else:
+            return []
+        out = [session.finish(Outcome.ABORTED, detail) for session in self.sessions.values() if session.is_open]
+        for session in self.sessions.values():
+            session.stamp = 0.0
+        self._release_idle_planners()
+        return out
+
+    def resume(self) -> None:
+        """The classifier is active again: the time it was inactive does not count as silence, so
+        no open episode expires for it (every open session is heard now)."""
+        now = self.clock()
+        for session in self.sessions.values():
+            if session.is_open:
+                session.heard = now
 
     def _release_idle_planners(self) -> None:
         """Keep the planners of the :data:`IDLE_PLANNERS` most recently heard decided sessions only."""
