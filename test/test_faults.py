@@ -1,5 +1,8 @@
 """Fault injection across real processes: kill -9 and restart of either node, bursts, many
-targets, signals during the classifier's warm-up, a busy ROS domain (docs/ros.md, "Protocol").
+targets, signals during the classifier's warm-up, a busy ROS domain, /clock going back, a
+classifier deactivated for longer than session_timeout, two nodes of one name, a foreign node
+joining the demo's domain, re-sent and QoS-incompatible reports in the diagnostics
+(docs/ros.md, "Protocol").
 
 Every test runs on its own random ``ROS_DOMAIN_ID`` with discovery limited to this host (the
 ``domain`` fixture of test_nodes).  The simulator re-sends after 1 s here (default 2 s), so
@@ -9,7 +12,9 @@ a recovery takes a few seconds, most of it the restarted node's start-up.
 from __future__ import annotations
 
 import os
+import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -17,6 +22,12 @@ import time
 import pytest
 
 from activeclass_msgs.msg import Belief, ClassificationDecision, TargetObservation
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from activeclass_ros.nodes.processes import NodeProcess
 from activeclass_ros.domains.scenarios import config_dir, load_problem
@@ -214,3 +225,174 @@ def test_demo_refuses_a_busy_domain_id(domain, nodes):  # noqa: F811
                             capture_output=True, text=True, timeout=60)
     assert result.returncode != 0
     assert f"ROS domain {domain} is in use" in result.stderr and "/simulator" in result.stderr, result.stderr
+
+
+class ClockedWatcher(Watcher):
+    """A watcher that also publishes ``/clock`` (100 Hz while it spins), at sim time
+    ``start + wall seconds``; :meth:`jump` moves it."""
+
+    def __init__(self, domain_id: int, start: float = 1000.0):
+        super().__init__(domain_id)
+        self.offset = start - time.monotonic()
+        self.clock_pub = self.node.create_publisher(Clock, "/clock", 10)
+        self.node.create_timer(0.01, self._tick)  # the probe's own clock is system time
+
+    def _tick(self) -> None:
+        now = time.monotonic() + self.offset
+        self.clock_pub.publish(Clock(clock=Time(sec=int(now), nanosec=int(now % 1.0 * 1e9))))
+
+    def jump(self, seconds: float) -> None:
+        self.offset += seconds
+
+
+def test_clock_going_back_ends_the_open_episodes_and_the_loop_goes_on(domain, nodes):  # noqa: F811
+    """use_sim_time on both nodes and /clock going back 60 s mid-episode (a bag player started
+    again): the open episodes end ABORTED ("clock jumped back 60.0 s") and the next episodes,
+    stamped with the jumped-back clock, are decided within seconds (not once the clock has
+    caught up with the old stamps a minute later)."""
+    with ClockedWatcher(domain) as watch:
+        simulator = nodes.start("simulator", auto_episodes=1000, use_sim_time=True, **SIMULATOR)
+        classifier = nodes.start("classifier", use_sim_time=True, **CLASSIFIER)
+        assert watch.spin_until(lambda: watch.runs, 60.0), simulator.tail()
+        run = watch.runs[0]
+        assert watch.spin_until(lambda: len(watch.decided(run)) >= 2, 60.0), classifier.tail()
+        watch.last_observation = None
+        assert watch.spin_until(lambda: mid_episode(watch), 30.0)
+        open_episode = watch.last_observation.episode
+        watch.jump(-60.0)
+        jumped = time.monotonic()
+
+        def resumed() -> bool:
+            return any(d.episode > open_episode and d.outcome != ClassificationDecision.ABORTED
+                       for d in watch.decided(run))
+
+        assert watch.spin_until(resumed, 40.0), classifier.tail(30) + simulator.tail(30)
+        print(f"clock jumped back 60 s: next episode decided {time.monotonic() - jumped:.1f} s later")
+        simulator.check_alive()
+        classifier.check_alive()
+    ended = [d for d in watch.decided(run) if d.episode == open_episode]
+    # 60 s less the sim time between the last two /clock ticks
+    jumped_back = re.compile(r"clock jumped back (59\.[5-9]|60\.0) s")
+    assert ended and all(d.outcome == ClassificationDecision.ABORTED and jumped_back.fullmatch(d.detail)
+                         for d in ended), [(d.outcome_name, d.detail) for d in ended]
+    episodes = sorted({d.episode for d in watch.decided(run)})
+    assert episodes == list(range(len(episodes)))  # no episode left without a decision
+
+
+def active_diagnostics(watch: Watcher, node: NodeProcess) -> list[DiagnosticArray]:
+    """Waits until ``node`` publishes ``/diagnostics`` (it does only while active, its publishers
+    matched to the watcher); the list the arrays go on arriving in."""
+    arrays: list[DiagnosticArray] = []
+    watch.node.create_subscription(DiagnosticArray, "/diagnostics", arrays.append, 10)
+    assert watch.spin_until(lambda: arrays, 60.0), node.tail()
+    watch.settle()
+    return arrays
+
+
+def change_state(watch: Watcher, node: str, transition: int) -> None:
+    client = watch.node.create_client(ChangeState, f"/{node}/change_state")
+    assert watch.spin_until(client.service_is_ready, 30.0)
+    future = client.call_async(ChangeState.Request(transition=Transition(id=transition)))
+    assert watch.spin_until(future.done, 30.0) and future.result().success
+    watch.node.destroy_client(client)
+
+
+def test_a_classifier_deactivated_longer_than_session_timeout_loses_nothing(domain, nodes):  # noqa: F811
+    """Deactivated mid-episode for twice ``session_timeout``, the next report arriving while it is
+    inactive: no decision goes into a disabled publisher, and once active again the re-sent report
+    is answered (the episode goes on, or gets its decision)."""
+    problem = load_problem("medical")
+    classifier = nodes.start("classifier", scenario="medical", planner="exact", session_timeout=1.0)
+    world = SimulatedTarget(problem, "t", problem.horizon)
+    stamp = lambda: watch.node.get_clock().now().to_msg()  # noqa: E731
+    with Watcher(domain) as watch:
+        active_diagnostics(watch, classifier)
+        watch.send(messages.observation_msg(world.reset(0, seed=3, true_model=0), stamp()))
+        assert watch.spin_until(lambda: watch.actions, 10.0), classifier.tail()
+        change_state(watch, "classifier", Transition.TRANSITION_DEACTIVATE)
+        step1 = messages.observation_msg(world.step(problem.action_names.index(watch.actions[-1].action)), stamp())
+        watch.observation_pub.publish(step1)  # heard while inactive: dropped (counted)
+        inactive = time.monotonic()
+        assert not watch.spin_until(lambda: watch.decisions, 2.0)  # twice session_timeout: nothing
+        assert time.monotonic() - inactive >= 2.0
+        change_state(watch, "classifier", Transition.TRANSITION_ACTIVATE)
+        activated = time.monotonic()
+        answer = watch.send(step1)  # the simulator's re-send
+        assert answer.status != Belief.STATUS_TERMINAL or answer.status_detail != "episode already decided", (
+            answer, classifier.tail())
+        assert watch.spin_until(lambda: any(a.step == 1 for a in watch.actions) or watch.decisions, 10.0), (
+            classifier.tail())
+        print(f"re-activated: the re-sent report answered {time.monotonic() - activated:.2f} s later")
+    assert not any("no report for" in d.detail for d in watch.decisions.values())
+    log = classifier.log_path.read_text()
+    assert "1 observation(s) dropped (the classifier is inactive)" in log, log
+
+
+def test_a_second_classifier_of_the_same_name_refuses_to_activate(domain, nodes):  # noqa: F811
+    first = nodes.start("classifier", scenario="medical", planner="exact")
+    with Watcher(domain) as watch:
+        active_diagnostics(watch, first)
+        second = nodes.start("classifier", scenario="medical", planner="exact")
+        assert watch.spin_until(lambda: second.process.poll() is not None, 60.0), second.tail()
+        assert second.process.returncode == 2, second.tail()
+        assert "another node named /classifier is on the ROS graph" in second.log_path.read_text(), second.tail()
+        first.check_alive()
+        # the first still answers
+        problem = load_problem("medical")
+        step0 = SimulatedTarget(problem, "t", problem.horizon).reset(0, seed=1, true_model=0)
+        assert watch.send(messages.observation_msg(step0, watch.node.get_clock().now().to_msg())).status == (
+            Belief.STATUS_OK)
+
+
+def test_resent_reports_and_an_incompatible_publisher_in_the_diagnostics(domain, nodes):  # noqa: F811
+    """A re-sent report is counted as such, not as a rejection (no WARN for it); a best-effort
+    publisher on the reliable observation topic is shown (WARN); ``hardware_id`` names the host."""
+    problem = load_problem("medical")
+    classifier = nodes.start("classifier", scenario="medical", planner="exact")
+    with Watcher(domain) as watch:
+        diagnostics = active_diagnostics(watch, classifier)
+        step0 = messages.observation_msg(SimulatedTarget(problem, "t", problem.horizon).reset(0, seed=1, true_model=0),
+                                         watch.node.get_clock().now().to_msg())
+        watch.send(step0)
+        assert watch.spin_until(lambda: watch.actions, 10.0)
+        watch.send(step0)  # re-sent: the same action again
+        assert watch.spin_until(lambda: len(watch.actions) == 2, 10.0)
+
+        def values(array: DiagnosticArray) -> dict[str, str]:
+            return {kv.key: kv.value for kv in array.status[0].values}
+
+        assert watch.spin_until(lambda: values(diagnostics[-1])["re-sent reports"] == "1", 10.0)
+        status = diagnostics[-1].status[0]
+        assert values(diagnostics[-1])["rejected reports"] == "0" and "rejected" not in status.message
+        assert status.hardware_id == socket.gethostname()
+        best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        watch.node.create_publisher(TargetObservation, ri.OBSERVATION_TOPIC, best_effort)
+        assert watch.spin_until(lambda: "incompatible QoS" in diagnostics[-1].status[0].message, 20.0), (
+            diagnostics[-1], classifier.tail())
+        assert diagnostics[-1].status[0].level == DiagnosticStatus.WARN
+
+
+def test_a_foreign_node_joining_the_demos_domain_ends_it(domain, tmp_path):  # noqa: F811
+    """The demo's claim holds for the whole run: a node it did not start that joins its domain
+    later ends it, non-zero, with one clear line."""
+    env = {**os.environ, "TMPDIR": str(tmp_path)}  # the demo's node logs land here: seen when it runs
+    demo = subprocess.Popen([sys.executable, "-m", "activeclass_ros.cli", "demo", "--scenario", "medical",
+                             "--planner", "exact", "--domain-id", str(domain), "--episodes", "100000"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 90.0
+        while not any(": active" in p.read_text() for p in tmp_path.glob("activeclass-demo-*/classifier.log")):
+            assert demo.poll() is None and time.monotonic() < deadline, demo.communicate()
+            time.sleep(0.1)
+        with Watcher(domain) as watch:  # the foreign node
+            joined = time.monotonic()
+            watch.spin_until(lambda: demo.poll() is not None, 60.0)
+        out, err = demo.communicate(timeout=30)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+            demo.wait()
+    print(f"the demo ended {time.monotonic() - joined:.1f} s after a foreign node joined")
+    assert demo.returncode != 0, (out, err)
+    assert f"ROS domain {domain} is in use: /probe joined it during the run" in err, err
+    assert "Traceback" not in err

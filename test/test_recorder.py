@@ -22,7 +22,9 @@ import pytest
 
 import activeclass_msgs.msg  # noqa: F401,E402 - built by `make` (scripts/build_msgs.sh): fail, never skip
 
+from activeclass_msgs.msg import Belief  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
@@ -401,3 +403,76 @@ def test_recorder_reports_bad_scenario(tmp_path):
     assert result.returncode == 2
     assert "no_such_key" in result.stderr + result.stdout
     assert "Traceback" not in result.stderr
+
+
+def test_a_stalled_recorder_states_every_message_it_lost(tmp_path, domain):
+    """SIGSTOP of the recorder while 20000 beliefs go out on the keep-last-1000 topic: what the
+    publisher overwrote is lost, and said: logged, counted per topic in the bag's gaps record --
+    the bag's beliefs plus the counted loss are exactly what was published -- and `bag info`
+    (with --verify too) never calls the recording complete."""
+    from activeclass_ros.bag.metadata import GAPS_RECORD
+    from activeclass_ros.nodes.episode_driver import IsolatedNode
+
+    output, log = tmp_path / "stalled.mcap", tmp_path / "recorder.log"
+    with open(log, "w") as log_file:
+        recorder = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.recorder_node",
+                                     *recorder_arguments(str(output), scenario="intruder")],
+                                    stdout=log_file, stderr=subprocess.STDOUT)
+    wait_for_file(output, recorder)
+    published = 0
+    with IsolatedNode("stall_probe", domain) as probe:
+        publisher = probe.node.create_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
+        assert probe.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0)
+        probe.settle()
+
+        def publish(count: int) -> None:
+            nonlocal published
+            for _ in range(count):
+                publisher.publish(Belief(target_id="t0", episode=1, step=published))
+                published += 1
+
+        publish(100)
+        recorder.send_signal(signal.SIGSTOP)
+        try:
+            publish(20000)
+        finally:
+            recorder.send_signal(signal.SIGCONT)
+        publish(100)
+        assert publisher.wait_for_all_acked(Duration(seconds=30))
+    recorder.send_signal(signal.SIGINT)
+    recorder.wait(timeout=30)
+    out = log.read_text()
+    assert recorder.returncode == 0 and output.exists(), out
+    bag = read_bag(output)
+    recorded = bag.topic_counts()[at_root(ri.BELIEF_TOPIC)]
+    record = bag.metadata[GAPS_RECORD]
+    assert recorded < published and int(record["lost"]) == published - recorded, (recorded, record)
+    assert at_root(ri.BELIEF_TOPIC) in record and "lost before the recorder took them" in out, out
+    for verify in ([], ["--verify"]):
+        info = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "bag", "info", str(output), *verify],
+                              capture_output=True, text=True, timeout=60)
+        assert "the recording has gaps" in info.stdout and f"{published - recorded} message(s) never recorded" in (
+            info.stdout), info.stdout
+
+
+def test_a_full_disk_ends_the_recording_in_one_line(tmp_path, domain):
+    """The bag's ``.partial`` on a device that is always full (``/dev/full``: every write fails
+    with ENOSPC, as on a full disk): the recorder exits non-zero with one error line naming the
+    cause, the partial file and the command that recovers it; no traceback."""
+    output = tmp_path / "full.mcap"
+    partial_path(output).symlink_to("/dev/full")
+    recorder = start_recorder(output, dict(os.environ), 0.1, "-p", "force:=true")
+    publisher = run_publisher(dict(os.environ), 200, 0.01)
+    try:
+        out, _ = recorder.communicate(timeout=60)
+    finally:
+        for process in (recorder, publisher):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    assert recorder.returncode not in (0, None), out
+    assert "No space left on device" in out and "Traceback" not in out, out
+    errors = [line for line in out.splitlines() if "[ERROR]" in line or "[FATAL]" in line]
+    assert any(str(partial_path(output)) in line for line in errors), out
+    if recorder.returncode == 3:  # it failed while recording (not already when the file was opened)
+        assert any(f"activeclass bag recover {partial_path(output)}" in line for line in errors), out

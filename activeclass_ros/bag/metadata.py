@@ -26,6 +26,24 @@ ROS_DISTRO = "kilted"
 #: The metadata record rosbag2 writes (``ROS_DISTRO``), which ``ros2 bag`` tools look for.
 ROSBAG2_RECORD = "rosbag2"
 _JSON_FIELDS = ("overrides", "parameters")
+#: Name of the MCAP metadata record of what the recorder knows it missed (the publishers'
+#: sequence numbers skipped, :mod:`activeclass_ros.online.sequence_gaps`), written when it
+#: finishes: ``lost`` (total) and, per topic with a gap, a one-line account.
+GAPS_RECORD = "activeclass_recording_gaps"
+
+
+def gaps_record(gaps) -> dict[str, str]:
+    """The :data:`GAPS_RECORD` of a :class:`~activeclass_ros.online.sequence_gaps.SequenceGaps`."""
+    return {"lost": str(gaps.lost), **{topic: g.describe() for topic, g in gaps.topics.items()}}
+
+
+def recorded_gaps(metadata: dict[str, dict[str, str]]) -> str:
+    """What a bag's :data:`GAPS_RECORD` says was lost, in one line (empty: nothing, or no record)."""
+    record = metadata.get(GAPS_RECORD) or {}
+    if record.get("lost", "0") == "0":
+        return ""
+    return f"{record['lost']} message(s) never recorded (" + "; ".join(
+        f"{topic}: {line}" for topic, line in sorted(record.items()) if topic != "lost") + ")"
 
 
 def ros_distro() -> str:

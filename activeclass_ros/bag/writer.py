@@ -147,6 +147,15 @@ class BagWriter:
         """A metadata record written now (after the messages so far), e.g. what a recovery lost."""
         self._mcap.add_metadata(name, data)
 
+    def abandon(self) -> None:
+        """Close the file without finishing it (writing failed: the disk is full); what was flushed
+        stays, for ``activeclass bag recover``."""
+        self._closed = True
+        try:
+            self._file.close()
+        except OSError:
+            pass  # the buffered rest could not be written either: it is lost, the file keeps the flushed part
+
     @property
     def size(self) -> int:
         """Bytes written to the file so far."""
@@ -210,6 +219,10 @@ class Rosbag2Writer:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.add_metadata(name, data)
+
+    def abandon(self) -> None:
+        """Close the current file unfinished, and write no ``metadata.yaml`` (see :meth:`BagWriter.abandon`)."""
+        self._writer.abandon()
 
     def flush(self) -> None:
         self._writer.flush()

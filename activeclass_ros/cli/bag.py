@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bag.metadata import RUN_RECORD  # mcap and rosbags only for this command
+    from ..bag.metadata import RUN_RECORD, recorded_gaps  # mcap and rosbags only for this command
     from ..bag.reader import read_bag
     from ..bag.recovery import bag_summary, default_recovery_path, recover_bag
     from ..bag.writer import is_directory_form
@@ -65,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
         state = "complete" + (", every chunk verified" if args.verify else " (summary read; --verify reads the chunks)")
     else:
         state = "INCOMPLETE (activeclass bag recover)"
+    if recorded_gaps(summary["metadata"]):  # the file may be whole, the recording is not
+        state = f"{state.split(' (')[0]} file, but the recording has gaps: {recorded_gaps(summary['metadata'])}"
     print(f"{summary['path']}: {summary['messages']} messages over {summary['duration_s']:.3f} s, {state}")
     for loss in bag.losses:
         print(f"  {loss.describe()}")

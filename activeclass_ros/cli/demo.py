@@ -2,7 +2,8 @@
 
 Starts ``simulator`` and ``classifier`` (the same executables as ``ros2 run``) with the params
 files of ``config/params`` (``--set`` overrides go to both as their ``overrides`` parameter) on
-a free ROS domain limited to this host (see :func:`claim_domain`), starts each episode through the
+a free ROS domain limited to this host (see :func:`claim_domain`; the claim holds for the whole run:
+a node the demo did not start that joins the domain ends it with an error), starts each episode through the
 ``activeclass/reset_episode`` service, waits for every target's decision and prints the
 success rate (decision equals the ground truth), mean cost and steps, and the
 decision latency: observation header stamp (set by the simulator when it publishes) to
@@ -112,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
             nodes.append(NodeProcess("recorder_node", params / "recorder.yaml", recorder, {**os.environ, **ros_env},
                                      Path(log_dir)))
         try:
-            with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes]) as driver:
+            with EpisodeDriver(domain_id, check_alive=lambda: [n.check_alive() for n in nodes],
+                               expected_nodes=tuple(f"/{n.name}" for n in nodes)) as driver:
                 driver.wait_until_ready(STARTUP_TIMEOUT)
                 if args.record:
                     driver.wait_for_recorder(STARTUP_TIMEOUT, RECORDER_SETTLE_SECONDS)
@@ -120,10 +122,17 @@ def run(args: argparse.Namespace) -> int:
                 target_ids = tuple(f"t{k}" for k in range(args.targets))
                 log = driver.run_episodes(args.episodes, target_ids, args.episode_timeout)
         except DriverError as err:
-            raise CommandError(f"{err}\n" + "\n".join(f"--- {n.name} log:\n{n.tail()}" for n in nodes)) from None
+            for node in nodes:
+                node.stop()
+            raise CommandError(f"{err}{recording_note(args, nodes)}\n"
+                               + "\n".join(f"--- {n.name} log:\n{n.tail()}" for n in nodes)) from None
         finally:
             for node in nodes:
                 node.stop()
+        note = recording_note(args, nodes)
+        if note:
+            recorder_log = nodes[-1].tail()
+            raise CommandError(f"the recording did not finish{note}\n--- recorder log:\n{recorder_log}")
     wall = time.perf_counter() - started
     summary = {"scenario": args.scenario, "planner": args.planner, "samples": args.samples, "options": options,
                "episodes_per_target": args.episodes, "targets": args.targets, "domain_id": domain_id,
@@ -132,6 +141,23 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     return 0 if summary["outcomes"][Outcome.TIMEOUT.name] == 0 else 1
+
+
+def recording_note(args: argparse.Namespace, nodes: list[NodeProcess]) -> str:
+    """``; <partial> holds ...: activeclass bag recover <partial>`` when ``--record`` left no finished
+    bag (the recorder died, or failed: disk full), else empty."""
+    if not args.record:
+        return ""
+    recorder, output = nodes[-1], Path(args.record)
+    if recorder.process.returncode == 0 and output.exists():
+        return ""
+    from ..files.outputs import partial_path
+    partial = partial_path(output)
+    status = recorder.process.returncode
+    how = "was killed" if status is not None and status < 0 else f"exited with status {status}"
+    if not partial.exists():
+        return f" (the recorder {how}; no bag was written)"
+    return f" (the recorder {how}); {partial} holds what it wrote: activeclass bag recover {partial}"
 
 
 def print_summary(s: dict) -> None:

@@ -30,6 +30,9 @@ SPIN_STEP = 0.02
 #: Seconds :meth:`IsolatedNode.settle` waits by default after this side sees its matches.
 SETTLE = 0.5
 
+#: Seconds between two looks at the graph for nodes the driver did not start.
+GRAPH_CHECK_PERIOD = 0.25
+
 
 class IsolatedNode:
     """Context manager: a node ``name`` with its own context and executor on ROS domain ``domain_id``.
@@ -77,28 +80,56 @@ class IsolatedNode:
         self.spin_until(lambda: False, seconds)
 
 
+def node_names(node: Node) -> list[str]:
+    """The fully qualified names of the nodes on ``node``'s graph, ``node`` itself left out once, and
+    hidden nodes (``_`` names: ``ros2`` command-line tools looking on) too."""
+    names = [f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()
+             if not name.startswith("_")]
+    if node.get_fully_qualified_name() in names:
+        names.remove(node.get_fully_qualified_name())
+    return names
+
+
+def foreign_nodes(names: list[str], expected: tuple[str, ...]) -> list[str]:
+    """The nodes of ``names`` that are not the ``expected`` ones: another name, or a second of one."""
+    seen: list[str] = []
+    foreign = []
+    for name in names:
+        if name not in expected:
+            foreign.append(name)
+        elif name in seen:
+            foreign.append(f"{name} (a second one)")
+        seen.append(name)
+    return foreign
+
+
 def domain_nodes(domain_id: int, seconds: float) -> list[str]:
     """The nodes another process runs on ROS domain ``domain_id``, as discovery finds them within
     ``seconds`` (sooner when one shows up); empty for a free domain."""
     with IsolatedNode("activeclass_domain_probe", domain_id) as probe:
-        def others() -> list[str]:
-            return [f"{ns.rstrip('/')}/{name}" for name, ns in probe.node.get_node_names_and_namespaces()
-                    if name != probe.node.get_name()]
-
-        probe.spin_until(others, seconds)
-        return others()
+        probe.spin_until(lambda: node_names(probe.node), seconds)
+        return node_names(probe.node)
 
 
 class EpisodeDriver(IsolatedNode):
     """Context manager: a node on ``domain_id`` that runs and records episodes.
 
     ``check_alive()`` is called while waiting; it raises when a node process has died.  The
-    driver's ``namespace`` is that of the nodes it drives (their topics are relative).
+    driver's ``namespace`` is that of the nodes it drives (their topics are relative).  With
+    ``expected_nodes`` (fully qualified names) the domain is the driver's alone: a node of
+    another name, or a second node of one of those names, on the graph while it waits is a
+    :class:`DriverError` ("ROS domain N is in use"), looked for every :data:`GRAPH_CHECK_PERIOD`
+    seconds -- the claim of :func:`~activeclass_ros.nodes.processes.claim_domain` kept for the
+    whole run.
     """
 
-    def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None, namespace: str = ""):
+    def __init__(self, domain_id: int, check_alive: Callable[[], object] = lambda: None, namespace: str = "",
+                 expected_nodes: tuple[str, ...] | None = None):
         super().__init__("episode_driver", domain_id, namespace)
-        self.check_alive = check_alive
+        self.domain_id = domain_id
+        self.check_nodes = check_alive
+        self.expected_nodes = expected_nodes
+        self.graph_checked = 0.0
         self.log = EpisodeLog()
         node = self.node
         self.reset_client = node.create_client(ResetEpisode, ri.RESET_EPISODE_SERVICE)
@@ -107,6 +138,27 @@ class EpisodeDriver(IsolatedNode):
         self.action_sub = node.create_subscription(PlannedAction, ri.ACTION_TOPIC, self._on_action, ri.ACTION_QOS)
         node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC, self._on_decision, ri.DECISION_QOS)
         node.create_subscription(GroundTruth, ri.GROUND_TRUTH_TOPIC, self._on_truth, ri.GROUND_TRUTH_QOS)
+
+    def check_alive(self) -> None:
+        """Raise when a node the driver did not start joined its domain, or a node process died (the
+        domain first, also for a dead node: a namesake makes the driver's own node refuse to run)."""
+        now = time.monotonic()
+        if self.expected_nodes is not None and now >= self.graph_checked + GRAPH_CHECK_PERIOD:
+            self.graph_checked = now
+            self._check_domain()
+        try:
+            self.check_nodes()
+        except DriverError:
+            if self.expected_nodes is not None:
+                self._check_domain()
+            raise
+
+    def _check_domain(self) -> None:
+        foreign = foreign_nodes(node_names(self.node), self.expected_nodes)
+        if foreign:
+            raise DriverError(f"ROS domain {self.domain_id} is in use: {', '.join(foreign[:5])} joined it during the "
+                              "run, not started here, and its messages would mix with these; stop it or choose "
+                              "another --domain-id")
 
     # ------------------------------------------------------------------ callbacks
     def _on_observation(self, msg: TargetObservation) -> None:

@@ -104,8 +104,12 @@ class NodeProcess:
                                             stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
 
     def check_alive(self) -> None:
+        """Raise :class:`DriverError` (one line: the status and the node's last error) when it has exited."""
         if self.process.poll() is not None:
-            raise DriverError(f"the {self.name} node exited with status {self.process.returncode}:\n{self.tail()}")
+            status = self.process.returncode
+            how = f"was killed (signal {-status})" if status < 0 else f"exited with status {status}"
+            errors = [line for line in self.tail(40).splitlines() if "[ERROR]" in line or "[FATAL]" in line]
+            raise DriverError(f"the {self.name} node {how}" + (f": {errors[-1].split(']: ', 1)[-1]}" if errors else ""))
 
     def tail(self, lines: int = 15) -> str:
         return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])

@@ -14,6 +14,18 @@ parameters as the simulator and the classifier, and is flushed every ``flush_int
 seconds, so a recorder killed with SIGKILL loses at most that much
 (``activeclass bag recover`` completes the file).  SIGINT/SIGTERM finish it cleanly.
 
+A recorder that falls behind (stalled, starved of CPU) loses what the keep-last publishers
+overwrote before it took them; the publishers' sequence numbers show every such gap
+(:class:`~activeclass_ros.online.sequence_gaps.SequenceGaps`): each is logged, counted per
+topic with its time span, and the account is written into the bag as the
+:data:`~activeclass_ros.bag.metadata.GAPS_RECORD` metadata record when the recorder finishes,
+which ``activeclass bag info`` states (a bag with a gap is never "complete").  On shutdown the
+recorder first takes what its subscriptions still hold.
+
+A write that fails (``ENOSPC``: the disk is full) ends the recording: the recorder says in one
+error line what failed, which ``.partial`` file holds what was written and the command that
+recovers it, closes what it can, and exits with status :data:`RECORDING_FAILED` (no traceback).
+
 Parameters: the problem selection of the other nodes (``scenario``, ``model_path``,
 ``overrides``), ``output`` (the .mcap file or rosbag2 directory), ``force``, ``max_file_size``,
 ``planner``, ``seed``, ``run_parameters`` (``key=value`` strings stored in the metadata) and
@@ -26,6 +38,7 @@ import json
 import os
 import signal
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -38,12 +51,13 @@ from rclpy.signals import SignalHandlerOptions
 
 from . import ros_interface as ri
 from ..bag.errors import BagError
-from ..bag.metadata import RUN_RECORD
+from ..bag.metadata import GAPS_RECORD, RUN_RECORD, gaps_record
 from ..bag.scenario import run_metadata
 from ..bag.writer import DEFAULT_FLUSH_INTERVAL, is_directory_form, offered_qos_profiles, open_writer
 from ..files.outputs import check_output, partial_path, replace_output
 from ..core.model import ModelError
 from ..domains.scenarios import parse_overrides
+from ..online.sequence_gaps import SequenceGaps
 from .entry import parse_node_arguments
 from .params import PROBLEM_SPECS, ParameterError, Spec, declare
 
@@ -51,6 +65,10 @@ NODE_NAME = "recorder"
 #: Scheduling priority below the loop's nodes: on a busy machine the simulator and classifier get
 #: the CPU first; the recorder only has to keep up (its reliable queues hold 50 messages a topic).
 NICENESS = 5
+#: Exit status of a recorder whose recording failed (a write error: disk full).
+RECORDING_FAILED = 3
+#: Seconds the recorder takes at most, at shutdown, for what its subscriptions still hold.
+DRAIN_SECONDS = 5.0
 
 RECORDER_SPECS = PROBLEM_SPECS + (
     Spec("output", "activeclass.mcap", "the bag to write: NAME.mcap, or a rosbag2 directory NAME"),
@@ -114,6 +132,10 @@ def recorder_subscribed(node: Node) -> bool:
                for topic in ri.TOPICS)
 
 
+class RecordingFailed(Exception):
+    """Writing the bag failed (the ``OSError`` is the cause): the recording ends."""
+
+
 class RecorderNode(Node):
     """Raw subscriptions to :data:`~activeclass_ros.nodes.ros_interface.RECORDED_TOPICS` -> :class:`BagWriter`."""
 
@@ -135,25 +157,70 @@ class RecorderNode(Node):
                                       directory=is_directory_form(self.output), file_stem=self.output.name)
         except ValueError as err:
             raise ParameterError(f"parameter output: {err} (for this node: -p force:=true)") from None
+        except OSError as err:
+            raise ParameterError(f"parameter output: cannot write {partial_path(self.output)}: "
+                                 f"{err.strerror or err}") from None
         self._last_log_time = 0
+        self.gaps = SequenceGaps()
         for topic in ri.RECORDED_TOPICS:  # the bag keeps the resolved name (/activeclass/..., /r1/activeclass/...)
             channel = self.writer.add_topic(self.resolve_topic_name(topic.name), topic.type_name,
                                             channel_metadata=channel_metadata(topic.qos))
             msg_type = message_class(topic.type_name)
-            self.create_subscription(msg_type, topic.name, self._writer_for(channel), topic.qos, raw=True)
-        self.create_timer(values["flush_interval"], self.writer.flush_if_due)
+            self.create_subscription(msg_type, topic.name, self._writer_for(channel, self.resolve_topic_name(topic.name)),
+                                     topic.qos, raw=True)
+        self.create_timer(values["flush_interval"], self.flush)
         self.get_logger().info(f"recording {len(ri.RECORDED_TOPICS)} topics of {run.scenario!r} to {values['output']}")
 
-    def _writer_for(self, channel: int):
+    def _writer_for(self, channel: int, topic: str):
         def write(data: bytes, info) -> None:  # log time: the node's clock (/clock with use_sim_time:=true)
             self._last_log_time = max(self.get_clock().now().nanoseconds, self._last_log_time)
-            self.writer.write(channel, data, self._last_log_time, info["source_timestamp"])
+            try:
+                self.writer.write(channel, data, self._last_log_time, info["source_timestamp"])
+            except OSError as err:
+                raise RecordingFailed(err) from err
+            lost = self.gaps.see(topic, (info.get("publisher_gid") or {}).get("data", b""),
+                                 info.get("publication_sequence_number"), info["source_timestamp"])
+            if lost:
+                self.get_logger().warning(f"{lost} message(s) of {topic} lost before the recorder took them (it fell "
+                                          f"behind); so far: {self.gaps.describe()}", throttle_duration_sec=1.0)
         return write
 
-    def close(self) -> None:
-        self.writer.close()
+    def flush(self) -> None:
+        try:
+            self.writer.flush_if_due()
+        except OSError as err:
+            raise RecordingFailed(err) from err
+
+    def drain(self) -> None:
+        """Take what the subscriptions still hold (at shutdown), for at most :data:`DRAIN_SECONDS`."""
+        deadline, idle = time.monotonic() + DRAIN_SECONDS, 0
+        while idle < 3 and time.monotonic() < deadline:
+            count = self.writer.message_count
+            rclpy.spin_once(self, timeout_sec=0.05)
+            idle = idle + 1 if self.writer.message_count == count else 0
+
+    def close(self, failure: RecordingFailed | None = None) -> int:
+        """Finish the bag (its gaps record, then the summary) and put it in place; the exit status.
+        After a ``failure``, or when finishing fails too, close what can be closed and leave the
+        ``.partial`` for ``activeclass bag recover``, said in one line."""
+        if self.gaps.lost:
+            self.get_logger().error(f"the recording has gaps: {self.gaps.describe()}")
+        try:
+            self.writer.add_metadata(GAPS_RECORD, gaps_record(self.gaps))
+            self.writer.close()
+        except OSError as err:
+            failure = failure or RecordingFailed(err)
+            self.writer.abandon()
+        if failure is not None:
+            cause = failure.__cause__ or failure.args[0]
+            why = getattr(cause, "strerror", None) or str(cause)
+            self.get_logger().error(f"recording failed: {why}; {self.writer.path} holds the {self.writer.message_count} "
+                                    f"messages written before it (up to the last flush); recover them with "
+                                    f"`activeclass bag recover {self.writer.path}`")
+            return RECORDING_FAILED
         replace_output(self.writer.path, self.output)
         self.get_logger().info(f"wrote {self.writer.message_count} messages to {self.output}")
+        return 0
 
 
 def message_class(type_name: str):
@@ -171,25 +238,32 @@ def main(args: list[str] | None = None) -> int:
     """``recorder --ros-args -p output:=run.mcap -p scenario:=intruder ...``."""
     args = parse_node_arguments(NODE_NAME, __doc__.strip().splitlines()[0], RECORDER_SPECS, args)
     os.nice(NICENESS)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)
-    # SIGTERM finishes the bag like SIGINT; the flush timer wakes the executor, so the handler
-    # runs within flush_interval (rclpy's own SIGTERM handler would end the process unflushed).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # SIGINT and SIGTERM finish the bag; the flush timer wakes the executor, so the handler runs
+    # within flush_interval.  rclpy's own handlers would shut the context down (nothing left could
+    # be taken) or end the process unflushed.
+    signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
-    node = None
+    node, failure, status = None, None, 0
     try:
         node = RecorderNode()
         rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:
+        if node is not None:
+            node.drain()
+    except ExternalShutdownException:
         pass
+    except RecordingFailed as err:
+        failure = err
     except (ParameterError, OSError) as err:
         rclpy.logging.get_logger(NODE_NAME).fatal(str(err))
         return 2
     finally:
         if node is not None:
-            node.close()
+            status = node.close(failure)
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status
 
 
 if __name__ == "__main__":
