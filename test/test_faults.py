@@ -18,6 +18,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -29,6 +30,7 @@ from lifecycle_msgs.srv import ChangeState
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from activeclass_ros.files.outputs import partial_path
 from activeclass_ros.nodes.processes import NodeProcess
 from activeclass_ros.domains.scenarios import config_dir, load_problem
 from activeclass_ros.nodes import messages
@@ -270,11 +272,14 @@ def test_clock_going_back_ends_the_open_episodes_and_the_loop_goes_on(domain, no
         print(f"clock jumped back 60 s: next episode decided {time.monotonic() - jumped:.1f} s later")
         simulator.check_alive()
         classifier.check_alive()
+    # what was open ends by the jump: the classifier's own clock jumped back (60 s less the sim time
+    # between two /clock ticks), or a report stamped after the jump came first; what the report
+    # seen last had already decided ends as it did.  Never by the 30 s session timeout.
+    by_jump = re.compile(r"clock jumped back (59\.[5-9]|60\.0) s|.*the sender's clock went back (59\.[5-9]|60\.0) s")
     ended = [d for d in watch.decided(run) if d.episode == open_episode]
-    # 60 s less the sim time between the last two /clock ticks
-    jumped_back = re.compile(r"clock jumped back (59\.[5-9]|60\.0) s")
-    assert ended and all(d.outcome == ClassificationDecision.ABORTED and jumped_back.fullmatch(d.detail)
+    assert ended and all(bool(by_jump.fullmatch(d.detail)) == (d.outcome == ClassificationDecision.ABORTED)
                          for d in ended), [(d.outcome_name, d.detail) for d in ended]
+    assert not any("no report for" in d.detail for d in watch.decided(run))
     episodes = sorted({d.episode for d in watch.decided(run)})
     assert episodes == list(range(len(episodes)))  # no episode left without a decision
 
@@ -396,3 +401,44 @@ def test_a_foreign_node_joining_the_demos_domain_ends_it(domain, tmp_path):  # n
     assert demo.returncode != 0, (out, err)
     assert f"ROS domain {domain} is in use: /probe joined it during the run" in err, err
     assert "Traceback" not in err
+
+
+def children(pid: int) -> dict[int, str]:
+    """The child processes of ``pid``: their command lines."""
+    found = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid:
+                found[int(stat.parent.name)] = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue  # gone meanwhile
+    return found
+
+
+def test_a_demo_whose_recorder_dies_says_so_and_how_to_recover(domain, tmp_path):  # noqa: F811
+    """kill -9 of the demo's recorder mid-run: the demo exits non-zero with one line naming the
+    cause, the partial bag and the command that recovers it; no traceback."""
+    output = tmp_path / "crash.mcap"
+    partial = partial_path(output)
+    demo = subprocess.Popen([sys.executable, "-m", "activeclass_ros.cli", "demo", "--scenario", "medical",
+                             "--planner", "exact", "--domain-id", str(domain), "--episodes", "100000",
+                             "--record", str(output)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not (partial.exists() and partial.stat().st_size > 4096):  # writing messages, past the header
+            assert demo.poll() is None and time.monotonic() < deadline, demo.communicate()
+            time.sleep(0.1)
+        [recorder] = [pid for pid, command in children(demo.pid).items() if "recorder_node" in command]
+        os.kill(recorder, signal.SIGKILL)
+        killed = time.monotonic()
+        out, err = demo.communicate(timeout=60)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+            demo.wait()
+    print(f"the demo ended {time.monotonic() - killed:.1f} s after its recorder was killed")
+    assert demo.returncode not in (0, None), (out, err)
+    first = err.splitlines()[0]
+    assert "the recorder node was killed (signal 9)" in first and f"activeclass bag recover {partial}" in first, err
+    assert "Traceback" not in err and not output.exists()

@@ -131,13 +131,26 @@ def test_resume_gives_the_uninterrupted_result(tmp_path, medical):
     assert sorted(episodes) == list(range(40))
 
 
-def test_ctrl_c_raises_with_the_completed_part(tmp_path, medical, monkeypatch):
+def kernel_interrupt() -> SystemError:
+    """What CPython raises when Ctrl-C lands while a numba dispatcher is being called."""
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as interrupt:
+            raise SystemError("CPUDispatcher(<function _index_ids>) returned a result with an exception set") \
+                from interrupt
+    except SystemError as err:
+        return err
+
+
+@pytest.mark.parametrize("interrupt", [KeyboardInterrupt, kernel_interrupt], ids=["python", "in-a-kernel"])
+def test_ctrl_c_raises_with_the_completed_part(tmp_path, medical, monkeypatch, interrupt):
     real, calls = tasks.run_task, []
 
     def interrupted_second_task(task):
         calls.append(task)
         if len(calls) == 2:
-            raise KeyboardInterrupt
+            raise interrupt()
         return real(task)
 
     monkeypatch.setattr(tasks, "run_task", interrupted_second_task)
@@ -148,6 +161,16 @@ def test_ctrl_c_raises_with_the_completed_part(tmp_path, medical, monkeypatch):
     summary = stop.value.summary
     assert summary["interrupted"] is True and summary["episodes"] == 5 == sum(summary["outcomes"].values())
     assert [json.loads(line)["episode"] for line in path.read_text().splitlines()[2:]] == [0, 1, 2, 3, 4]
+
+
+def test_a_system_error_that_is_no_interrupt_stays_an_error(medical, monkeypatch):
+    def broken(task):
+        raise SystemError("a real one")
+
+    monkeypatch.setattr(tasks, "run_task", broken)
+    with pytest.raises(SystemError, match="a real one"):
+        evaluate(medical, PlannerSettings("mcts", samples=100), episodes=5, seed=1, batch=5,
+                 runner=EpisodeRunner(progress=False))
 
 
 def test_cli_refuses_to_replace_a_results_file(tmp_path, capsys):

@@ -104,7 +104,6 @@ def started(problem, target="t"):
     (dict(scenario="wildlife"), "this classifier runs 'intruder'"),
     (dict(target_id=""), "need 1 to 64 printable characters"),
     (dict(target_id="x" * 1_000_000), "need 1 to 64 printable characters"),
-    (dict(stamp=-1.0), "is older than the last report's"),
     (dict(state="r0c0", row=0, col=0, position=(0.5, 0.5, 0.0)), "impossible observation"),
 ])
 def test_bad_reports_are_rejected_and_the_belief_kept(intruder, change, message):
@@ -497,12 +496,17 @@ def test_a_forward_jump_beyond_session_timeout_or_a_new_time_source_aborts_too(i
     assert decision.detail == "the clock changed to sim time (use_sim_time: /clock)" and decision.episode == 1
 
 
-def test_the_stamp_check_holds_within_an_episode_only(intruder):
-    """A stamp older than the last report's of its episode is rejected; a new episode starts afresh
-    (so a stamp left by a clock that since went back cannot lock a target out for good)."""
+def test_a_stamp_going_back_ends_the_episode_and_the_next_one_starts_afresh(intruder):
+    """A report stamped before the last one of its open episode: the sender's clock went back (its
+    later reports would all be older), so the episode ends ABORTED at once, the belief unchanged;
+    the next episode is not checked against the old stamps."""
     tracker, report = started(intruder)
     assert tracker.observe(dataclasses.replace(report, stamp=50.0)).status == BeliefStatus.OK
-    assert "is older than the last report's" in tracker.observe(dataclasses.replace(report, step=2, stamp=49.0)).detail
+    before = tracker.sessions["t"].node
+    update = tracker.observe(dataclasses.replace(report, step=2, stamp=38.0))
+    assert update.status == BeliefStatus.REJECTED and "is older than the last report's" in update.detail
+    assert update.decision.outcome == Outcome.ABORTED and "clock went back 12.0 s" in update.decision.detail
+    assert tracker.sessions["t"].node is before
     step0 = SimulatedTarget(intruder, "t", intruder.horizon).reset(1, seed=2, true_model=0)
     assert tracker.observe(dataclasses.replace(step0, stamp=10.0)).status == BeliefStatus.OK
 

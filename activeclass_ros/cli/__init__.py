@@ -72,6 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # noqa: BLE001 - the CLI promises one line, not a traceback
         if os.environ.get("ACTIVECLASS_DEBUG"):
             raise
+        from ..scaleout.engine import is_interrupt
+        if is_interrupt(err):  # Ctrl-C inside a compiled kernel call, outside a run that reports it
+            print("activeclass: interrupted", file=sys.stderr)
+            return 130
         print(f"activeclass {args.command}: internal error: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
 

@@ -30,9 +30,10 @@ The protocol (``docs/ros.md``, "Protocol"), per target:
 
 A report is otherwise *rejected* -- the session keeps its last good belief -- when it does not
 decode against the model (see :class:`~activeclass_ros.online.reports.ReportDecoder`), names a
-target not allowed, skips or repeats a step, belongs to another episode of the run, carries a
-stamp older than the last one of its episode, or is impossible under every model with positive
-belief (eq. (2)).  A report after the episode's decision changes nothing either; it gets the
+target not allowed, skips or repeats a step, belongs to another episode of the run, or is
+impossible under every model with positive belief (eq. (2)).  A report of the open episode
+stamped before the last one is rejected and ends the episode ``ABORTED`` ("the sender's clock
+went back"): every later report of its sender would be older too.  A report after the episode's decision changes nothing either; it gets the
 status ``terminal``.
 
 The episode ends when its node is terminal by the one outcome rule
@@ -267,10 +268,9 @@ class Tracker:
         session = self.sessions.get(report.target_id)
         try:
             decoded = self.decoder.decode(report)
-            if (session is not None and (session.run_id, session.episode) == (report.run_id, report.episode)
-                    and report.stamp < session.stamp):
-                raise Rejected(f"target {report.target_id!r}: stamp {report.stamp:.6f} is older than the last "
-                               f"report's ({session.stamp:.6f})")
+            if (session is not None and session.is_open and report.stamp < session.stamp
+                    and (session.run_id, session.episode) == (report.run_id, report.episode)):
+                return self._stamp_went_back(session, report)
             if (session is not None and session.is_open and (session.run_id, session.episode, session.node.step)
                     == (report.run_id, report.episode, report.step)):
                 return self._repeat(session, report, decoded)
@@ -345,6 +345,16 @@ class Tracker:
             session.advance(report.step, decoded)
             return None
         return self._lost(session, report)
+
+    def _stamp_went_back(self, session: TargetSession, report: TargetReport) -> Update:
+        """A report of the open episode stamped before the last one: its sender's clock went back (one
+        publisher's reports arrive in order), so every later report would be older too -- the episode
+        ends ``ABORTED`` now instead of rejecting them until ``session_timeout``."""
+        detail = (f"target {report.target_id!r}: stamp {report.stamp:.6f} is older than the last report's "
+                  f"({session.stamp:.6f}): the sender's clock went back {session.stamp - report.stamp:.1f} s")
+        decision = session.finish(Outcome.ABORTED, detail)
+        return Update(report.target_id, BeliefStatus.REJECTED, detail, session.snapshot(BeliefStatus.REJECTED, detail),
+                      decision)
 
     def _repeat(self, session: TargetSession, report: TargetReport, decoded: Decoded) -> Update:
         """The current step again: a re-sent report gets the last action again."""

@@ -54,6 +54,19 @@ class JobResults:
         return [r for results in self.results.values() for r in results]
 
 
+def is_interrupt(err: BaseException) -> bool:
+    """Whether ``err`` is Ctrl-C: a ``KeyboardInterrupt``, or the ``SystemError`` CPython makes of one
+    that landed while a compiled (numba) kernel was being called ("CPUDispatcher(...) returned a
+    result with an exception set": the interrupt is its cause)."""
+    while err is not None:
+        if isinstance(err, KeyboardInterrupt):
+            return True
+        if not isinstance(err, SystemError):
+            return False
+        err = err.__cause__ or err.__context__
+    return False
+
+
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C during a run: ``done`` holds the completed episodes (``summary``: their summary,
     where the caller made one)."""
@@ -111,7 +124,9 @@ class EpisodeRunner:
                         take(tasks.run_task(task))
                 else:
                     self._run_on_cluster(planned, take)
-            except KeyboardInterrupt:
+            except (KeyboardInterrupt, SystemError) as err:
+                if not is_interrupt(err):
+                    raise
                 stats.interrupted = True
         stats.results = {job.name: [done[(job.name, k)] for k in range(job.episodes) if (job.name, k) in done]
                          for job in jobs}
