@@ -242,3 +242,19 @@ def test_resent_reports_are_counted_as_duplicates_not_rejections(running, intrud
     stats = loop.stats_copy()
     assert (stats.duplicates, stats.rejected) == (1, 0)
     assert not any(level == "warning" for level, _ in out.logs), out.logs
+
+
+def test_sequence_gaps_count_what_each_publisher_skipped():
+    from activeclass_ros.online.sequence_gaps import SequenceGaps
+
+    gaps = SequenceGaps()
+    assert gaps.see("/a", b"p1", 7, 100) == 0  # the first message of a publisher starts its count
+    assert gaps.see("/a", b"p1", 8, 200) == 0
+    assert gaps.see("/a", b"p2", 1, 250) == 0  # another publisher, its own numbers
+    assert gaps.see("/a", b"p1", 12, 1_500_000_200) == 3
+    assert gaps.see("/a", b"p1", 12, 1_500_000_300) == 0  # not past the last: no gap
+    assert gaps.see("/b", b"p1", 5, 10) == 0 and gaps.see("/b", b"p1", 7, 20) == 1
+    assert gaps.see("/a", b"p3", None, 30) == 0  # no sequence numbers from this middleware: nothing known
+    assert gaps.lost == 4 and (gaps.topics["/a"].lost, gaps.topics["/a"].gaps) == (3, 1)
+    assert gaps.describe() == ("/a: 3 message(s) lost in 1 gap(s) within 1.5 s; "
+                               "/b: 1 message(s) lost in 1 gap(s) within 0.0 s")

@@ -53,6 +53,7 @@ from ..core.planner import PlanResult
 from ..core.solvers import PlannerSettings
 from ..online.planning_loop import Arrival, PlanningLoop, PlanningStats, arrival_of
 from ..online.reports import report_from_msg
+from ..online.sequence_gaps import SequenceGaps
 from ..online.tracking import Decision, Update
 from . import diagnostics, messages
 from .clock_jumps import watch_clock
@@ -93,6 +94,7 @@ class ClassifierNode(ManagedNode):
         self.diagnostics_timer = None  # active
         self.jump_handle = None  # configured
         self.qos_events = QosEvents(self)
+        self.input_gaps = SequenceGaps()  # reports the middleware never delivered
         self.values = declare(self, CLASSIFIER_SPECS + LIFECYCLE_SPECS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.values["autostart"]:
@@ -214,7 +216,12 @@ class ClassifierNode(ManagedNode):
 
     # ------------------------------------------------------------------ executor thread
     def on_observation(self, msg: TargetObservation, info: dict) -> None:
-        """Hand the report with its arrival time to the planning loop (inactive: dropped, counted)."""
+        """Hand the report with its arrival time to the planning loop (inactive: dropped, counted; reports
+        the publisher's sequence numbers skip: counted as dropped)."""
+        lost = self.input_gaps.see(ri.OBSERVATION_TOPIC, (info.get("publisher_gid") or {}).get("data", b""),
+                                   info.get("publication_sequence_number"), info.get("source_timestamp", 0))
+        if lost and self.loop is not None:
+            self.loop.count_dropped(lost, "never delivered: the publisher's sequence numbers skip them")
         if self.active:
             self.loop.submit(arrival_of(report_from_msg(msg), msg, info))
         elif self.loop is not None:

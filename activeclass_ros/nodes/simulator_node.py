@@ -44,6 +44,7 @@ from visualization_msgs.msg import MarkerArray
 from . import ros_interface as ri
 from ..online.reports import TargetReport
 from ..online.resend import ResendClock
+from ..online.sequence_gaps import SequenceGaps
 from ..online.simulation import RejectedAction, Simulation
 from . import diagnostics, markers, messages
 from .clock_jumps import watch_clock
@@ -93,6 +94,7 @@ class SimulatorNode(ManagedNode):
         self.values = declare(self, SIMULATOR_SPECS + LIFECYCLE_SPECS)
         self.run_id = uuid.uuid4().hex[:12]
         self.qos_events = QosEvents(self)
+        self.input_gaps = SequenceGaps()  # actions the middleware never delivered
         # stamps follow the clock; the classifier ends what a jump leaves open (its own watch)
         self.jump_handle = watch_clock(self, self.on_clock_jump, None)
         if self.values["autostart"]:
@@ -234,7 +236,13 @@ class SimulatorNode(ManagedNode):
                                   f"({info.total_count} in all); unanswered reports are re-sent")
 
     # ------------------------------------------------------------------ steps
-    def on_action(self, msg: PlannedAction) -> None:
+    def on_action(self, msg: PlannedAction, info: dict) -> None:
+        lost = self.input_gaps.see(ri.ACTION_TOPIC, (info.get("publisher_gid") or {}).get("data", b""),
+                                   info.get("publication_sequence_number"), info.get("source_timestamp", 0))
+        if lost:
+            self.get_logger().warning(f"{lost} action(s) never delivered (the publisher's sequence numbers skip "
+                                      f"them; {self.input_gaps.lost} in all); unanswered reports are re-sent",
+                                      throttle_duration_sec=1.0)
         try:
             action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action, msg.run_id)
         except RejectedAction as err:
@@ -284,6 +292,7 @@ class SimulatorNode(ManagedNode):
         values = {"episode": self.sim.episode, "episodes started": self.episodes_started,
                   "targets undecided": len(self.sim.undecided), "reports sent": self.sent,
                   "reports re-sent": self.resend.resent, "actions ignored": self.ignored,
+                  "actions lost": self.input_gaps.lost,
                   "automatic episodes left": self.auto_episodes_left, "run": self.run_id}
         ok = f"{len(self.sim.undecided)} target(s) in play" if self.sim.undecided else "waiting for an episode"
         self.diagnostics_pub.publish(diagnostics.diagnostic_array(
