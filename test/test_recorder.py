@@ -476,3 +476,40 @@ def test_a_full_disk_ends_the_recording_in_one_line(tmp_path, domain):
     assert any(str(partial_path(output)) in line for line in errors), out
     if recorder.returncode == 3:  # it failed while recording (not already when the file was opened)
         assert any(f"activeclass bag recover {partial_path(output)}" in line for line in errors), out
+
+
+def test_a_write_failing_mid_recording_ends_it_in_one_line_and_the_partial_recovers(tmp_path, domain):
+    """The recorder's files limited to 256 KiB (RLIMIT_FSIZE: a write past it fails, EFBIG, the
+    way a full disk fails with ENOSPC): mid-recording the recorder says in one error line what
+    failed, which partial holds what was written and the command that recovers it, exits 3, and
+    that command recovers the messages."""
+    import resource
+
+    def limit_files() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (256 * 1024, 256 * 1024))
+
+    output, log = tmp_path / "limited.mcap", tmp_path / "recorder.log"
+    with open(log, "w") as log_file:
+        recorder = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.recorder_node",
+                                     *recorder_arguments(str(output), scenario="intruder"),
+                                     "-p", "flush_interval:=0.1"], stdout=log_file, stderr=subprocess.STDOUT,
+                                    preexec_fn=limit_files)
+    wait_for_file(output, recorder)
+    publisher = run_publisher(dict(os.environ), 5000, 0.001)
+    try:
+        recorder.wait(timeout=120)
+    finally:
+        for process in (recorder, publisher):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    out = log.read_text()
+    partial = partial_path(output)
+    assert recorder.returncode == 3, out
+    [error] = [line for line in out.splitlines() if "recording failed" in line]
+    assert "File too large" in error and f"activeclass bag recover {partial}" in error, out
+    assert "Traceback" not in out and not output.exists()
+    recovered = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "bag", "recover", str(partial),
+                                "-o", str(tmp_path / "recovered.mcap")], capture_output=True, text=True, timeout=60)
+    assert recovered.returncode in (0, 1), recovered.stderr  # 1: the unflushed tail is lost, and said
+    assert read_bag(tmp_path / "recovered.mcap").topic_counts()[at_root(ri.OBSERVATION_TOPIC)] > 100

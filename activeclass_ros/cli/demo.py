@@ -124,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
         except DriverError as err:
             for node in nodes:
                 node.stop()
-            raise CommandError(f"{err}{recording_note(args, nodes)}\n"
+            note = "" if "bag recover" in str(err) else recording_note(args, nodes)  # the recorder said it
+            raise CommandError(f"{err}{note}\n"
                                + "\n".join(f"--- {n.name} log:\n{n.tail()}" for n in nodes)) from None
         finally:
             for node in nodes:
