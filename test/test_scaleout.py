@@ -163,6 +163,22 @@ def test_ctrl_c_raises_with_the_completed_part(tmp_path, medical, monkeypatch, i
     assert [json.loads(line)["episode"] for line in path.read_text().splitlines()[2:]] == [0, 1, 2, 3, 4]
 
 
+@pytest.mark.parametrize("delay", [0.5, 1.0, 2.0, 4.0])
+def test_ctrl_c_at_any_moment_of_an_in_process_evaluate_is_a_clean_interrupt(delay):
+    """SIGINT while the command imports its stack, compiles its kernels or runs episodes: exit
+    status 130, "interrupted" (with the summary of what was done once episodes ran), no traceback,
+    never an internal error."""
+    run = subprocess.Popen([sys.executable, "-m", "activeclass_ros.cli", "evaluate", "intruder", "--solver", "mcts",
+                            "--samples", "200", "--episodes", "100000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(delay)  # when the signal lands: the moment under test, not a wait for something
+    run.send_signal(signal.SIGINT)
+    out, err = run.communicate(timeout=120)
+    assert run.returncode == 130, (out, err)
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert "INTERRUPTED" in out or "activeclass: interrupted" in err, (out, err)
+
+
 def test_a_system_error_that_is_no_interrupt_stays_an_error(medical, monkeypatch):
     def broken(task):
         raise SystemError("a real one")

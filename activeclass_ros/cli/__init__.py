@@ -58,7 +58,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     command = argv[0] if argv and argv[0] in COMMANDS else None
-    args = build_parser(command).parse_args(argv)
+    try:  # building the parser imports the subcommand (numba, rclpy: seconds): Ctrl-C may come then
+        args = build_parser(command).parse_args(argv)
+    except KeyboardInterrupt:
+        print("activeclass: interrupted", file=sys.stderr)
+        return 130
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
