@@ -84,7 +84,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     command = argv[0] if argv and argv[0] in COMMANDS else None
-    args = build_parser(command).parse_args(argv)
+    try:  # building the parser imports the subcommand (numba, rclpy: seconds): Ctrl-C may come then
+        args = build_parser(command).parse_args(argv)
+    except KeyboardInterrupt:
+        print("activeclass: interrupted", file=sys.stderr)
+        return 130
     previous = signal.signal(signal.SIGTERM, _terminate) if _main_thread() else None
     try:
         return int(args._run(args) or 0)
@@ -102,6 +106,10 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # noqa: BLE001 - the CLI promises one line, not a traceback
         if os.environ.get("ACTIVECLASS_DEBUG"):
             raise
+        from ..scaleout.engine import is_interrupt
+        if is_interrupt(err):  # Ctrl-C inside a compiled kernel call, outside a run that reports it
+            print("activeclass: interrupted", file=sys.stderr)
+            return 130
         print(f"activeclass {args.command}: internal error: {type(err).__name__}: {err}", file=sys.stderr)
         return EXIT_INTERNAL
     finally:

@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bag.metadata import RUN_RECORD  # mcap and rosbags only for this command
+    from ..bag.metadata import RUN_RECORD, recorded_gaps  # mcap and rosbags only for this command
     from ..bag.reader import read_bag
     from ..bag.recovery import bag_summary, default_recovery_path, recover_bag
     from ..bag.writer import is_directory_form
@@ -72,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         state = "DAMAGED: data lost (activeclass bag recover keeps the rest)"
     else:
         state = "INCOMPLETE, nothing lost (activeclass bag recover)"
+    gaps = recorded_gaps(summary["metadata"])
+    if gaps:  # the file may be whole, the recording is not
+        state = f"{'complete' if summary['complete'] else 'INCOMPLETE'} file, but the recording has gaps: {gaps}"
+        status = EXIT_DATA_LOST
     print(f"{summary['path']}: {summary['messages']} messages over {summary['duration_s']:.3f} s, {state}")
     for loss in bag.losses:
         print(f"  {loss.describe()}")

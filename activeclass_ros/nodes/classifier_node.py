@@ -30,6 +30,12 @@ from arrival), so more targets at once mean fewer simulations each, not later ac
 ``PlannedAction.simulations`` says how many ran.  This node is lifecycle, parameters,
 subscriptions and publishing over that loop (it is the loop's
 :class:`~activeclass_ros.online.planning_loop.LoopOutput`).
+
+Its clock is watched (:func:`~activeclass_ros.nodes.clock_jumps.watch_clock`): a jump back, one
+forward of more than ``session_timeout``, or ``use_sim_time`` flipping goes to
+:meth:`PlanningLoop.clock_jumped`, which ends the open episodes ``ABORTED`` and resets the stamp
+checks.  While inactive the planning loop is paused: nothing is published into disabled
+publishers, no session expires.
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import QoSMessageLostInfo
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
 
@@ -58,11 +64,14 @@ from ..core.solvers import PlannerSettings
 from ..online.planning_loop import Arrival, PlanningLoop, PlanningStats, arrival_of
 from ..online.positions import position_from_msg, position_from_point
 from ..online.reports import report_from_msg
+from ..online.sequence_gaps import SequenceGaps
 from ..online.shards import Shard
 from ..online.tracking import BeliefStatus, Decision, Update
 from . import diagnostics, markers, messages
 from .classifier_params import (CLASSIFIER_SPECS, NODE_NAME, effective_overrides, georeference, open_rerun_logger,
                                 position_input)
+from .clock_jumps import watch_clock
+from .qos_events import QosEvents
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
 from .params import ParameterError, declare, load_selected_problem, validated
@@ -82,9 +91,10 @@ class ClassifierNode(ManagedNode):
 
     A managed node (:mod:`activeclass_ros.nodes.lifecycle`): *configure* loads the problem, builds
     the planning loop, warms the planner up and creates the publishers and the planning thread;
-    *activate* takes observations and enables the publishers; *deactivate* stops both
-    (reports queued but not answered are dropped: the simulator re-sends them); *cleanup* and
-    *shutdown* stop the planning thread and release everything configure built.
+    *activate* takes observations, enables the publishers and resumes the loop; *deactivate*
+    pauses the loop after the step in progress, then stops both (reports queued but not answered
+    are dropped, counted: the simulator re-sends them); *cleanup* and *shutdown* stop the
+    planning thread and release everything configure built.
     """
 
     def __init__(self, **node_options):
@@ -98,6 +108,9 @@ class ClassifierNode(ManagedNode):
         self.active = False
         self.lifecycle_publishers: list = []  # configured
         self.diagnostics_timer = None  # active
+        self.jump_handle = None  # configured
+        self.qos_events = QosEvents(self)
+        self.input_gaps = SequenceGaps()  # reports the middleware never delivered
         self.values = declare(self, CLASSIFIER_SPECS + LIFECYCLE_SPECS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.values["autostart"]:
@@ -122,21 +135,27 @@ class ClassifierNode(ManagedNode):
         self.rerun_logger = open_rerun_logger(problem, values["rerun"])
         # The input subscription first: a simulator that sees this node's action
         # publisher can then count on its observations being heard (once active).
+        events = self.qos_events
         if positions is None:
             self.observation_sub = self.create_subscription(
                 TargetObservation, ri.OBSERVATION_TOPIC, self.on_observation, ri.OBSERVATION_QOS,
-                event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
+                event_callbacks=events.subscription(ri.OBSERVATION_TOPIC, message_lost=self.on_message_lost))
         else:
             self.create_position_subscriptions()
-        self.action_pub = self.create_lifecycle_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS)
-        self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
+        self.action_pub = self.create_lifecycle_publisher(PlannedAction, ri.ACTION_TOPIC, ri.ACTION_QOS,
+                                                          event_callbacks=events.publisher(ri.ACTION_TOPIC))
+        self.belief_pub = self.create_lifecycle_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS,
+                                                          event_callbacks=events.publisher(ri.BELIEF_TOPIC))
         self.decision_pub = self.create_lifecycle_publisher(ClassificationDecision, ri.DECISION_TOPIC,
-                                                            ri.DECISION_QOS)
+                                                            ri.DECISION_QOS,
+                                                            event_callbacks=events.publisher(ri.DECISION_TOPIC))
         self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, ri.DIAGNOSTICS.name, ri.DIAGNOSTICS.qos)
         self.lifecycle_publishers = [self.action_pub, self.belief_pub, self.decision_pub, self.diagnostics_pub]
         self.create_field_publishers(positions is not None)
         self.reported = PlanningStats()
         self.loop.start()
+        self.loop.pause()  # until activate
+        self.jump_handle = watch_clock(self, self.loop.clock_jumped, self.loop.tracker.session_timeout)
         task = problem.task
         self.get_logger().info(
             f"classifying {problem.name!r} ({task.attribute}: "
@@ -154,10 +173,14 @@ class ClassifierNode(ManagedNode):
                          durability=ri.POSITION_QOS.durability,
                          reliability=(ReliabilityPolicy.BEST_EFFORT if self.values["position_qos"] == "best_effort"
                                       else ReliabilityPolicy.RELIABLE))
-        events = SubscriptionEventCallbacks(message_lost=self.on_message_lost)
+        events = self.qos_events
         self.position_subs = [
-            self.create_subscription(TargetPosition, ri.POSITION_TOPIC, self.on_position, qos, event_callbacks=events),
-            self.create_subscription(PointStamped, ri.POINT_TOPIC, self.on_point, qos, event_callbacks=events)]
+            self.create_subscription(TargetPosition, ri.POSITION_TOPIC, self.on_position, qos,
+                                     event_callbacks=events.subscription(ri.POSITION_TOPIC,
+                                                                         message_lost=self.on_message_lost)),
+            self.create_subscription(PointStamped, ri.POINT_TOPIC, self.on_point, qos,
+                                     event_callbacks=events.subscription(ri.POINT_TOPIC,
+                                                                         message_lost=self.on_message_lost))]
 
     def create_field_publishers(self, positions: bool) -> None:
         """The classifier's markers (a grid problem), the position steps (position mode) and the UAV's
@@ -178,13 +201,16 @@ class ClassifierNode(ManagedNode):
 
     def activate(self) -> None:
         """Take observations and publish diagnostics (the lifecycle enables the publishers)."""
+        self.loop.resume()
         self.active = True
         self.diagnostics_timer = self.create_timer(diagnostics.PERIOD, self.publish_diagnostics)
 
     def deactivate(self) -> None:
-        """Ignore observations; drop the reports not yet taken (the simulator re-sends what goes unanswered)."""
+        """Ignore observations; pause the loop after the step in progress (before the publishers are
+        disabled); drop the reports not yet taken, counted (the simulator re-sends what goes unanswered)."""
         self.active = False
         if self.loop is not None:
+            self.loop.pause()
             self.loop.clear()
         if self.diagnostics_timer is not None:
             self.destroy_timer(self.diagnostics_timer)
@@ -193,6 +219,9 @@ class ClassifierNode(ManagedNode):
     def cleanup(self) -> None:
         """Stop the planning thread, send what the rerun logger still buffers, release the problem."""
         self.deactivate()
+        if self.jump_handle is not None:
+            self.jump_handle.unregister()
+            self.jump_handle = None
         if self.loop is not None:
             self.loop.stop()
         if self.rerun_logger is not None:
@@ -211,7 +240,8 @@ class ClassifierNode(ManagedNode):
 
     def publish_diagnostics(self) -> None:
         """The planning status on ``/diagnostics``: counts since configure; the level from the last period
-        (ERROR: a plan raised; WARN: late decisions, rejected or dropped reports)."""
+        (ERROR: a plan raised, or a namesake node is on the graph; WARN: late decisions, rejected or
+        dropped reports, endpoints of incompatible QoS)."""
         loop = self.loop
         stats = loop.stats_copy()
         last, self.reported = self.reported, stats
@@ -219,6 +249,10 @@ class ClassifierNode(ManagedNode):
         period = f"in the last {diagnostics.PERIOD:g} s"
         if stats.failures > last.failures:
             health.error(f"planning failed for {stats.failures - last.failures} target(s) {period}")
+        namesakes = self.namesakes()
+        if namesakes:
+            health.error(f"{namesakes} other node(s) named {self.get_fully_qualified_name()} on the graph: "
+                         "their actions and decisions mix with these")
         late, decided = stats.deadline_misses - last.deadline_misses, stats.decisions - last.decisions
         if late:
             health.warn(f"{late} of {decided} decisions missed the {loop.deadline:g} s deadline {period}")
@@ -229,11 +263,15 @@ class ClassifierNode(ManagedNode):
         if stats.mismatches > last.mismatches:
             health.warn(f"{stats.mismatches - last.mismatches} position(s) impossible under every model "
                         f"(re-synchronised) {period}")
+        incompatible = sum(self.qos_events.incompatible.values())
+        if incompatible:
+            health.warn(f"endpoints of incompatible QoS (no message passes): {self.qos_events.describe()}")
         latencies, simulations = list(stats.latencies), list(stats.simulations)
         values = {
             "targets open": stats.open_targets, "decisions": stats.decisions, "episodes decided": stats.decided,
-            "rejected reports": stats.rejected, "dropped reports": stats.dropped,
+            "rejected reports": stats.rejected, "re-sent reports": stats.duplicates, "dropped reports": stats.dropped,
             "reports of other shards": stats.other_shard,
+            "incompatible QoS endpoints": incompatible, "namesakes on the graph": namesakes,
             "deadline misses": stats.deadline_misses, "planning failures": stats.failures,
             "latency p95 (s)": float(np.percentile(latencies, 95)) if latencies else 0.0,
             "deadline (s)": loop.deadline or 0.0, "planner": loop.settings.planner,
@@ -249,19 +287,27 @@ class ClassifierNode(ManagedNode):
 
     # ------------------------------------------------------------------ executor thread
     def on_observation(self, msg: TargetObservation, info: dict) -> None:
-        """Hand the report with its arrival time to the planning loop (inactive: ignored)."""
-        if self.active:
-            self.loop.submit(arrival_of(report_from_msg(msg), msg, info))
+        self._take(ri.OBSERVATION_TOPIC, report_from_msg(msg), msg, info)
 
     def on_position(self, msg: TargetPosition, info: dict) -> None:
-        """Position mode: hand the position with its arrival time to the planning loop (inactive: ignored)."""
-        if self.active:
-            self.loop.submit(arrival_of(position_from_msg(msg), msg, info))
+        """Position mode: a tracker's position."""
+        self._take(ri.POSITION_TOPIC, position_from_msg(msg), msg, info)
 
     def on_point(self, msg: PointStamped, info: dict) -> None:
         """Position mode: a ``PointStamped`` is a position of the target ``point_target_id``."""
+        self._take(ri.POINT_TOPIC, position_from_point(msg, self.values["point_target_id"]), msg, info)
+
+    def _take(self, topic: str, report, msg, info: dict) -> None:
+        """Hand a report (or position) with its arrival time to the planning loop (inactive: dropped,
+        counted; messages the publisher's sequence numbers skip: counted as dropped)."""
+        lost = self.input_gaps.see(topic, (info.get("publisher_gid") or {}).get("data", b""),
+                                   info.get("publication_sequence_number"), info.get("source_timestamp", 0))
+        if lost and self.loop is not None:
+            self.loop.count_dropped(lost, "never delivered: the publisher's sequence numbers skip them")
         if self.active:
-            self.loop.submit(arrival_of(position_from_point(msg, self.values["point_target_id"]), msg, info))
+            self.loop.submit(arrival_of(report, msg, info))
+        elif self.loop is not None:
+            self.loop.count_dropped(1, "the classifier is inactive")
 
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self.loop.count_dropped(info.total_count_change, "the middleware lost them")

@@ -32,7 +32,7 @@ if __name__ == "__main__":  # a signal during the imports below is a clean stop 
 import sys
 import uuid
 
-from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import QoSMessageLostInfo
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
@@ -44,8 +44,11 @@ from visualization_msgs.msg import MarkerArray
 from . import ros_interface as ri
 from ..online.reports import TargetReport
 from ..online.resend import ResendClock
+from ..online.sequence_gaps import SequenceGaps
 from ..online.simulation import RejectedAction, Simulation
 from . import diagnostics, markers, messages
+from .clock_jumps import watch_clock
+from .qos_events import QosEvents
 from ..viz.scene import grid_scene
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
@@ -90,6 +93,10 @@ class SimulatorNode(ManagedNode):
         self.active_entities: list = []  # subscriptions and timers while active
         self.values = declare(self, SIMULATOR_SPECS + LIFECYCLE_SPECS)
         self.run_id = uuid.uuid4().hex[:12]
+        self.qos_events = QosEvents(self)
+        self.input_gaps = SequenceGaps()  # actions the middleware never delivered
+        # stamps follow the clock; the classifier ends what a jump leaves open (its own watch)
+        self.jump_handle = watch_clock(self, self.on_clock_jump, None)
         if self.values["autostart"]:
             self.autostart()
 
@@ -133,7 +140,7 @@ class SimulatorNode(ManagedNode):
     def activate(self) -> None:
         self.action_sub = self.create_subscription(
             PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
+            event_callbacks=self.qos_events.subscription(ri.ACTION_TOPIC, message_lost=self.on_message_lost))
         self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
         if self.scene is not None:
             self.map_pub.publish(markers.map_markers(self.scene, self.get_clock().now().to_msg()))
@@ -219,12 +226,23 @@ class SimulatorNode(ManagedNode):
                                       f"{len(late)} target(s) ({self.resend.resent} re-sent in all)",
                                       throttle_duration_sec=5.0)
 
+    def on_clock_jump(self, seconds: float, new_source: str) -> None:
+        self.get_logger().warning(
+            (f"the clock changed to {new_source}" if new_source else f"the clock jumped {seconds:+.1f} s")
+            + ": report stamps follow it; a classifier on this clock ends the open episodes ABORTED")
+
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self.get_logger().warning(f"{info.total_count_change} action(s) lost by the middleware "
                                   f"({info.total_count} in all); unanswered reports are re-sent")
 
     # ------------------------------------------------------------------ steps
-    def on_action(self, msg: PlannedAction) -> None:
+    def on_action(self, msg: PlannedAction, info: dict) -> None:
+        lost = self.input_gaps.see(ri.ACTION_TOPIC, (info.get("publisher_gid") or {}).get("data", b""),
+                                   info.get("publication_sequence_number"), info.get("source_timestamp", 0))
+        if lost:
+            self.get_logger().warning(f"{lost} action(s) never delivered (the publisher's sequence numbers skip "
+                                      f"them; {self.input_gaps.lost} in all); unanswered reports are re-sent",
+                                      throttle_duration_sec=1.0)
         try:
             action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action, msg.run_id)
         except RejectedAction as err:
@@ -265,9 +283,16 @@ class SimulatorNode(ManagedNode):
             health.warn(f"{resent} report(s) re-sent {period}: no answer within {self.resend.timeout:g} s")
         if ignored:
             health.warn(f"{ignored} action(s) ignored {period}")
+        namesakes = self.namesakes()
+        if namesakes:
+            health.error(f"{namesakes} other node(s) named {self.get_fully_qualified_name()} on the graph: "
+                         "their reports mix with these")
+        if self.qos_events.incompatible:
+            health.warn(f"endpoints of incompatible QoS (no message passes): {self.qos_events.describe()}")
         values = {"episode": self.sim.episode, "episodes started": self.episodes_started,
                   "targets undecided": len(self.sim.undecided), "reports sent": self.sent,
                   "reports re-sent": self.resend.resent, "actions ignored": self.ignored,
+                  "actions lost": self.input_gaps.lost,
                   "automatic episodes left": self.auto_episodes_left, "run": self.run_id}
         ok = f"{len(self.sim.undecided)} target(s) in play" if self.sim.undecided else "waiting for an episode"
         self.diagnostics_pub.publish(diagnostics.diagnostic_array(
