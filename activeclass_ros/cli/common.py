@@ -7,14 +7,15 @@ import json
 import math
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 from ..core.problem import ClassificationProblem
 from ..core.solvers import BACKUPS, ESTIMATORS, PLANNER_NAMES, PLANNER_OPTIONS
 from ..domains.scenarios import SCENARIOS, load_problem, parse_overrides
-from ..scaleout.cluster import Cluster
-from ..scaleout.engine import EpisodeRunner
-from ..scaleout.results_file import ResultsFile
+
+if TYPE_CHECKING:  # the scale-out engine is imported by the commands that run episodes only
+    from ..scaleout.cluster import Cluster
+    from ..scaleout.engine import EpisodeRunner
 
 
 def add_problem_arguments(p: argparse.ArgumentParser) -> None:
@@ -80,6 +81,9 @@ def episode_runner(cluster: Cluster, results: Path | None, args: argparse.Namesp
                    progress: bool | None = None) -> Iterator[EpisodeRunner]:
     """An episode runner on ``cluster`` streaming to the results file ``results`` (if any), with
     ``--resume`` and ``--force`` from ``args``; the file is closed at the end."""
+    from ..scaleout.engine import EpisodeRunner
+    from ..scaleout.results_file import ResultsFile
+
     if args.resume and results is None:
         raise ValueError("--resume needs a results file (--out)")
     file = None if results is None else ResultsFile(results, resume=args.resume, force=args.force)

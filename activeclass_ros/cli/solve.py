@@ -1,7 +1,9 @@
 """Solve a problem from its initial node: P_max, the first action, statistics.
 
 With --solver exact the answer is the optimum mu* of the cost-bounded unfolding; with a
-sampling planner it is that planner's estimate after --samples simulations.
+sampling planner it is that planner's estimate after --samples simulations.  The time
+reported is the solve (a sampling planner's decision starts cold: an empty belief graph);
+loading the compiled kernels it runs is done and reported before it.
 """
 
 from __future__ import annotations
@@ -9,7 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from ..core.solvers import make_planner
+from ..core.solvers import load_kernels, make_planner
 from .common import add_planner_arguments, add_problem_arguments, planner_options, print_json, problem_from_args
 
 
@@ -21,8 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     problem = problem_from_args(args)
-    planner = make_planner(args.solver, problem, samples=args.samples, seed=args.seed, time_limit=args.time_limit,
-                           **planner_options(args))
+    arguments = dict(samples=args.samples, seed=args.seed, time_limit=args.time_limit, **planner_options(args))
+    loading = load_kernels(args.solver, problem, **arguments)
+    planner = make_planner(args.solver, problem, **arguments)
     start = time.perf_counter()
     deadline = None if args.time_limit is None else start + args.time_limit
     result = planner.plan(problem.root(), deadline)
@@ -34,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
         "value": result.value,
         "action": action,
         "seconds": seconds,
+        "load_seconds": loading,
         "nodes": result.stats.get("nodes"),
         "simulations": result.simulations,
         "horizon": problem.horizon,
@@ -47,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{problem.name}: P_max = {result.value:.6f} with first action {action} "
               f"({args.solver}, H={problem.horizon}, D={problem.cost_bound:g}, {seconds * 1000:.1f} ms"
               + (f", {record['nodes']} nodes" if record["nodes"] is not None else "")
-              + (f", {result.simulations} simulations" if result.simulations else "") + ")"
+              + (f", {result.simulations} simulations" if result.simulations else "")
+              + f"; kernels loaded in {loading * 1000:.0f} ms before)"
               + (f"; {result.reason}" if result.reason else ""))
     return 0

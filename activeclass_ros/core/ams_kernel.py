@@ -56,6 +56,26 @@ class AMSSettings(NamedTuple):
 
 
 @njit(cache=True)
+def _sum(values):
+    """``values.sum()`` in index order, written out (numba's own ``sum`` and ``max`` make loading
+    the kernel import numba's array maths and scipy, core/jit.py)."""
+    total = 0.0
+    for v in values:
+        total += v
+    return total
+
+
+@njit(cache=True)
+def _largest(values):
+    """``values.max()`` of a non-empty array without NaN, written out (see :func:`_sum`)."""
+    best = values[0]
+    for v in values:
+        if v > best:
+            best = v
+    return best
+
+
+@njit(cache=True)
 def cbams_kernel(graph_fields, memo_fields, walk_fields, uniforms_fields, settings_fields, draw_limit):
     """Run Algorithm 2 on the node stack until it is empty, ``draw_limit`` samples were drawn or a pause
     (the records arrive as plain tuples, :func:`~activeclass_ros.core.kernels.plain`, and are named here)."""
@@ -84,10 +104,10 @@ def cbams_kernel(graph_fields, memo_fields, walk_fields, uniforms_fields, settin
         a = ucb1_action(graph.first_edge, memo.count, memo.total, g, memo.drawn[g], settings.exploration)
         if memo.count[g, a] > 0 and memo.drawn[g] >= settings.samples:  # lines 21-22
             if settings.paper_average:
-                memo.value[g] = memo.total[g].sum() / memo.drawn[g]
+                memo.value[g] = _sum(memo.total[g]) / memo.drawn[g]
             elif settings.bellman_backup:
                 backup_action_values(graph, memo.value, g, backed_up)
-                memo.value[g] = backed_up.max()
+                memo.value[g] = _largest(backed_up)
             else:
                 memo.value[g] = best_mean(memo.count, memo.total, g)
             progress[DEPTH] = depth - 1

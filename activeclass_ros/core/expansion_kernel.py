@@ -109,7 +109,15 @@ def explicit_open_successors(states, beliefs, costs, outcome, state_costs, cost_
     child_cost, starts, order, scaled, others)``: the entries of :func:`explicit_layer`, with
     ``parent`` an index into the layer (``parent`` and ``action`` int32), then the buckets.
     """
-    open_nodes = np.flatnonzero(outcome == OPEN_CODE)
+    # np.flatnonzero written out: numba's own makes loading this kernel import numba's array
+    # maths, and with it scipy (0.2-0.3 s of a cold start; core/jit.py)
+    open_nodes = np.empty(len(outcome), dtype=np.int64)
+    n_open = 0
+    for k in range(len(outcome)):
+        if outcome[k] == OPEN_CODE:
+            open_nodes[n_open] = k
+            n_open += 1
+    open_nodes = open_nodes[:n_open]
     open_states = states[open_nodes]
     parent, action, p, child_state, _, child_belief, child_cost = explicit_layer(
         open_states, beliefs[open_nodes], costs[open_nodes], state_costs[open_states], cost_limit, indptr, next_state,

@@ -6,6 +6,16 @@ other threads go on -- the classifier node's executor keeps taking reports while
 thread searches, and :func:`~activeclass_ros.core.expansion_kernel.merge_layer` splits a large
 layer's buckets between threads.
 
+A kernel compiled with ``cache=True`` is loaded from numba's on-disk cache by
+:class:`_QuickLoadCache`: numba's own loader first refreshes the whole CPU target context --
+it imports every extension registry numba has (typed containers, linear algebra and with it
+scipy's BLAS, random generators, ...), about 0.45 s of a fresh process on this project's
+2-core machine, which is most of a cold ``activeclass solve`` -- although running code loaded
+from the cache needs only numba's runtime (NRT) initialised: the code is machine code whose
+external symbols are numba's C helpers, registered when the target context was created, and
+the NRT's, registered by that initialisation.  A cache miss is compiled as usual (numba's
+compiler refreshes the context itself), so only loading is shortened.
+
 A module of its own, importing nothing of the package, so that any core module (the belief
 graph's merge index included) can compile kernels without an import cycle.
 """
@@ -14,17 +24,38 @@ from __future__ import annotations
 
 try:
     from numba import njit as _numba_njit
+    from numba.core.caching import FunctionCache as _FunctionCache
+    from numba.core.runtime import rtsys as _rtsys
 except ImportError:  # pragma: no cover - exercised only where numba is absent
     _numba_njit = None
+else:
+    class _QuickLoadCache(_FunctionCache):
+        """numba's cache of one kernel, loading without refreshing the target context (above)."""
+
+        def load_overload(self, sig, target_context):
+            _rtsys.initialize(target_context)  # once per process; the loaded code calls the NRT
+            return self._load_overload(sig, target_context)
 
 
 def njit(*args, **kwargs):
-    """``numba.njit(*args, nogil=True, **kwargs)``; without numba, a decorator that leaves the
+    """``numba.njit(*args, nogil=True, **kwargs)``, loading from the cache with
+    :class:`_QuickLoadCache` when ``cache=True``; without numba, a decorator that leaves the
     function as it is."""
     if _numba_njit is None:
         return lambda function: function
+    if args and callable(args[0]):  # bare @njit
+        return njit(*args[1:], **kwargs)(args[0])
     kwargs.setdefault("nogil", True)
-    return _numba_njit(*args, **kwargs)
+    decorate = _numba_njit(*args, **kwargs)
+    if not kwargs.get("cache"):
+        return decorate
+
+    def cached(function):
+        dispatcher = decorate(function)
+        dispatcher._cache = _QuickLoadCache(dispatcher.py_func)
+        return dispatcher
+
+    return cached
 
 
 __all__ = ["njit"]

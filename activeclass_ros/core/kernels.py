@@ -90,8 +90,17 @@ def plain(record: tuple) -> tuple:
 def sample_child(graph, g, action, u):
     """The child of ``(g, action)`` that the uniform number ``u`` selects (eq. (1))."""
     start, n = graph.first_edge[g, action], graph.edge_count[g, action]
-    k = np.searchsorted(graph.cumprob[start:start + n], u, side="right")
-    return graph.child[start + min(k, n - 1)]
+    # np.searchsorted(cumprob[start:start + n], u, side="right") written out: the first edge
+    # whose cumulative probability exceeds u (numba's own would make loading every kernel that
+    # calls this one import numba's array maths and scipy, core/jit.py)
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if graph.cumprob[start + mid] <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return graph.child[start + min(lo, n - 1)]
 
 
 @njit(cache=True)

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import time
 
+from .exact import solve_exact
 from .planner import ExactPlanner, Planner
 from .problem import ClassificationProblem
 
@@ -56,3 +59,24 @@ def make_planner(name: str, problem: ClassificationProblem, *, samples: int | No
     planner = getattr(importlib.import_module(f"{__package__}.{module}"), cls)
     return planner(problem, samples=default_samples if samples is None else samples, seed=seed,
                    time_limit=time_limit, **options)
+
+
+def load_kernels(name: str, problem: ClassificationProblem, **planner_arguments) -> float:
+    """Load the compiled kernels the named planner runs on ``problem`` (from numba's cache, or
+    compiling them), so that a decision timed after this is the decision alone; returns the
+    seconds it took.
+
+    Loading is a throw-away run of the same code: for ``exact`` one layer of the unfolding
+    and its DP (:func:`~activeclass_ros.core.exact.solve_exact` from the root moved to the
+    last step, every kernel of a full solve with the same argument types); for the sampling
+    planners a decision at the root by a planner of their own built with
+    ``planner_arguments`` (those of :func:`make_planner`), so the planner a caller builds
+    afterwards starts as cold as before (its belief graph empty), minus the loading.
+    """
+    start = time.perf_counter()
+    if name == "exact":
+        last_step = dataclasses.replace(problem.root(), step=max(0, problem.horizon - 1))
+        solve_exact(problem, last_step)
+    else:
+        make_planner(name, problem, **planner_arguments).plan(problem.root())
+    return time.perf_counter() - start

@@ -18,7 +18,6 @@ from ..core.explicit_problem import ExplicitProblem
 from ..core.model import ModelError
 from ..core.model_file import load_model_file
 from ..core.problem import ClassificationProblem
-from .intruder import build_intruder
 
 PACKAGE = "activeclass_ros"
 
@@ -80,6 +79,8 @@ def _medical(overrides: dict[str, Any]) -> ClassificationProblem:
 
 
 def _intruder(overrides: dict[str, Any]) -> ClassificationProblem:
+    from .intruder import build_intruder  # the grid world: imported only when needed
+
     return build_intruder(config_dir() / "scenarios" / "intruder.yaml", overrides)
 
 
