@@ -1,6 +1,8 @@
-"""Scale-out engine: blocks and tasks, the results file, resume, Ctrl-C, and a real Dask cluster.
+"""Scale-out engine: blocks and tasks, the results file, resume, Ctrl-C, local worker processes
+and a real Dask cluster.
 
-The cluster tests start ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1 (free
+The local workers (``--jobs N``) must give the in-process result episode for episode, also
+when one of them dies.  The cluster tests start ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1 (free
 ports) and check that ``evaluate --scheduler`` gives exactly the in-process result, also when
 a worker is SIGKILLed mid-run, and that a run interrupted with SIGINT resumes to it.
 """
@@ -8,6 +10,7 @@ a worker is SIGKILLed mid-run, and that a run interrupted with SIGINT resumes to
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -23,6 +26,7 @@ from activeclass_ros.core.episode import EpisodeResult
 from activeclass_ros.core.evaluation import evaluate
 from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.scaleout import jobs as tasks
+from activeclass_ros.scaleout.cluster import Cluster
 from activeclass_ros.scaleout.engine import EpisodeRunner, Interrupted
 from activeclass_ros.scaleout.jobs import EpisodeJob, PlannerSpec, ScenarioRef, plan_tasks, run_task
 from activeclass_ros.scaleout.results_file import ResultsFile
@@ -148,6 +152,52 @@ def test_ctrl_c_raises_with_the_completed_part(tmp_path, medical, monkeypatch):
     summary = stop.value.summary
     assert summary["interrupted"] is True and summary["episodes"] == 5 == sum(summary["outcomes"].values())
     assert [json.loads(line)["episode"] for line in path.read_text().splitlines()[2:]] == [0, 1, 2, 3, 4]
+
+
+# ---------------------------------------------------------------------- local worker processes
+#: 12 blocks of 10 MCTS episodes: tasks of one or two blocks on 2 or 3 workers.
+LOCAL = ["medical", "--solver", "mcts", "--samples", "100", "--episodes", "120", "--batch", "10", "--seed", "6"]
+
+
+def untimed_lines(path: Path) -> list[str]:
+    """The results file's episode lines without their wall-clock fields, in episode order (the
+    workers append them as their tasks complete)."""
+    episodes = [json.loads(line) for line in path.read_text().splitlines() if '"episode"' in line]
+    return [json.dumps({k: v for k, v in e.items() if k not in ("latencies", "planning_times")})
+            for e in sorted(episodes, key=lambda e: e["episode"])]
+
+
+@pytest.mark.parametrize("jobs", [2, 3])
+def test_local_workers_give_the_in_process_result_episode_for_episode(tmp_path, capsys, jobs):
+    """--jobs N (forked local workers) against --jobs 1: the same summary and, line for line,
+    the same episodes in the results file."""
+    records, lines = {}, {}
+    for run in (1, jobs):
+        out = tmp_path / f"jobs{run}.jsonl"
+        assert main(["evaluate", *LOCAL, "--jobs", str(run), "--out", str(out), "--json"]) == 0
+        records[run], lines[run] = json.loads(capsys.readouterr().out), untimed_lines(out)
+    assert records[jobs]["jobs"] == jobs and len(lines[1]) == 120
+    assert outcome_of(records[jobs]) == outcome_of(records[1]) and lines[jobs] == lines[1]
+
+
+def square_or_die_once(item: tuple[int, str]) -> int:
+    """``value ** 2``; the first worker to get the value 3 exits at once (``marker`` says it did)."""
+    value, marker = item
+    if value == 3:
+        try:
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
+        except FileExistsError:
+            pass
+        else:
+            os._exit(3)
+    return value * value
+
+
+def test_a_local_worker_that_dies_loses_no_task_and_repeats_none(tmp_path):
+    marker = tmp_path / "died"
+    with Cluster(2) as cluster:
+        results = list(cluster.run([(value, str(marker)) for value in range(12)], square_or_die_once))
+    assert marker.exists() and sorted(results) == [value * value for value in range(12)]
 
 
 def test_cli_refuses_to_replace_a_results_file(tmp_path, capsys):
@@ -290,7 +340,7 @@ def test_an_interrupted_run_resumes_to_the_same_result(cluster, reference, tmp_p
 
 @pytest.mark.slow
 def test_local_cluster_experiment_resumes(tmp_path):
-    """--jobs 2 (a LocalCluster) on the quick wildlife sweep; the episode file, cut short, resumes."""
+    """--jobs 2 (local worker processes) on the quick wildlife sweep; the episode file, cut short, resumes."""
     first = tmp_path / "first"
     assert main(["experiment", "wildlife", "--quick", "--no-progress", "--jobs", "2", "--out", str(first)]) == 0
     log = first / "wildlife.episodes.jsonl"

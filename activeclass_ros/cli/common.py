@@ -70,7 +70,8 @@ def planner_options(args: argparse.Namespace, planner: str | None = None) -> dic
 def add_scaleout_arguments(p: argparse.ArgumentParser, force_help: str) -> None:
     """``--jobs``, ``--scheduler``, ``--resume`` and ``--force``: where the episodes run (docs/scale-out.md)."""
     p.add_argument("--jobs", "-j", type=int, default=1,
-                   help="worker processes of a local Dask cluster (default 1: in this process)")
+                   help="local worker processes, forked from this one (default 1: in this process; "
+                        "a run of one task stays in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a running Dask scheduler (tcp://HOST:PORT)")
     p.add_argument("--resume", action="store_true", help="continue the results file: skip the episodes it holds")
     p.add_argument("--force", action="store_true", help=force_help)

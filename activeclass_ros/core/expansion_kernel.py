@@ -220,6 +220,8 @@ MERGE_THREADS = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaff
 #: Entries from which a layer's merge is split between threads (below, one thread is faster).
 THREADED_MERGE_MIN = 200_000
 _POOL: list[ThreadPoolExecutor] = []
+if hasattr(os, "register_at_fork"):  # a forked process has none of its parent's threads: its own pool
+    os.register_at_fork(after_in_child=_POOL.clear)
 
 
 def _pool() -> ThreadPoolExecutor:

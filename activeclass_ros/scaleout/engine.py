@@ -4,11 +4,12 @@
 
 1. reads back the episodes the results file already holds (``--resume``) and plans tasks for
    the blocks still missing some (:func:`~activeclass_ros.scaleout.jobs.plan_tasks`);
-2. runs the tasks (:func:`~activeclass_ros.scaleout.jobs.run_task`) here, one after the
-   other, or submits them to the :class:`~activeclass_ros.scaleout.cluster.Cluster` and takes
-   them as they complete.  A worker that dies loses its running tasks to the scheduler, which
-   runs them again on another worker; a task's result arrives once, so every episode is
-   counted once (an episode that arrives twice -- a rerun block -- is the same and is dropped);
+2. runs the tasks (:func:`~activeclass_ros.scaleout.jobs.run_task`) on the
+   :class:`~activeclass_ros.scaleout.cluster.Cluster` -- here, one after the other, on local
+   worker processes or on a Dask scheduler -- and takes them as they complete.  A worker that
+   dies loses its running tasks, which run again on another worker (a new local pool, or the
+   scheduler's other workers); a task's result arrives once, so every episode is counted once
+   (an episode that arrives twice -- a rerun block -- is the same and is dropped);
 3. appends every finished episode to the results file and moves the progress bar (episodes,
    classified so far, ETA);
 4. returns the results of each job in episode order -- the same for any cluster and any
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import closing
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -106,11 +108,9 @@ class EpisodeRunner:
 
             planned = tasks.plan_tasks(jobs, done, stats.workers)
             try:
-                if self.cluster.in_process:
-                    for task in planned:
-                        take(tasks.run_task(task))
-                else:
-                    self._run_on_cluster(planned, take)
+                with closing(self.cluster.run(planned, tasks.run_task, tasks.prepare)) as finished:
+                    for task in finished:
+                        take(task)
             except KeyboardInterrupt:
                 stats.interrupted = True
         stats.results = {job.name: [done[(job.name, k)] for k in range(job.episodes) if (job.name, k) in done]
@@ -119,14 +119,3 @@ class EpisodeRunner:
         if stats.interrupted:
             raise Interrupted(stats)
         return stats
-
-    def _run_on_cluster(self, planned, take) -> None:
-        from distributed import as_completed
-
-        client = self.cluster.client()
-        futures = [client.submit(tasks.run_task, task, pure=False) for task in planned]
-        try:
-            for future in as_completed(futures, loop=client.loop):
-                take(future.result())
-        finally:
-            client.cancel([f for f in futures if not f.done()])

@@ -15,8 +15,9 @@ Everything a task needs travels with it, pickled: the jobs (each its problem, or
 :class:`ScenarioRef` that the worker loads, and its :class:`PlannerSpec`) and the blocks.  A
 worker loads a referenced problem once (:func:`problem_of`, keyed by the job's ``token``) and
 warms a planner up once per kind of problem and planner (:func:`fresh_planner`: the compiled
-kernels' first call happens outside any timed decision), so start-up is paid once per worker,
-not per episode.
+kernels are loaded outside any timed decision), so start-up is paid once per worker, not per
+episode -- and local workers, forked from a process that did both (:func:`prepare`), not at
+all.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from ..core.episode import EpisodeResult
 from ..core.evaluation import seeded_episode
 from ..core.planner import Planner
 from ..core.problem import ClassificationProblem
-from ..core.solvers import make_planner
+from ..core.solvers import load_kernels, make_planner
 from ..domains.scenarios import load_problem
 
 #: Episodes per block (one planner each) unless a job says otherwise.
@@ -54,9 +55,13 @@ class PlannerSpec:
     time_limit: float | None = None
     options: tuple[tuple[str, Any], ...] = ()
 
+    def arguments(self) -> dict[str, Any]:
+        """``make_planner``'s keyword arguments (seed 0: each episode reseeds the planner)."""
+        return {"samples": None if self.solver == "exact" else self.samples, "seed": 0,
+                "time_limit": self.time_limit, **dict(self.options)}
+
     def build(self, problem: ClassificationProblem) -> Planner:
-        return make_planner(self.solver, problem, samples=None if self.solver == "exact" else self.samples,
-                            seed=0, time_limit=self.time_limit, **dict(self.options))
+        return make_planner(self.solver, problem, **self.arguments())
 
     def describe(self) -> dict:
         return {"solver": self.solver, "samples": None if self.solver == "exact" else self.samples,
@@ -176,15 +181,29 @@ def problem_of(job: EpisodeJob) -> ClassificationProblem:
 _warmed: set[tuple[str, str]] = set()
 
 
-def fresh_planner(job: EpisodeJob, problem: ClassificationProblem) -> Planner:
-    """A new planner for a block; the first of its kind in this process is preceded by a
-    throw-away decision at the root, which compiles the kernels (so a wall-clock
-    ``time_limit`` never counts compilation, and results do not depend on the worker)."""
+def _warm_up(job: EpisodeJob, problem: ClassificationProblem) -> None:
+    """Load the kernels of the job's planner on its kind of problem, once per process
+    (:func:`~activeclass_ros.core.solvers.load_kernels`: a throw-away run), so that a
+    wall-clock ``time_limit`` never counts loading or compilation and results do not depend
+    on the worker."""
     kind = (type(problem).__qualname__, job.planner.solver)
     if kind not in _warmed:
-        job.planner.build(problem).plan(problem.root())
+        load_kernels(job.planner.solver, problem, **job.planner.arguments())
         _warmed.add(kind)
+
+
+def fresh_planner(job: EpisodeJob, problem: ClassificationProblem) -> Planner:
+    """A new planner for a block (the first of its kind in this process after :func:`_warm_up`)."""
+    _warm_up(job, problem)
     return job.planner.build(problem)
+
+
+def prepare(task: Task) -> None:
+    """Load the task's problems and warm their planners up in this process, before local
+    workers are forked from it (:class:`~activeclass_ros.scaleout.cluster.Cluster`): each
+    worker then starts with them instead of loading them again."""
+    for job, _ in task.blocks:
+        _warm_up(job, problem_of(job))
 
 
 def run_task(task: Task) -> TaskResult:

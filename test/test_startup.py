@@ -1,0 +1,72 @@
+"""Cold start: what a fresh process loads for a solve, and that the time it reports is the solve.
+
+Each check runs in a fresh interpreter (a subprocess), where the kernels come from numba's
+on-disk cache as they do for a user (``core/jit.py``); speed itself is measured in
+``benchmarks/bench_startup.py``, never here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import activeclass_ros
+
+#: Where the package under test was imported from: the fresh interpreters import the same one.
+SOURCE = Path(activeclass_ros.__file__).resolve().parents[1]
+
+#: Modules a solve does not need: the scale-out engine (Dask, its progress bar), plotting,
+#: rerun, and numba's array maths with scipy's BLAS, which loading a cached kernel imported
+#: through numba's target-context refresh before ``core/jit.py`` (~0.45 s of a cold start).
+NOT_NEEDED = ("distributed", "dask", "tqdm", "matplotlib", "rerun", "scipy.linalg", "numba.np.arraymath",
+              "numba.typed.typeddict")
+
+
+def fresh(code: str, cwd: Path) -> dict:
+    """Run ``code`` (which ends by printing one JSON line) in a fresh interpreter."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(SOURCE), os.environ.get("PYTHONPATH")]))}
+    done = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("arguments", [["medical", "-H", "8"], ["medical", "--solver", "mcts", "--samples", "200"],
+                                       ["intruder", "--solver", "ams", "--samples", "50"]])
+def test_a_solve_imports_only_what_its_solver_needs(arguments, tmp_path):
+    out = fresh("import contextlib, io, json, sys\n"
+                "from activeclass_ros.cli import main\n"
+                "with contextlib.redirect_stdout(io.StringIO()) as printed:\n"
+                f"    assert main(['solve', *{arguments!r}, '--json']) == 0\n"
+                "print(json.dumps({'record': json.loads(printed.getvalue()), 'modules': sorted(sys.modules)}))",
+                tmp_path)
+    loaded = [m for m in NOT_NEEDED if m in out["modules"]]
+    assert loaded == [], f"a cold solve imported {loaded}"
+    assert "numba" in out["modules"]  # it did run compiled kernels
+    assert out["record"]["load_seconds"] > 0 and out["record"]["seconds"] > 0
+
+
+@pytest.mark.parametrize("solver", ["exact", "mcts", "ams"])
+def test_after_load_kernels_a_cold_decision_loads_no_kernel(solver, tmp_path):
+    """``load_kernels`` loads every kernel the decision then runs, with its argument types: the
+    timed decision adds no overload to any compiled kernel (no load, no compilation)."""
+    out = fresh("import json, sys\n"
+                "from numba.core.dispatcher import Dispatcher\n"
+                "from activeclass_ros.core.solvers import load_kernels, make_planner\n"
+                "from activeclass_ros.domains.scenarios import load_problem\n"
+                "def overloads():\n"
+                "    return {f'{m}.{n}': len(d.overloads) for m, mod in list(sys.modules.items())\n"
+                "            if m.startswith('activeclass_ros') for n, d in vars(mod).items() if isinstance(d, Dispatcher)}\n"
+                "problem = load_problem('intruder')\n"
+                f"load_kernels({solver!r}, problem, samples=300, seed=1)\n"
+                "before = overloads()\n"
+                f"result = make_planner({solver!r}, problem, samples=300, seed=1).plan(problem.root())\n"
+                "print(json.dumps({'before': before, 'after': overloads(), 'action': result.action}))", tmp_path)
+    assert out["action"] is not None
+    grown = {k: (out["before"].get(k, 0), n) for k, n in out["after"].items() if n != out["before"].get(k, 0)}
+    assert grown == {}, f"kernels loaded inside the timed decision: {grown}"
