@@ -10,6 +10,7 @@ a worker is SIGKILLed mid-run, and that a run interrupted with SIGINT resumes to
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
 import socket
@@ -198,6 +199,24 @@ def test_a_local_worker_that_dies_loses_no_task_and_repeats_none(tmp_path):
     with Cluster(2) as cluster:
         results = list(cluster.run([(value, str(marker)) for value in range(12)], square_or_die_once))
     assert marker.exists() and sorted(results) == [value * value for value in range(12)]
+
+
+def sleep_then(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+def test_closing_a_local_run_stops_its_workers_at_once():
+    """What Ctrl-C does to a run on local workers (the runner closes the iterator): the running
+    tasks are stopped, not waited for."""
+    with Cluster(2) as cluster:
+        run = cluster.run([0.0, 60.0, 60.0, 60.0], sleep_then)
+        assert next(run) == 0.0
+        run.close()
+    deadline = time.monotonic() + 10.0
+    while multiprocessing.active_children() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert multiprocessing.active_children() == []
 
 
 def test_cli_refuses_to_replace_a_results_file(tmp_path, capsys):

@@ -117,6 +117,8 @@ class Cluster:
                 logging.getLogger(__name__).warning("a local worker process died: %d task(s) run again",
                                                     len(pending))
             finally:
+                if pending:  # stopped early (Ctrl-C, a failed task, a dead worker): stop the running tasks too
+                    _terminate_workers(pool)
                 pool.shutdown(wait=False, cancel_futures=True)
         raise RuntimeError(f"local worker processes died {POOL_RESTARTS + 1} times; {len(pending)} task(s) not run")
 
@@ -143,11 +145,22 @@ class Cluster:
         self.close()
 
 
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM the pool's workers (``terminate_workers`` from Python 3.14; before, its processes)."""
+    terminate = getattr(pool, "terminate_workers", None)
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        if process.is_alive():
+            process.terminate()
+
+
 def _ignore_ctrl_c() -> None:
     """Run in each local worker as it starts: ignore Ctrl-C.
 
     A terminal's Ctrl-C reaches the whole process group; the parent handles it (prints the
-    completed part and cancels the tasks not started), so the workers need not die of it,
-    each with a traceback; a worker finishes the task it is running and exits.
+    completed part and stops the workers with SIGTERM), so the workers need not die of it,
+    each with a traceback.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
