@@ -39,10 +39,11 @@ class Layer:
     costs: np.ndarray  # (n,)
     outcome: np.ndarray  # (n,) Outcome codes of the nodes
     # Edges to layer k+1 (one per successor): parent index, action, probability, child index
-    edge_parent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    edge_action: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    # (int32, as the compiled unfolding makes them: the DP kernel is then loaded for one signature)
+    edge_parent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    edge_action: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     edge_prob: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    edge_child: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    edge_child: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     value: np.ndarray | None = None  # P(q, H - k)
     q_values: np.ndarray | None = None  # (n, A); -inf where the action is unavailable
     best_action: np.ndarray | None = None  # (n,), -1 for terminal or action-less nodes
