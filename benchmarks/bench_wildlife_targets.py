@@ -26,7 +26,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=5000, help="first layout seed (default: seeds never tuned on)")
     parser.add_argument("--seeds", type=int, default=100, help="layouts per setting")
-    parser.add_argument("--jobs", type=int, default=2, help="local Dask worker processes (1: this process)")
+    parser.add_argument("--jobs", type=int, default=2, help="local worker processes (1: this process)")
     args = parser.parse_args()
     seeds = range(args.seed, args.seed + args.seeds)
     jobs = {case: episode_jobs("mcts-1000", PLANNERS["mcts-1000"], *case, seeds) for case in TARGETS}

@@ -67,7 +67,7 @@ def test_forward_propagation_reference_averages_to_mu_star(medical):
 
 
 def test_same_seed_same_report_for_any_number_of_jobs(medical):
-    # 6 blocks of 4 episodes: the local Dask cluster runs them as several tasks on two workers
+    # 6 blocks of 4 episodes: two local worker processes run them as several tasks
     runs = [evaluate(medical, "mcts", samples=200, episodes=24, seed=5, jobs=jobs, batch=4) for jobs in (1, 2)]
     timing = ("latency_p50", "latency_p95", "latency_max", "planning_time_p50", "planning_time_p95", "seconds")
     assert [{k: v for k, v in r.items() if k not in timing} for r in runs][0] == \

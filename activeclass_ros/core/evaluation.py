@@ -3,7 +3,7 @@
 Episodes are independent and seeded: episode ``k`` of seed ``s`` takes its randomness from
 ``SeedSequence(s, spawn_key=(k,))`` -- one stream for the world (the true model and its
 moves), one for the planner (which is reset with it) -- so the result depends on neither
-where the episodes run (this process, a local Dask cluster, a remote one) nor the order
+where the episodes run (this process, local worker processes, a Dask cluster) nor the order
 they finish in.  :func:`evaluate` runs them with the scale-out engine
 (:mod:`activeclass_ros.scaleout`); the result is the one summary of
 :mod:`~activeclass_ros.core.summary`.

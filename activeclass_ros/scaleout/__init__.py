@@ -1,10 +1,10 @@
-"""Scale-out: many seeded episodes as Dask tasks, on this machine or a cluster, resumable.
+"""Scale-out: many seeded episodes as tasks, on this machine or a Dask cluster, resumable.
 
 * :mod:`.jobs` -- what is sent to a worker: an :class:`~.jobs.EpisodeJob` (a problem, or a
   scenario reference a worker loads itself, a planner spec, a seed and an episode count) and
   the :class:`~.jobs.Batch` of episode indices one task runs;
-* :mod:`.cluster` -- where the tasks run: in this process, a ``distributed.LocalCluster`` of
-  worker processes, or a running scheduler;
+* :mod:`.cluster` -- where the tasks run: in this process, local worker processes forked from
+  it, or a running Dask scheduler;
 * :mod:`.engine` -- :class:`~.engine.EpisodeRunner`: submits the batches, streams finished
   episodes to a results file, shows progress, survives lost workers and puts the results back
   in episode order, so the result is the same for any cluster;
