@@ -16,12 +16,13 @@ from typing import Any
 import yaml
 
 from ..core.model import ModelError
+from ..core.model_file import SAFE_LOADER
 
 
 def read_scenario_file(path: Path) -> dict[str, Any]:
     """The YAML mapping of a scenario file."""
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=SAFE_LOADER)
     except OSError as err:
         raise ModelError(f"{path}: cannot read ({err.strerror or err})") from None
     except yaml.YAMLError as err:
