@@ -7,6 +7,7 @@ on-disk cache as they do for a user (``core/jit.py``); speed itself is measured 
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import subprocess
@@ -70,3 +71,23 @@ def test_after_load_kernels_a_cold_decision_loads_no_kernel(solver, tmp_path):
     assert out["action"] is not None
     grown = {k: (out["before"].get(k, 0), n) for k, n in out["after"].items() if n != out["before"].get(k, 0)}
     assert grown == {}, f"kernels loaded inside the timed decision: {grown}"
+
+
+def test_the_kernel_sources_are_every_file_a_kernel_can_come_from():
+    """``KERNEL_SOURCES`` (whose digest keys numba's cache, core/jit.py) holds every module that
+    compiles a kernel and every package module such a module imports names from: a kernel's
+    machine code holds the kernels it calls and the constants it reads."""
+    from activeclass_ros.core.jit import KERNEL_SOURCES
+
+    package = SOURCE / "activeclass_ros"
+    compiling = {path for path in package.rglob("*.py") if "@njit(" in path.read_text()}
+    imported = set()
+    for path in compiling:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = path.parent
+                for _ in range(node.level - 1):
+                    base = base.parent
+                imported.add(base.joinpath(*(node.module or "").split(".")).with_suffix(".py"))
+    wanted = sorted(str(p.relative_to(package)) for p in compiling | imported | {package / "core" / "jit.py"})
+    assert sorted(KERNEL_SOURCES) == wanted

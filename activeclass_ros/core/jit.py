@@ -16,11 +16,39 @@ external symbols are numba's C helpers, registered when the target context was c
 the NRT's, registered by that initialisation.  A cache miss is compiled as usual (numba's
 compiler refreshes the context itself), so only loading is shortened.
 
+numba keys a cached kernel by its own source file only, but a kernel's machine code also holds
+the kernels it calls and the module constants it reads, from other files: after an edit of
+``kernels.sample_child`` the cached ``mcts_kernel.search_kernel`` still ran the old one.  So
+:class:`_QuickLoadCache` adds to the key a digest of :data:`KERNEL_SOURCES`, the files a
+kernel's code or constants can come from; editing one of them (or installing another version)
+recompiles what is used next instead of loading stale code.
+
 A module of its own, importing nothing of the package, so that any core module (the belief
 graph's merge index included) can compile kernels without an import cycle.
 """
 
 from __future__ import annotations
+
+import hashlib
+from functools import lru_cache
+from pathlib import Path
+
+#: The package's files (relative to it) that define compiled kernels or that such a file imports
+#: names from (kernels and constants compiled into the callers); test_startup.py checks the list.
+KERNEL_SOURCES = ("core/ams_kernel.py", "core/belief_graph.py", "core/exact.py", "core/expansion_kernel.py",
+                  "core/jit.py", "core/kernels.py", "core/mcts_kernel.py", "core/merge_index_kernel.py",
+                  "core/node_merge.py", "core/outcome.py", "core/problem.py", "domains/wildlife_kernels.py")
+
+
+@lru_cache(maxsize=1)
+def kernel_sources_digest() -> str:
+    """SHA-256 of the :data:`KERNEL_SOURCES` files, in order (read once per process)."""
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for name in KERNEL_SOURCES:
+        digest.update((package / name).read_bytes())
+    return digest.hexdigest()
+
 
 try:
     from numba import njit as _numba_njit
@@ -30,11 +58,15 @@ except ImportError:  # pragma: no cover - exercised only where numba is absent
     _numba_njit = None
 else:
     class _QuickLoadCache(_FunctionCache):
-        """numba's cache of one kernel, loading without refreshing the target context (above)."""
+        """numba's cache of one kernel, loading without refreshing the target context and keyed
+        by the kernel sources too (above)."""
 
         def load_overload(self, sig, target_context):
             _rtsys.initialize(target_context)  # once per process; the loaded code calls the NRT
             return self._load_overload(sig, target_context)
+
+        def _index_key(self, sig, codegen):
+            return (*super()._index_key(sig, codegen), kernel_sources_digest())
 
 
 def njit(*args, **kwargs):
