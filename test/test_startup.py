@@ -22,10 +22,12 @@ import activeclass_ros
 SOURCE = Path(activeclass_ros.__file__).resolve().parents[1]
 
 #: Modules a solve does not need: the scale-out engine (Dask, its progress bar), plotting,
-#: rerun, and numba's array maths with scipy's BLAS, which loading a cached kernel imported
-#: through numba's target-context refresh before ``core/jit.py`` (~0.45 s of a cold start).
+#: rerun, numba's array maths with scipy's BLAS, which loading a cached kernel imported
+#: through numba's target-context refresh before ``core/jit.py`` (~0.45 s of a cold start),
+#: and coverage, which numba imports when installed (unless a measurement runs: the hook of
+#: ``COVERAGE_PROCESS_START`` imports it in every process).
 NOT_NEEDED = ("distributed", "dask", "tqdm", "matplotlib", "rerun", "scipy.linalg", "numba.np.arraymath",
-              "numba.typed.typeddict")
+              "numba.typed.typeddict") + (() if os.environ.get("COVERAGE_PROCESS_START") else ("coverage",))
 
 
 def fresh(code: str, cwd: Path) -> dict:
@@ -40,12 +42,15 @@ def fresh(code: str, cwd: Path) -> dict:
 @pytest.mark.parametrize("arguments", [["medical", "-H", "8"], ["medical", "--solver", "mcts", "--samples", "200"],
                                        ["intruder", "--solver", "ams", "--samples", "50"]])
 def test_a_solve_imports_only_what_its_solver_needs(arguments, tmp_path):
-    out = fresh("import contextlib, io, json, sys\n"
-                "from activeclass_ros.cli import main\n"
-                "with contextlib.redirect_stdout(io.StringIO()) as printed:\n"
-                f"    assert main(['solve', *{arguments!r}, '--json']) == 0\n"
-                "print(json.dumps({'record': json.loads(printed.getvalue()), 'modules': sorted(sys.modules)}))",
-                tmp_path)
+    """The second of two fresh solves (the first fills numba's cache where it lacks a kernel:
+    compiling imports all of numba)."""
+    code = ("import contextlib, io, json, sys\n"
+            "from activeclass_ros.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()) as printed:\n"
+            f"    assert main(['solve', *{arguments!r}, '--json']) == 0\n"
+            "print(json.dumps({'record': json.loads(printed.getvalue()), 'modules': sorted(sys.modules)}))")
+    fresh(code, tmp_path)
+    out = fresh(code, tmp_path)
     loaded = [m for m in NOT_NEEDED if m in out["modules"]]
     assert loaded == [], f"a cold solve imported {loaded}"
     assert "numba" in out["modules"]  # it did run compiled kernels

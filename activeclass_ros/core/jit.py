@@ -30,6 +30,7 @@ graph's merge index included) can compile kernels without an import cycle.
 from __future__ import annotations
 
 import hashlib
+import sys
 from functools import lru_cache
 from pathlib import Path
 
@@ -50,7 +51,28 @@ def kernel_sources_digest() -> str:
     return digest.hexdigest()
 
 
+def _import_numba() -> None:
+    """``import numba``, without the ``coverage`` import numba makes when coverage is installed.
+
+    numba imports ``coverage`` (when installed: the test tools put it in this project's
+    environment) only to report compiled lines to a coverage measurement running in the
+    process; 70-85 ms of CPU of a cold start here, a fifth of numba's own import.  A running
+    measurement has imported ``coverage`` already (``coverage run``, pytest-cov, the
+    ``COVERAGE_PROCESS_START`` hook), and then numba is imported as usual; otherwise numba
+    sees no coverage package, for this process.
+    """
+    if "coverage" in sys.modules:
+        import numba  # noqa: F401
+        return
+    sys.modules["coverage"] = None  # an ImportError for numba.misc.coverage_support
+    try:
+        import numba  # noqa: F401
+    finally:
+        del sys.modules["coverage"]
+
+
 try:
+    _import_numba()
     from numba import njit as _numba_njit
     from numba.core.caching import FunctionCache as _FunctionCache
     from numba.core.runtime import rtsys as _rtsys
