@@ -68,10 +68,10 @@ def load_kernels(name: str, problem: ClassificationProblem, **planner_arguments)
 
     Loading is a throw-away run of the same code: for ``exact`` one layer of the unfolding
     and its DP (:func:`~activeclass_ros.core.exact.solve_exact` from the root moved to the
-    last step, every kernel of a full solve with the same argument types); for the sampling
-    planners a decision at the root by a planner of their own built with
-    ``planner_arguments`` (those of :func:`make_planner`), so the planner a caller builds
-    afterwards starts as cold as before (its belief graph empty), minus the loading.
+    last step, every kernel of a full solve with the same argument types); for the others a
+    decision at the root by a planner of their own built with ``planner_arguments`` (those of
+    :func:`make_planner`), so that a planner the caller builds afterwards starts as cold as
+    before (a sampling planner's belief graph empty), minus the loading.
     """
     start = time.perf_counter()
     if name == "exact":

@@ -181,29 +181,36 @@ def problem_of(job: EpisodeJob) -> ClassificationProblem:
 _warmed: set[tuple[str, str]] = set()
 
 
-def _warm_up(job: EpisodeJob, problem: ClassificationProblem) -> None:
-    """Load the kernels of the job's planner on its kind of problem, once per process
-    (:func:`~activeclass_ros.core.solvers.load_kernels`: a throw-away run), so that a
-    wall-clock ``time_limit`` never counts loading or compilation and results do not depend
-    on the worker."""
-    kind = (type(problem).__qualname__, job.planner.solver)
-    if kind not in _warmed:
-        load_kernels(job.planner.solver, problem, **job.planner.arguments())
-        _warmed.add(kind)
+def _kind(job: EpisodeJob) -> tuple[str, str]:
+    """The kind of problem (a referenced scenario's name, else the problem's class) and planner:
+    what decides which kernels run, with which argument types."""
+    problem = job.problem.scenario if isinstance(job.problem, ScenarioRef) else type(job.problem).__qualname__
+    return problem, job.planner.solver
+
+
+def _warm_up(job: EpisodeJob) -> None:
+    """Load the kernels of the job's kind (:func:`_kind`) once per process
+    (:func:`~activeclass_ros.core.solvers.load_kernels`: a throw-away run on the job's
+    problem), so that a wall-clock ``time_limit`` never counts loading or compilation and
+    results do not depend on the worker."""
+    if _kind(job) not in _warmed:
+        load_kernels(job.planner.solver, problem_of(job), **job.planner.arguments())
+        _warmed.add(_kind(job))
 
 
 def fresh_planner(job: EpisodeJob, problem: ClassificationProblem) -> Planner:
     """A new planner for a block (the first of its kind in this process after :func:`_warm_up`)."""
-    _warm_up(job, problem)
+    _warm_up(job)
     return job.planner.build(problem)
 
 
 def prepare(task: Task) -> None:
-    """Load the task's problems and warm their planners up in this process, before local
-    workers are forked from it (:class:`~activeclass_ros.scaleout.cluster.Cluster`): each
-    worker then starts with them instead of loading them again."""
+    """Warm up every kind of job of the task in this process, before local workers are forked
+    from it (:class:`~activeclass_ros.scaleout.cluster.Cluster`): each worker then starts with
+    the kernels loaded instead of loading them again.  Only the first job of a kind has its
+    problem loaded here."""
     for job, _ in task.blocks:
-        _warm_up(job, problem_of(job))
+        _warm_up(job)
 
 
 def run_task(task: Task) -> TaskResult:
