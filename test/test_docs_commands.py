@@ -53,6 +53,7 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
     "benchmarks/bench_exact.py": ("--repeat", "1", "--horizons", "2"),
     "benchmarks/bench_domains.py": ("--quick",),
     "benchmarks/bench_scaleout.py": ("--sizes", "10", "--horizons", "3", "--seeds", "2", "--samples", "20"),
+    "benchmarks/bench_startup.py": ("--repeat", "1", "--skip-batch"),
     "benchmarks/bench_online.py": ("--targets", "1", "--episodes", "1", "--ids", "200"),
     "benchmarks/bench_wildlife_targets.py": ("--seeds", "1", "--jobs", "1"),
     "benchmarks/bench_view.py": ("--sizes", "2000"),  # the last --sizes wins
