@@ -2,7 +2,7 @@
 
 * ``Cluster()`` (``--jobs 1``): in this process, one task after the other;
 * ``Cluster(jobs=N)``: a pool of ``N`` local worker processes, each a copy of this process
-  made with ``fork`` (where the platform has it), so a worker starts in milliseconds with
+  made with ``fork`` (on Linux; elsewhere spawned), so a worker starts in milliseconds with
   every module imported and the problem and planner kernels this process loaded
   (:func:`~activeclass_ros.scaleout.jobs.prepare`); a run of fewer than two tasks stays in
   this process, where a pool has nothing to share out.  The episodes are mostly Python
@@ -24,6 +24,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterator, Sequence, TypeVar
@@ -99,8 +100,9 @@ class Cluster:
             yield from self._run_on_pool(tasks, function, min(self.jobs, len(tasks)))
 
     def _run_on_pool(self, tasks: Sequence[T], function: Callable[[T], R], workers: int) -> Iterator[R]:
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("fork" if "fork" in methods else None)
+        # fork on Linux (where it is the default and safe with numba); elsewhere the platform's
+        # default (spawn): each worker then imports and loads for itself
+        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
         pending = dict(enumerate(tasks))
         for restart in range(POOL_RESTARTS + 1):
             pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_ctrl_c)
