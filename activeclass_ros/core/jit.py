@@ -85,7 +85,8 @@ else:
 
         def load_overload(self, sig, target_context):
             _rtsys.initialize(target_context)  # once per process; the loaded code calls the NRT
-            return self._load_overload(sig, target_context)
+            with self._guard_against_spurious_io_errors():  # as numba's (Windows sharing errors)
+                return self._load_overload(sig, target_context)
 
         def _index_key(self, sig, codegen):
             return (*super()._index_key(sig, codegen), kernel_sources_digest())
