@@ -126,8 +126,8 @@ def classifier_ready(env: dict[str, str], repeat: int, params: Path) -> dict:
         with lock, tempfile.TemporaryDirectory(prefix="bench-startup-") as log_dir:
             before = load()
             started = time.time()
-            node = NodeProcess("classifier_node", params / "classifier.yaml", {}, {**env, **isolated_environment(domain_id)},
-                               Path(log_dir))
+            node = NodeProcess("classifier_node", params / "classifier.yaml", {},
+                               {**env, **isolated_environment(domain_id)}, Path(log_dir))
             try:
                 active = log_seconds(node.log_path, "active", 60.0, node.process)
                 text = node.log_path.read_text(errors="replace")
@@ -166,8 +166,8 @@ def restart_resume(env: dict[str, str], repeat: int, params: Path, resend_timeou
         arrivals: list[float] = []
         try:
             with IsolatedNode("bench_startup_probe", domain_id) as probe:
-                probe.node.create_subscription(PlannedAction, ri.ACTION_TOPIC, lambda _: arrivals.append(time.monotonic()),
-                                               ri.ACTION_QOS)
+                probe.node.create_subscription(PlannedAction, ri.ACTION_TOPIC,
+                                               lambda _: arrivals.append(time.monotonic()), ri.ACTION_QOS)
                 if not probe.spin_until(lambda: len(arrivals) >= 5, 90.0):
                     raise RuntimeError(f"no actions: {classifier.tail()}\n{simulator.tail()}")
                 for k in range(1, repeat + 1):
@@ -212,7 +212,8 @@ def main() -> None:
     parser.add_argument("--source", type=Path, default=REPO, help="the checkout whose package is benchmarked")
     parser.add_argument("--skip-nodes", action="store_true", help="no ROS figures (classifier start, restart)")
     parser.add_argument("--skip-batch", action="store_true", help="no batch figures")
-    parser.add_argument("--resend-timeout", type=float, default=2.0, help="the simulator's resend_timeout (its default)")
+    parser.add_argument("--resend-timeout", type=float, default=2.0,
+                        help="the simulator's resend_timeout (default: its own default)")
     args = parser.parse_args()
     env = environment(args.source.resolve())
     os.chdir(tempfile.gettempdir())  # `python -m` (the nodes) puts the working directory first on the path
