@@ -31,7 +31,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..core.solvers import PlannerSettings, target_planners, warm_up
+from ..core.solvers import PlannerSettings, load_kernels, target_planners
 from ..online.reports import report_from_msg
 from ..online.tracking import Tracker
 from .errors import BagError
@@ -183,7 +183,7 @@ def replay_bag(bag: Bag, settings: PlannerSettings | None = None,
     settings = settings or recorded
     problem = rebuild_problem(bag.run, overrides)
     outputs = _recorded_outputs(bag)
-    warm_up(settings, problem)  # as the classifier node does before its first target
+    load_kernels(settings, problem)  # as the classifier node does before its first target
     tracker = Tracker(problem, target_planners(settings, problem), mismatch_limit=recorded_mismatch_limit(bag))
     report = ReplayReport(settings, recorded, dict(overrides or {}))
     replayed_decisions: dict[tuple[str, int], str] = {}

@@ -109,7 +109,15 @@ def explicit_open_successors(states, beliefs, costs, outcome, state_costs, cost_
     child_cost, starts, order, scaled, others)``: the entries of :func:`explicit_layer`, with
     ``parent`` an index into the layer (``parent`` and ``action`` int32), then the buckets.
     """
-    open_nodes = np.flatnonzero(outcome == OPEN_CODE)
+    # np.flatnonzero written out: numba's own makes loading this kernel import numba's array
+    # maths, and with it scipy (0.2-0.3 s of a cold start; core/jit.py)
+    open_nodes = np.empty(len(outcome), dtype=np.int64)
+    n_open = 0
+    for k in range(len(outcome)):
+        if outcome[k] == OPEN_CODE:
+            open_nodes[n_open] = k
+            n_open += 1
+    open_nodes = open_nodes[:n_open]
     open_states = states[open_nodes]
     parent, action, p, child_state, _, child_belief, child_cost = explicit_layer(
         open_states, beliefs[open_nodes], costs[open_nodes], state_costs[open_states], cost_limit, indptr, next_state,
@@ -212,6 +220,8 @@ MERGE_THREADS = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaff
 #: Entries from which a layer's merge is split between threads (below, one thread is faster).
 THREADED_MERGE_MIN = 200_000
 _POOL: list[ThreadPoolExecutor] = []
+if hasattr(os, "register_at_fork"):  # a forked process has none of its parent's threads: its own pool
+    os.register_at_fork(after_in_child=_POOL.clear)
 
 
 def _pool() -> ThreadPoolExecutor:

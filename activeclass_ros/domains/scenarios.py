@@ -19,7 +19,6 @@ from ..core.model import HMMDP, ModelError, Task
 from ..core.model_file import dump_model, load_model_file, model_from_dict
 from ..core.problem import ClassificationProblem
 from .config import apply_overrides, read_scenario_file
-from .intruder import IntruderProblem
 
 PACKAGE = "activeclass_ros"
 
@@ -77,6 +76,8 @@ def explicit_with_overrides(model_task: tuple[HMMDP, Task], overrides: dict[str,
 
 
 def _intruder(config: dict[str, Any]) -> ClassificationProblem:
+    from .intruder import IntruderProblem  # the grid world: imported only when needed
+
     return IntruderProblem.from_config(config)
 
 

@@ -43,7 +43,7 @@ from typing import Any, Generic, Protocol, TypeVar
 
 from ..core.planner import PlanResult
 from ..core.problem import ClassificationProblem
-from ..core.solvers import PlannerSettings, make_planner, warm_up
+from ..core.solvers import PlannerSettings, load_kernels, make_planner
 from .deadlines import PlanQueue
 from .positions import PositionFeed, PositionInput, PositionRejected, PositionReport
 from .reports import TargetReport
@@ -198,9 +198,9 @@ class PlanningLoop:
 
     # ------------------------------------------------------------------ any thread
     def warm_up(self) -> float:
-        """One throw-away decision at the root (:func:`~activeclass_ros.core.solvers.warm_up`), so
+        """Load the planner's kernels (:func:`~activeclass_ros.core.solvers.load_kernels`), so
         compilation and caches do not delay the first target; its seconds."""
-        return warm_up(self.settings, self.problem)
+        return load_kernels(self.settings, self.problem)
 
     def start(self) -> None:
         """Run the planning thread."""
