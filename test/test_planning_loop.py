@@ -258,3 +258,19 @@ def test_sequence_gaps_count_what_each_publisher_skipped():
     assert gaps.lost == 4 and (gaps.topics["/a"].lost, gaps.topics["/a"].gaps) == (3, 1)
     assert gaps.describe() == ("/a: 3 message(s) lost in 1 gap(s) within 1.5 s; "
                                "/b: 1 message(s) lost in 1 gap(s) within 0.0 s")
+
+
+def test_a_classifier_that_joins_gets_every_undecided_report_at_once():
+    """A restarted classifier (or a new shard) need not wait out the timeout: more listeners than
+    at the last look make every target already sent due now."""
+    now = [0.0]
+    clock = ResendClock(2.0, clock=lambda: now[0])
+    assert clock.listeners(1)  # the first classifier (its step-0 reports go out as usual)
+    clock.touch("a")
+    clock.touch("b")
+    now[0] = 0.5
+    assert not clock.listeners(1) and clock.due(["a", "b", "never-sent"]) == []
+    assert not clock.listeners(0)  # the classifier died: nothing due yet
+    assert clock.listeners(1)  # a classifier joined
+    assert clock.due(["a", "b", "never-sent"], everyone=True) == ["a", "b"] and clock.resent == 2
+

@@ -190,16 +190,17 @@ class SimulatorNode(ManagedNode):
                 and self.action_sub.get_publisher_count() > 0)
 
     def poll(self) -> None:
-        """Send waiting step-0 reports once a classifier listens; re-send unanswered reports; start
-        automatic episodes."""
+        """Send waiting step-0 reports once a classifier listens; re-send unanswered reports (all of
+        them when a classifier joined); start automatic episodes."""
+        joined = self.resend.listeners(self.action_sub.get_publisher_count())
         if self.unsent and self.classifier_connected():
-            reports, self.unsent = self.unsent, []
+            reports, self.unsent, joined = self.unsent, [], False
             for report in reports:
                 self.publish(report)
             if self.step_timer is not None:
                 self.step_timer.reset()  # a full step_period for the first action
         if not self.unsent:
-            self.resend_unanswered()
+            self.resend_unanswered(joined)
         if not self.unsent and not self.sim.undecided and self.auto_episodes_left > 0:
             self.auto_episodes_left -= 1
             self.start_episode()
@@ -216,15 +217,16 @@ class SimulatorNode(ManagedNode):
             response.success, response.message, response.episode = False, str(err), max(self.sim.episode, 0)
         return response
 
-    def resend_unanswered(self) -> None:
-        """Publish again the last report of every undecided target unanswered for ``resend_timeout``."""
-        late = self.resend.due(self.sim.undecided)
+    def resend_unanswered(self, joined: bool = False) -> None:
+        """Publish again the last report of every undecided target unanswered for ``resend_timeout``
+        (of every one when a classifier ``joined``)."""
+        late = self.resend.due(self.sim.undecided, everyone=joined)
         for target_id in late:
             self.publish(self.sim.last_reports[target_id])
         if late:
-            self.get_logger().warning(f"no answer for {self.resend.timeout:g} s: re-sent the last report of "
-                                      f"{len(late)} target(s) ({self.resend.resent} re-sent in all)",
-                                      throttle_duration_sec=5.0)
+            why = "a classifier joined" if joined else f"no answer for {self.resend.timeout:g} s"
+            self.get_logger().warning(f"{why}: re-sent the last report of {len(late)} target(s) "
+                                      f"({self.resend.resent} re-sent in all)", throttle_duration_sec=5.0)
 
     def on_clock_jump(self, seconds: float, new_source: str) -> None:
         self.get_logger().warning(
