@@ -53,11 +53,13 @@ CHEAP_FLAGS: dict[str, tuple[str, ...]] = {
     "benchmarks/bench_exact.py": ("--repeat", "1", "--horizons", "2"),
     "benchmarks/bench_domains.py": ("--quick",),
     "benchmarks/bench_scaleout.py": ("--sizes", "10", "--horizons", "3", "--seeds", "2", "--samples", "20"),
+    "benchmarks/bench_startup.py": ("--repeat", "1", "--skip-batch"),
     "benchmarks/bench_online.py": ("--targets", "1", "--episodes", "1", "--ids", "200"),
     "benchmarks/bench_signing.py": ("--targets", "1", "--episodes", "1", "--rounds", "1", "--repeat", "20"),
     "benchmarks/bench_wildlife_targets.py": ("--seeds", "1", "--jobs", "1"),
     "benchmarks/bench_view.py": ("--sizes", "2000"),  # the last --sizes wins
     "activeclass_ros.nodes.bag_player_node": ("--wait-for-subscribers", "0", "--delay", "0"),
+    "benchmarks/bench_player.py": ("--messages", "2000", "--rate-messages", "1000"),
 }
 
 #: Commands that are not run -> why.  Their flags are still checked (module docstring).
@@ -67,6 +69,7 @@ NOT_RUN: dict[str, str] = {
     "activeclass-simulator": "a node: it spins until interrupted (test_nodes.py runs it)",
     "activeclass-classifier": "a node: it spins until interrupted (test_nodes.py runs it)",
     "activeclass_ros.nodes.recorder_node": "a node: it spins until interrupted (test_recorder.py runs it)",
+    "activeclass_ros.nodes.example_tracker": "a node: it publishes until interrupted (test_field_nodes.py runs it)",
     "activeclass view --screenshot": "renders through a Vulkan driver (a GPU or Mesa lavapipe; test_view.py)",
     "activeclass evaluate --scheduler": "needs a running Dask scheduler (test_scaleout.py starts one)",
     "dask": "a Dask scheduler or worker: it serves until stopped (test_scaleout.py runs them)",

@@ -68,8 +68,9 @@ def test_forward_propagation_reference_averages_to_mu_star(medical):
 
 
 def test_same_seed_same_report_for_any_number_of_jobs(medical):
-    # 6 blocks of 4 episodes: the local Dask cluster runs them as several tasks on two workers
-    runs = [evaluate(medical, PlannerSettings("mcts", samples=200), episodes=24, seed=5, jobs=jobs, batch=4) for jobs in (1, 2)]
+    # 6 blocks of 4 episodes: two local worker processes run them as several tasks
+    runs = [evaluate(medical, PlannerSettings("mcts", samples=200), episodes=24, seed=5, jobs=jobs, batch=4)
+            for jobs in (1, 2)]
     timing = ("latency_p50", "latency_p95", "latency_max", "planning_time_p50", "planning_time_p95", "seconds")
     assert [{k: v for k, v in r.items() if k not in timing} for r in runs][0] == \
            [{k: v for k, v in r.items() if k not in timing} for r in runs][1]
@@ -129,7 +130,7 @@ def test_one_summary_counts_goal_correct_and_wrong_apart():
     assert (s["episodes"], s["classified"], s["correct"], s["wrong"]) == (4, 2, 1, 1)
     assert (s["classified_rate"], s["correct_rate"], s["wrong_rate"]) == (0.5, 0.25, 0.25)
     assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "HORIZON_REACHED": 0, "COST_EXHAUSTED": 0,
-                             "TIMEOUT": 1, "ABORTED": 0}
+                             "TIMEOUT": 1, "ABORTED": 0, "MODEL_MISMATCH": 0}
     assert s["mean_cost"] == pytest.approx(7.0 / 3) and s["mean_steps"] == pytest.approx(7 / 3)  # decided only
     assert s["decisions"] == 4 and s["mean_simulations"] == pytest.approx(35 / 4)
     assert s["latency_max"] == 0.4 and s["latency_p50"] == pytest.approx(0.25)

@@ -22,12 +22,14 @@ import pytest
 
 import activeclass_msgs.msg  # noqa: F401,E402 - built by `make` (scripts/build_msgs.sh): fail, never skip
 
+from activeclass_msgs.msg import Belief  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from activeclass_ros.nodes import ros_interface as ri  # noqa: E402
-from activeclass_ros.bag import read_bag  # noqa: E402
+from activeclass_ros.bag import BagError, read_bag  # noqa: E402
 from activeclass_ros.bag.metadata import ROSBAG2_RECORD  # noqa: E402
 from activeclass_ros.bag.recovery import recover_bag  # noqa: E402
 from activeclass_ros.files.outputs import partial_path  # noqa: E402
@@ -339,10 +341,25 @@ def record_and_play(tmp_path: Path, count: int, period: float, rate: str):
         player = subprocess.run([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
                                  "--rate", rate, "--wait-for-subscribers", "30", "--delay", "1.0"], env=env,
                                 capture_output=True, text=True, timeout=120)
-        time.sleep(0.5)
+        source = read_bag(bag_path)
+        wait_until_recorded(copy_path, interface_counts(source), recorder)
     finally:
         stop(recorder, signal.SIGTERM)  # SIGTERM finishes the bag like SIGINT
-    return read_bag(bag_path), read_bag(copy_path), player
+    return source, read_bag(copy_path), player
+
+
+def wait_until_recorded(output: Path, counts: dict[str, int], recorder: subprocess.Popen,
+                        timeout: float = 30.0) -> None:
+    """Until the recorder's partial file holds ``counts`` interface messages (it flushes every
+    ``flush_interval``), or ``timeout``: the caller's assertions then say what is missing."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and recorder.poll() is None:
+        try:
+            if interface_counts(read_bag(partial_path(output))) == counts:
+                return
+        except BagError:  # the first chunk is not written yet
+            pass
+        time.sleep(0.1)
 
 
 @pytest.mark.slow
@@ -401,3 +418,216 @@ def test_recorder_reports_bad_scenario(tmp_path):
     assert result.returncode == 2
     assert "no_such_key" in result.stderr + result.stdout
     assert "Traceback" not in result.stderr
+
+
+def play_to_check(bag_path: Path, *player_args: str, stop_subscriber: bool = False,
+                  check_args: tuple[str, ...] = ()) -> tuple[subprocess.CompletedProcess, dict | None]:
+    """Play ``bag_path`` (``bag_player`` ``player_args``) to a delivery check, both real processes on
+    a fresh graph; ``(the player's result, the check's JSON)``.  ``stop_subscriber``: the check is
+    stopped (SIGSTOP) once the player has matched it, so it acknowledges nothing; no JSON then."""
+    env = ros_env()
+    check = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.delivery_check", str(bag_path),
+                              "--idle", "3", *check_args], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert check.stdout.readline().strip() == "READY"
+        player = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.bag_player_node", str(bag_path),
+                                   "--wait-for-subscribers", "30", "--delay", "1.0", *player_args], env=env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        said = []
+        if stop_subscriber:  # once the player has matched it, still inside the --delay: nothing sent yet
+            while "subscriber(s); playing in" not in (said[-1] if said else ""):
+                said.append(player.stderr.readline())
+                assert said[-1], "the player ended before it matched the check"
+            check.send_signal(signal.SIGSTOP)
+        out, err = player.communicate(timeout=120)
+        err = "".join(said) + err
+        result = subprocess.CompletedProcess(player.args, player.returncode, out, err)
+        if stop_subscriber:
+            return result, None
+        return result, json.loads(check.communicate(timeout=60)[0].strip().splitlines()[-1])
+    finally:
+        if check.poll() is None:
+            check.kill()
+            check.wait()
+
+
+def timed_bag(path: Path, messages: int, seconds: float, extra_topics: bool = False) -> Path:
+    """The fake loop's messages (steps 0, 1, ...: observation, action, belief) spread over ``seconds``
+    of log time; with ``extra_topics`` also a map and a scene MarkerArray and a DiagnosticArray."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.serialization import serialize_message
+    from visualization_msgs.msg import Marker, MarkerArray
+    from activeclass_msgs.msg import Belief, PlannedAction, TargetObservation
+    from activeclass_ros.bag import BagWriter
+
+    start, gap = 10**18, int(seconds * 1e9 / max(messages - 1, 1))
+    with BagWriter(path) as writer:
+        ids = {t.name: writer.add_topic(at_root(t.name), t.type_name) for t in ri.TOPICS[:3]}
+        extras = {}
+        if extra_topics:
+            extras = {t.name: writer.add_topic(t.name if t.name.startswith("/") else at_root(t.name), t.type_name)
+                      for t in (ri.MAP_MARKERS, ri.SCENE_MARKERS, ri.DIAGNOSTICS)}
+        for k in range(messages):
+            step = k // 3
+            message = (TargetObservation(target_id="t0", episode=1, step=step, state=f"r{step}c0"),
+                       PlannedAction(target_id="t0", episode=1, step=step, action="observe"),
+                       Belief(target_id="t0", episode=1, step=step, probabilities=[0.5, 0.5]))[k % 3]
+            writer.write(ids[ri.TOPICS[k % 3].name], serialize_message(message), start + k * gap)
+        for j, (name, message) in enumerate(((ri.MAP_MARKERS.name, MarkerArray(markers=[Marker(ns="map", id=1)])),
+                                             (ri.SCENE_MARKERS.name, MarkerArray(markers=[Marker(ns="scene", id=2)])),
+                                             (ri.DIAGNOSTICS.name, DiagnosticArray(status=[DiagnosticStatus(
+                                                 name="classifier", message="ok")])))):
+            if name in extras:
+                writer.write(extras[name], serialize_message(message), start + messages * gap + j)
+    return path
+
+
+def test_bag_player_paces_by_the_bags_timestamps(tmp_path):
+    """4 s of log time at rate 4: the first to the last arrival about 1 s apart, every message there."""
+    result, got = play_to_check(timed_bag(tmp_path / "timed.mcap", 300, 4.0), "--rate", "4")
+    assert result.returncode == 0, result.stderr
+    assert "republished 300 messages in 1.0" in result.stderr and "all acknowledged" in result.stderr
+    assert (got["received"], got["lost"], got["unexpected"], got["in_order"]) == (300, 0, 0, True), got
+    assert got["arrival_seconds"] == pytest.approx(1.0, abs=0.15)
+
+
+def test_bag_player_at_rate_inf_delivers_every_message_in_order(tmp_path):
+    result, got = play_to_check(timed_bag(tmp_path / "many.mcap", 6000, 60.0), "--rate", "inf")
+    assert result.returncode == 0, result.stderr
+    assert "republished 6000 messages" in result.stderr and "all acknowledged" in result.stderr
+    assert (got["received"], got["lost"], got["unexpected"], got["in_order"]) == (6000, 0, 0, True), got
+    assert got["arrival_seconds"] < 6.0  # not the 60 s of the bag (nor 23 s at the old 258 msg/s)
+
+
+def test_bag_player_republishes_markers_and_diagnostics_when_asked(tmp_path):
+    path = timed_bag(tmp_path / "extras.mcap", 30, 0.3, extra_topics=True)
+    result, got = play_to_check(path, "--rate", "inf", "--markers", "--diagnostics",
+                                check_args=("--markers", "--diagnostics"))
+    assert result.returncode == 0, result.stderr
+    assert "republished 33 messages" in result.stderr
+    extra = {at_root(ri.MAP_MARKERS.name), at_root(ri.SCENE_MARKERS.name), ri.DIAGNOSTICS.name}
+    assert {t: (r["received"], r["lost"]) for t, r in got["topics"].items() if t in extra} == {t: (1, 0) for t in extra}
+    result, got = play_to_check(path, "--rate", "inf")  # not without the options
+    assert "republished 30 messages" in result.stderr and set(got["topics"]) == INTERFACE_TOPICS - {
+        at_root(ri.DECISION_TOPIC), at_root(ri.GROUND_TRUTH_TOPIC)}
+
+
+def test_bag_player_counts_what_a_stopped_subscriber_never_acknowledged(tmp_path):
+    """The subscriber is stopped after it matched: nothing of the 60 messages is acknowledged, so the
+    player says all 60 are unconfirmed (per topic: 20 each), refuses none, and exits 1."""
+    result, _ = play_to_check(timed_bag(tmp_path / "small.mcap", 60, 0.5), "--rate", "inf", "--ack-timeout", "1",
+                              stop_subscriber=True)
+    assert result.returncode == 1, result.stderr
+    assert "republished 60 messages" in result.stderr and "60 not known to be delivered" in result.stderr
+    for topic in (ri.OBSERVATION_TOPIC, ri.ACTION_TOPIC, ri.BELIEF_TOPIC):
+        assert f"{at_root(topic)}: 0 refused (never sent), 20 unconfirmed" in result.stderr
+
+
+def test_a_stalled_recorder_states_every_message_it_lost(tmp_path, domain):
+    """SIGSTOP of the recorder while 20000 beliefs go out on the keep-last-1000 topic: what the
+    publisher overwrote is lost, and said: logged, counted per topic in the bag's gaps record --
+    the bag's beliefs plus the counted loss are exactly what was published -- and `bag info`
+    (with --verify too) never calls the recording complete."""
+    from activeclass_ros.bag.metadata import GAPS_RECORD
+    from activeclass_ros.nodes.episode_driver import IsolatedNode
+
+    output, log = tmp_path / "stalled.mcap", tmp_path / "recorder.log"
+    with open(log, "w") as log_file:
+        recorder = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.recorder_node",
+                                     *recorder_arguments(str(output), scenario="intruder")],
+                                    stdout=log_file, stderr=subprocess.STDOUT)
+    wait_for_file(output, recorder)
+    published = 0
+    with IsolatedNode("stall_probe", domain) as probe:
+        publisher = probe.node.create_publisher(Belief, ri.BELIEF_TOPIC, ri.BELIEF_QOS)
+        assert probe.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0)
+        probe.settle()
+
+        def publish(count: int) -> None:
+            nonlocal published
+            for _ in range(count):
+                publisher.publish(Belief(target_id="t0", episode=1, step=published))
+                published += 1
+
+        publish(100)
+        recorder.send_signal(signal.SIGSTOP)
+        try:
+            publish(20000)
+        finally:
+            recorder.send_signal(signal.SIGCONT)
+        publish(100)
+        assert publisher.wait_for_all_acked(Duration(seconds=30))
+    recorder.send_signal(signal.SIGINT)
+    recorder.wait(timeout=30)
+    out = log.read_text()
+    assert recorder.returncode == 0 and output.exists(), out
+    bag = read_bag(output)
+    recorded = bag.topic_counts()[at_root(ri.BELIEF_TOPIC)]
+    record = bag.metadata[GAPS_RECORD]
+    assert recorded < published and int(record["lost"]) == published - recorded, (recorded, record)
+    assert at_root(ri.BELIEF_TOPIC) in record and "lost before the recorder took them" in out, out
+    for verify in ([], ["--verify"]):
+        info = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "bag", "info", str(output), *verify],
+                              capture_output=True, text=True, timeout=60)
+        assert "the recording has gaps" in info.stdout and f"{published - recorded} message(s) never recorded" in (
+            info.stdout), info.stdout
+
+
+def test_a_full_disk_ends_the_recording_in_one_line(tmp_path, domain):
+    """The bag's ``.partial`` on a device that is always full (``/dev/full``: every write fails
+    with ENOSPC, as on a full disk): the recorder exits non-zero with one error line naming the
+    cause, the partial file and the command that recovers it; no traceback."""
+    output = tmp_path / "full.mcap"
+    partial_path(output).symlink_to("/dev/full")
+    recorder = start_recorder(output, dict(os.environ), 0.1, "-p", "force:=true")
+    publisher = run_publisher(dict(os.environ), 200, 0.01)
+    try:
+        out, _ = recorder.communicate(timeout=60)
+    finally:
+        for process in (recorder, publisher):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    assert recorder.returncode not in (0, None), out
+    assert "No space left on device" in out and "Traceback" not in out, out
+    errors = [line for line in out.splitlines() if "[ERROR]" in line or "[FATAL]" in line]
+    assert any(str(partial_path(output)) in line for line in errors), out
+    if recorder.returncode == 3:  # it failed while recording (not already when the file was opened)
+        assert any(f"activeclass bag recover {partial_path(output)}" in line for line in errors), out
+
+
+def test_a_write_failing_mid_recording_ends_it_in_one_line_and_the_partial_recovers(tmp_path, domain):
+    """The recorder's files limited to 256 KiB (RLIMIT_FSIZE: a write past it fails, EFBIG, the
+    way a full disk fails with ENOSPC): mid-recording the recorder says in one error line what
+    failed, which partial holds what was written and the command that recovers it, exits 3, and
+    that command recovers the messages."""
+    import resource
+
+    def limit_files() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (256 * 1024, 256 * 1024))
+
+    output, log = tmp_path / "limited.mcap", tmp_path / "recorder.log"
+    with open(log, "w") as log_file:
+        recorder = subprocess.Popen([sys.executable, "-m", "activeclass_ros.nodes.recorder_node",
+                                     *recorder_arguments(str(output), scenario="intruder"),
+                                     "-p", "flush_interval:=0.1"], stdout=log_file, stderr=subprocess.STDOUT,
+                                    preexec_fn=limit_files)
+    wait_for_file(output, recorder)
+    publisher = run_publisher(dict(os.environ), 5000, 0.001)
+    try:
+        recorder.wait(timeout=120)
+    finally:
+        for process in (recorder, publisher):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    out = log.read_text()
+    partial = partial_path(output)
+    assert recorder.returncode == 3, out
+    [error] = [line for line in out.splitlines() if "recording failed" in line]
+    assert "File too large" in error and f"activeclass bag recover {partial}" in error, out
+    assert "Traceback" not in out and not output.exists()
+    recovered = subprocess.run([sys.executable, "-m", "activeclass_ros.cli", "bag", "recover", str(partial),
+                                "-o", str(tmp_path / "recovered.mcap")], capture_output=True, text=True, timeout=60)
+    assert recovered.returncode in (0, 1), recovered.stderr  # 1: the unflushed tail is lost, and said
+    assert read_bag(tmp_path / "recovered.mcap").topic_counts()[at_root(ri.OBSERVATION_TOPIC)] > 100

@@ -104,7 +104,6 @@ def started(problem, target="t"):
     (dict(scenario="wildlife"), "this classifier runs 'intruder'"),
     (dict(target_id=""), "need 1 to 64 printable characters"),
     (dict(target_id="x" * 1_000_000), "need 1 to 64 printable characters"),
-    (dict(stamp=-1.0), "is older than the last report's"),
     (dict(state="r0c0", row=0, col=0, position=(0.5, 0.5, 0.0)), "impossible observation"),
 ])
 def test_bad_reports_are_rejected_and_the_belief_kept(intruder, change, message):
@@ -259,8 +258,11 @@ def test_decision_and_terminal_after_it(medical):
             break
     assert update.decision is not None and update.status == BeliefStatus.TERMINAL
     assert (update.decision.outcome, update.decision.value) == (Outcome.CLASSIFIED, "1")
-    late = tracker.observe(TargetReport("t", 0, step + 1, "s1", last_action="a1"))
-    assert late.status == BeliefStatus.TERMINAL and late.decision is None
+    # a report of the decided episode, whatever its step, brings the decision again (the simulator
+    # missed it): a duplicate, not a new decision
+    for late_step in (step + 1, 1):
+        late = tracker.observe(TargetReport("t", 0, late_step, "s1", last_action="a1"))
+        assert late.status == BeliefStatus.TERMINAL and late.decision is update.decision and late.duplicate
 
 
 @pytest.mark.parametrize("ended,why", [("truncated", "truncated it at its step limit"),
@@ -414,7 +416,7 @@ def test_episode_log_summary():
     assert (s["correct_rate"], s["classified_rate"], s["wrong_rate"]) == (0.25, 0.5, 0.25)
     assert s["correct_ci90"] == pytest.approx([0.0579, 0.6438], abs=1e-4)  # Wilson, 1 of 4, z = 1.645
     assert s["outcomes"] == {"CLASSIFIED": 2, "UNSAFE": 1, "HORIZON_REACHED": 0, "COST_EXHAUSTED": 0,
-                             "TIMEOUT": 1, "ABORTED": 0}
+                             "TIMEOUT": 1, "ABORTED": 0, "MODEL_MISMATCH": 0}
     assert s["mean_steps"] == 2.0 and s["mean_cost"] == 2.0  # the three decided episodes
     assert s["latency_p50"] == pytest.approx(0.02) and s["latency_max"] == pytest.approx(0.03)
     assert s["planning_time_p95"] == pytest.approx(0.005)
@@ -427,9 +429,11 @@ def test_constants_match_the_messages():
     assert {o.name: c for o, c in DECISION_OUTCOMES.items()} == {
         "CLASSIFIED": msg.ClassificationDecision.CLASSIFIED, "UNSAFE": msg.ClassificationDecision.UNSAFE,
         "COST_EXHAUSTED": msg.ClassificationDecision.COST_EXHAUSTED,
-        "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED, "ABORTED": msg.ClassificationDecision.ABORTED}
+        "HORIZON_REACHED": msg.ClassificationDecision.HORIZON_REACHED, "ABORTED": msg.ClassificationDecision.ABORTED,
+        "MODEL_MISMATCH": msg.ClassificationDecision.ABORTED}  # no constant of its own: the name tells
     for outcome, constant in DECISION_OUTCOMES.items():
-        assert decision_outcome(msg.ClassificationDecision(outcome=constant)) == outcome
+        assert decision_outcome(msg.ClassificationDecision(outcome=constant, outcome_name=outcome.name)) == outcome
+    assert decision_outcome(msg.ClassificationDecision(outcome=msg.ClassificationDecision.ABORTED)) == Outcome.ABORTED
     assert (BeliefStatus.OK, BeliefStatus.REJECTED, BeliefStatus.TERMINAL) == (
         msg.Belief.STATUS_OK, msg.Belief.STATUS_REJECTED, msg.Belief.STATUS_TERMINAL)
 
@@ -477,3 +481,57 @@ def test_retune_applies_new_thresholds_and_planners_from_the_next_step(intruder)
     update = tracker.observe(sim.step("open", tracker.plan("open").action))
     assert update.belief.thresholds == (0.51, 0.51)  # the snapshot reports the new task
     assert tracker.problem is lenient and tracker.sessions["done"].problem is lenient
+
+
+def test_a_clock_jump_back_aborts_the_open_episodes_and_resets_the_stamp_checks(intruder):
+    tracker, report = started(intruder)
+    assert tracker.observe(dataclasses.replace(report, stamp=100.0)).status == BeliefStatus.OK
+    assert tracker.clock_jumped(0.5) == []  # forward, below session_timeout (None: never)
+    [decision] = tracker.clock_jumped(-12.34)
+    assert (decision.outcome, decision.episode, decision.detail) == (Outcome.ABORTED, 0, "clock jumped back 12.3 s")
+    assert not tracker.sessions["t"].is_open and tracker.sessions["t"].stamp == 0.0
+    # the next episode's reports carry the jumped-back stamps, and are accepted
+    step0 = SimulatedTarget(intruder, "t", intruder.horizon).reset(1, seed=2, true_model=0)
+    assert tracker.observe(dataclasses.replace(step0, stamp=0.25)).status == BeliefStatus.OK
+    assert tracker.clock_jumped(-1.0) == [tracker.sessions["t"].decision]  # it too
+    assert tracker.clock_jumped(-1.0) == []  # nothing open
+
+
+def test_a_forward_jump_beyond_session_timeout_or_a_new_time_source_aborts_too(intruder):
+    tracker = Tracker(intruder, lambda target_id: make_planner(PlannerSettings("exact"), intruder),
+                      session_timeout=10.0)
+    world = SimulatedTarget(intruder, "t", intruder.horizon)
+    tracker.observe(world.reset(0, seed=5, true_model=0))
+    assert tracker.clock_jumped(9.0) == []
+    [decision] = tracker.clock_jumped(42.0)
+    assert decision.detail == "clock jumped forward 42.0 s (more than session_timeout 10 s)"
+    tracker.observe(world.reset(1, seed=5, true_model=0))
+    [decision] = tracker.clock_jumped(3.0, "sim time (use_sim_time: /clock)")
+    assert decision.detail == "the clock changed to sim time (use_sim_time: /clock)" and decision.episode == 1
+
+
+def test_a_stamp_going_back_ends_the_episode_and_the_next_one_starts_afresh(intruder):
+    """A report stamped before the last one of its open episode: the sender's clock went back (its
+    later reports would all be older), so the episode ends ABORTED at once, the belief unchanged;
+    the next episode is not checked against the old stamps."""
+    tracker, report = started(intruder)
+    assert tracker.observe(dataclasses.replace(report, stamp=50.0)).status == BeliefStatus.OK
+    before = tracker.sessions["t"].node
+    update = tracker.observe(dataclasses.replace(report, step=2, stamp=38.0))
+    assert update.status == BeliefStatus.REJECTED and "is older than the last report's" in update.detail
+    assert update.decision.outcome == Outcome.ABORTED and "clock went back 12.0 s" in update.decision.detail
+    assert tracker.sessions["t"].node is before
+    step0 = SimulatedTarget(intruder, "t", intruder.horizon).reset(1, seed=2, true_model=0)
+    assert tracker.observe(dataclasses.replace(step0, stamp=10.0)).status == BeliefStatus.OK
+
+
+def test_resume_does_not_count_the_time_inactive_as_silence(intruder):
+    now = [0.0]
+    tracker = Tracker(intruder, lambda target_id: make_planner(PlannerSettings("exact"), intruder), session_timeout=5.0,
+                      clock=lambda: now[0])
+    tracker.observe(SimulatedTarget(intruder, "t", intruder.horizon).reset(0, seed=5, true_model=0))
+    now[0] = 60.0  # inactive for a minute
+    tracker.resume()
+    assert tracker.expire() == []
+    now[0] = 65.5
+    assert [d.outcome for d in tracker.expire()] == [Outcome.ABORTED]

@@ -7,7 +7,6 @@ import stat
 
 import pytest
 from cryptography.hazmat.primitives import serialization
-from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PublicKey
 
 from activeclass_ros.trust.keystore import (STANDARD_IDENTITIES, KeystoreError, add_identity, init_keystore,
                                             load_private_key, load_public_keys)

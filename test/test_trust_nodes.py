@@ -35,10 +35,10 @@ from activeclass_ros.trust.keystore import add_identity, init_keystore, load_pri
 from activeclass_ros.trust.tags import seal
 from activeclass_ros.trust.verifier import Reason, Verifier
 
+from bag_helpers import BAGS
 from ros_helpers import Probe
 
 pytestmark = pytest.mark.ros
-BAGS = Path(__file__).resolve().parents[1] / "bags"
 
 
 @pytest.fixture

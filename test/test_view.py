@@ -9,6 +9,7 @@ scripts/system_deps.sh) and skips with that reason where it is missing.
 from __future__ import annotations
 
 import dataclasses
+import re
 import subprocess
 import sys
 import uuid
@@ -27,26 +28,7 @@ from activeclass_ros.viz.scene import HIDING_COLOUR, OBSTACLE_COLOUR, SENSITIVE_
 from activeclass_ros.viz.screenshot import screenshot_rrd, vulkan_available
 from activeclass_ros.viz.viewer import ViewerUnavailable, viewer_executable
 
-BAGS = Path(__file__).resolve().parents[1] / "bags"
-TIMELINES = {"time", "episode", "step"}
-
-
-def read_rrd(path: Path) -> dict[str, dict[str, list]]:
-    """``entity -> column -> values`` of the recording store (temporal rows in file order; the
-    timelines as ``time``, ``episode``, ``step``; static entities as ``static:<entity>``)."""
-    columns: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    static: dict[str, dict[str, list]] = defaultdict(dict)
-    for chunk in RrdReader(path).stream().to_chunks():
-        batch = chunk.to_record_batch()
-        for name in batch.schema.names:
-            if ":" in name or name in TIMELINES:
-                column = batch.column(name)
-                values = column.cast("int64").to_pylist() if name in TIMELINES else column.to_pylist()
-                if chunk.is_static:
-                    static[chunk.entity_path][name] = values
-                else:
-                    columns[chunk.entity_path][name].extend(values)
-    return {**{f"static:{k}": v for k, v in static.items()}, **columns}
+from bag_helpers import BAGS, TIMELINES, copy_bag, read_rrd
 
 
 def timelines_of(path: Path) -> dict[str, set[str]]:
@@ -148,7 +130,7 @@ def test_every_row_has_episode_and_step_timelines(intruder_rrd):
     assert [(rows["episode"][k], rows["step"][k]) for k in real] == [(b.episode, b.step) for b in beliefs]
     actions = decoded(bag, ACTION_TYPE)
     log = rrd["/targets/t0/log"]
-    acted = [(e, s) for e, s, t in zip(log["episode"], log["step"], log["TextLog:text"]) if "(exact, value" in t[0]]
+    acted = [(e, s) for e, s, t in zip(log["episode"], log["step"], log["TextLog:text"]) if "(exact: P(classified in time)" in t[0]]
     assert acted == [(a.episode, a.step) for a in actions]
 
 
@@ -158,8 +140,10 @@ def test_one_decision_row_per_decision_on_the_belief_plot(intruder_rrd):
     rrd = read_rrd(intruder_rrd)
     rows = {e: c for e, c in rrd.items() if e.startswith("/targets/t0/belief/decisions/")}
     assert sum(len(c["Scalars:scalars"]) for c in rows.values()) == len(decisions)
+    truths = {g.episode: g.model_name for g in decoded(bag, GROUND_TRUTH_TYPE)}  # intruder: model = class
     for d in decisions:
-        entity = f"/targets/t0/belief/decisions/{d.outcome_name}" + (f"_{d.value}" if d.value else "")
+        judged = ("_right" if d.value == truths[d.episode] else "_wrong") if d.value else ""
+        entity = f"/targets/t0/belief/decisions/{d.outcome_name}" + (f"_{d.value}" if d.value else "") + judged
         column = rows[entity]
         k = column["episode"].index(d.episode)
         assert column["step"][k] == d.steps
@@ -288,32 +272,6 @@ FIELDS = {  # what RerunLog reads of each message type
 }
 
 
-def _field(message, dotted: str):
-    value = message
-    for name in dotted.split("."):
-        value = getattr(value, name)
-    if dotted == "detections":
-        return [(d.animal_id, d.observed_type, d.position.x, d.position.y, d.line_of_sight) for d in value]
-    return list(value) if hasattr(value, "__len__") and not isinstance(value, str) else value
-
-
-@pytest.mark.parametrize("name", ["intruder", "medical", "wildlife"])
-def test_rerun_decoder_agrees_with_rosbags(name):
-    """A finished bag is decoded by rerun's MCAP reader: the same messages, fields and times as rosbags."""
-    from activeclass_ros.viz.convert import decoded_messages
-    bag = read_bag(BAGS / f"{name}.mcap")
-    assert bag.complete
-    fast = list(decoded_messages(bag, FIELDS))
-    assert [t for t, _, _ in fast][:1] == [OBSERVATION_TYPE]  # observations first
-    slow = sorted(((m.channel.type_name, bag.decode(m), m.log_time) for m in bag.messages(*FIELDS)),
-                  key=lambda row: (row[0] != OBSERVATION_TYPE, list(FIELDS).index(row[0]), row[2]))
-    fast.sort(key=lambda row: (row[0] != OBSERVATION_TYPE, list(FIELDS).index(row[0]), row[2]))
-    assert [(t, time) for t, _, time in fast] == [(t, time) for t, _, time in slow]
-    for (type_name, ours, _), (_, reference, _) in zip(fast, slow):
-        for field in FIELDS[type_name]:
-            assert _field(ours, field) == _field(reference, field), (type_name, field)  # the same CDR bytes
-
-
 def test_truncated_bag_is_viewed_up_to_the_damage(tmp_path):
     """A bag the recorder did not finish is read through the reader that skips damage."""
     from activeclass_ros.viz.convert import decoded_messages
@@ -344,7 +302,6 @@ def test_cli_view_writes_rrd(tmp_path, capsys):
 
 
 def test_view_without_observations_is_one_clear_error(tmp_path):
-    from test_replay import copy_bag
     path = copy_bag(BAGS / "medical.mcap", tmp_path / "no_obs.mcap",
                     keep=lambda m: m.channel.type_name != OBSERVATION_TYPE)
     with pytest.raises(BagError, match="view needs them"):
@@ -459,32 +416,28 @@ def test_live_recording_equals_view_of_the_bag(tmp_path):
                            "--record", str(bag), "--rerun", str(live)], capture_output=True, text=True, timeout=240)
     assert demo.returncode == 0, demo.stdout + demo.stderr
     assert main(["view", str(bag), "--rrd", str(offline)]) == 0
-    assert timelines_of(live) == timelines_of(offline)
+    # the classifier never sees the ground truth: its decisions are not judged right or wrong
+    assert timelines_of(live) == {unjudged(e): t for e, t in timelines_of(offline).items()}
     assert {e.split("/")[2] for e in timelines_of(live) if e.startswith("/targets/")} == {"t0", "t1"}
     live_rows, offline_rows = read_rrd(live), read_rrd(offline)
-    assert set(live_rows) == set(offline_rows)
+    assert set(live_rows) == {unjudged(e) for e in offline_rows}
     for target in ("t0", "t1"):
         for entity in (f"/targets/{target}/belief/human", f"/targets/{target}/map/target"):
             for column in ("episode", "step"):
                 assert live_rows[entity][column] == offline_rows[entity][column], (entity, column)
-    assert blueprint_of(live) == blueprint_of(offline)
+    assert blueprint_of(live) == unjudged(blueprint_of(offline))
 
 
-def test_decoded_columns_become_messages_with_attributes():
-    """rerun's reader hands over Arrow columns, sliced per chunk: nested structs and lists of
-    structs become objects with attributes, ``header`` is dropped, slices start where they start."""
-    import pyarrow as pa
-    from activeclass_ros.viz.convert import as_messages
-    column = pa.array([{"header": {"frame_id": "map"}, "step": 1, "position": {"x": 2.0},
-                        "detections": [{"id": "a"}, {"id": "b"}]},
-                       {"header": {"frame_id": "map"}, "step": 3, "position": {"x": 4.0}, "detections": []},
-                       {"header": {"frame_id": "map"}, "step": 5, "position": {"x": 6.0}, "detections": [{"id": "c"}]}])
-    for start, expected in ((0, [1, 3, 5]), (1, [3, 5]), (2, [5])):
-        messages = as_messages(column.slice(start))
-        assert [m.step for m in messages] == expected
-        assert [m.position.x for m in messages] == [s + 1.0 for s in expected]
-        assert [[d.id for d in m.detections] for m in messages] == [{1: ["a", "b"], 3: [], 5: ["c"]}[s] for s in expected]
-        assert not any(hasattr(m, "header") for m in messages)
+def unjudged(tree):
+    """An entity path, or a :func:`blueprint_of` tree, as it is without ground truths: no verdict
+    in a decision's name or a plot's title."""
+    if isinstance(tree, dict):
+        return {k: unjudged(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [unjudged(v) for v in tree]
+    if isinstance(tree, str):
+        return re.sub(r"(_right|_wrong)$|: (right|WRONG), truth .*$|, truth .*$", "", tree)
+    return tree
 
 
 def test_an_interactive_viewer_listens_on_loopback_and_without_a_display_says_why(monkeypatch):
@@ -524,3 +477,72 @@ def test_a_viewer_already_listening_is_used_not_started_again(monkeypatch):
         server.listen()
         port = server.getsockname()[1]
         assert viewer.spawn_viewer(port) == f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+def test_decisions_are_judged_against_the_ground_truth_and_ends_say_why(tmp_path, intruder_rrd):
+    """wildlife, with episode 1's ground truth changed to kangaroo+kangaroo so that its decision
+    (other+other) is wrong: a red cross named WRONG, a WARN line, the verdict in the episode plot's
+    title, episode 0 right; intruder's UNSAFE ends name the state entered (r1c1, in the sensitive
+    zone) and its HORIZON ends the bound H = 6."""
+    from activeclass_ros.viz.rerun_log import WRONG_COLOUR, WRONG_MARKER
+    source = read_bag(BAGS / "wildlife.mcap")
+
+    def data(message) -> bytes:
+        if message.channel.type_name != GROUND_TRUTH_TYPE or source.decode(message).episode != 1:
+            return message.data
+        truth = source.decode(message)
+        truth.model_name, truth.attribute_values = "kangaroo+kangaroo", ["kangaroo+kangaroo", "kangaroo", "kangaroo"]
+        return source.encode(truth, GROUND_TRUTH_TYPE)
+
+    with BagWriter(tmp_path / "wrong.mcap", metadata=source.metadata) as writer:
+        ids = {c.id: writer.add_topic(c.topic, c.type_name, definition=c.definition, channel_metadata=c.metadata)
+               for c in source.channels.values()}
+        for m in source.messages():
+            writer.write(ids[m.channel.id], data(m), m.log_time, m.publish_time)
+    bag_to_rrd(read_bag(tmp_path / "wrong.mcap"), tmp_path / "wildlife.rrd")
+    rrd = read_rrd(tmp_path / "wildlife.rrd")
+    wrong = r"/targets/t0/belief/decisions/CLASSIFIED_other\+other_wrong"  # rerun escapes the "+"
+    right = r"/targets/t0/belief/decisions/CLASSIFIED_other\+kangaroo_right"
+    assert (rrd[wrong]["episode"], rrd[wrong]["Scalars:scalars"]) == ([1], [[pytest.approx(0.970, abs=1e-3)]])
+    assert (rrd[right]["episode"], rrd[right]["Scalars:scalars"]) == ([0], [[pytest.approx(0.922, abs=1e-3)]])
+    style = rrd[f"static:{wrong}"]
+    assert style["SeriesPoints:names"][0] == ["decision: CLASSIFIED joint=other+other, WRONG"]
+    assert style["SeriesPoints:markers"][0] == [list(rr_marker_names()).index(WRONG_MARKER) + 1]
+    assert style["SeriesPoints:colors"][0] == [int.from_bytes(bytes([*WRONG_COLOUR, 255]), "big")]
+    log = dict(zip(map(tuple, rrd["/targets/t0/log"]["TextLog:text"]), rrd["/targets/t0/log"]["TextLog:level"]))
+    line = "episode 1: CLASSIFIED other+other (0.970) after 5 steps: WRONG, truth kangaroo+kangaroo, cost 5"
+    assert log[(line,)] == ["WARN"]
+    title = [v for v in _views(blueprint_of(tmp_path / "wildlife.rrd"))
+             if v["self"]["ViewBlueprint:class_identifier"] == ["TimeSeries"]][0]["self"]["ViewBlueprint:display_name"]
+    assert title == ["t0, episode 1: CLASSIFIED other+other (0.970) after 5 steps: WRONG, truth kangaroo+kangaroo"]
+
+    texts = [t[0] for t in read_rrd(intruder_rrd)["/targets/t0/log"]["TextLog:text"]]
+    assert "episode 1: UNSAFE after 6 steps: entered r1c1, outside B_safe, truth animal, cost 8" in texts
+    assert ("episode 2: HORIZON_REACHED after 6 steps: all H = 6 steps used, no value reached its lambda "
+            "(largest belief 0.899), truth animal, cost 8") in texts
+    assert "episode 3: CLASSIFIED animal (0.968) after 2 steps: right, truth animal, cost 2" in texts
+
+
+def rr_marker_names():
+    """rerun's marker shapes in the order of their enum values (1, 2, ...)."""
+    from rerun.components import MarkerShape
+    return [m.name for m in MarkerShape]
+
+
+def test_lambda_lines_take_their_class_colour_and_unsafe_states_are_labelled(tmp_path):
+    """medical: lambda 0.8 covers disease 1 alone, 0.7 disease 2: each line in its class's colour (both
+    were grey); the stage timeline names s3 unsafe, in a colour of its own."""
+    from activeclass_ros.viz.rerun_log import UNSAFE_STATE_COLOURS
+    from activeclass_ros.viz.scene import VALUE_COLOURS
+    bag_to_rrd(read_bag(BAGS / "medical.mcap"), tmp_path / "medical.rrd")
+    rrd = read_rrd(tmp_path / "medical.rrd")
+    rgba = lambda c: int.from_bytes(bytes([*c, 255]), "big")  # noqa: E731
+    assert rrd["static:/targets/t0/belief/lambda_0.8"]["SeriesLines:colors"][0] == [rgba(VALUE_COLOURS[0])]
+    assert rrd["static:/targets/t0/belief/lambda_0.7"]["SeriesLines:colors"][0] == [rgba(VALUE_COLOURS[1])]
+    stages = rrd["static:/targets/t0/stage"]
+    assert stages["StateConfiguration:values"][0] == ["s1", "s2", "s3"]
+    assert stages["StateConfiguration:labels"][0] == ["s1", "s2", "s3 (unsafe)"]
+    colours = stages["StateConfiguration:colors"][0]
+    assert len(set(colours)) == 3 and colours[2] == rgba(UNSAFE_STATE_COLOURS[0])
+    texts = [t[0] for t in rrd["/targets/t0/log"]["TextLog:text"]]
+    assert "episode 3: UNSAFE after 4 steps: entered s3, outside B_safe, truth 1, cost 9" in texts

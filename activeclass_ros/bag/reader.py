@@ -24,14 +24,15 @@ from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from operator import itemgetter
 from pathlib import Path
-from typing import Any, Iterable, Iterator, NamedTuple
+from typing import Any, Callable, Iterable, Iterator, NamedTuple
 
 import yaml
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+from .cdr import CdrError, record_decoder
 from .errors import BagError
 from .mcap_file import McapFile, McapFormatError, Segment, SegmentError, chunk_message_counts, open_mcap
 from .metadata import RUN_RECORD, RunMetadata
-from .schemas import SchemaError, message_definition
+from .schemas import SchemaError, definition_problem, message_definition
 
 #: The rosbag2 directory's description of its files.
 ROSBAG2_METADATA_FILE = "metadata.yaml"
@@ -67,7 +68,8 @@ class BagMessage(NamedTuple):
 class Loss:
     """Part of a bag that could not be read, and what it held as far as the file still tells."""
 
-    kind: str                        # "corrupt" (later data kept) or "truncated" (the file ends)
+    kind: str                        # "corrupt" (later data kept), "truncated" (the file ends) or
+                                     # "appended" (bytes after the end of a finished file: no loss)
     file: Path
     offset: int
     length: int
@@ -75,6 +77,12 @@ class Loss:
     messages: dict[str, int] | None  # lost messages per topic; None when the file no longer says
     start_ns: int | None = None
     end_ns: int | None = None
+
+    @property
+    def lost_data(self) -> bool:
+        """Whether messages were lost: some counted, or unknown ones in bytes that were not read
+        (not a missing or cut summary, which repeats what the data section holds, nor appended bytes)."""
+        return bool(self.messages) or (self.messages is None and self.length > 0)
 
     def describe(self) -> str:
         if self.messages is None:
@@ -110,6 +118,11 @@ class Bag:
     def complete(self) -> bool:
         """Every file was finished by its writer and nothing found so far is damaged."""
         return all(f.has_footer for f in self.files) and not self.losses
+
+    @property
+    def lost_data(self) -> bool:
+        """Whether any message found so far could not be read (see :attr:`Loss.lost_data`)."""
+        return any(loss.lost_data for loss in self.losses)
 
     @property
     def damage(self) -> str:
@@ -237,6 +250,26 @@ class Bag:
             out[topic] = out.get(topic, 0) + n
         return out
 
+    def foreign_topics(self) -> dict[str, str]:
+        """The topics this package cannot decode, with why (:func:`foreign_reason`): the tools pass
+        over their messages (``bag recover`` copies them as they are)."""
+        out: dict[str, str] = {}
+        for channel in self.channels.values():
+            reason = foreign_reason(channel)
+            if reason:
+                out.setdefault(channel.topic, reason)
+        return out
+
+    def foreign_note(self) -> str:
+        """One line naming the foreign topics and their messages ("" when there are none)."""
+        foreign = self.foreign_topics()
+        if not foreign:
+            return ""
+        counts = self.topic_counts()
+        total = sum(counts.get(topic, 0) for topic in foreign)
+        named = "; ".join(f"{topic} ({counts.get(topic, 0)} messages: {why})" for topic, why in foreign.items())
+        return f"passed over {total} messages on {len(foreign)} foreign topic(s): {named}"
+
     def require(self, type_names: Iterable[str], purpose: str) -> None:
         """:class:`BagError` unless every type has messages whose definition this version reads."""
         type_names = list(type_names)
@@ -247,19 +280,19 @@ class Bag:
             if not any(counts[t] for t in topics):
                 raise BagError(f"{self.path}: topic {topics[0]} has no messages ({purpose} needs them)")
 
-    def require_definitions(self, type_names: Iterable[str], purpose: str, unsigned: bool = True) -> None:
+    def require_definitions(self, type_names: Iterable[str], purpose: str) -> None:
         """:class:`BagError` unless every type has a topic recorded with the installed definition
-        (``unsigned``: or with it less its last field ``signature``, as before signing; such a
-        message decodes by its own schema, but its bytes are not the installed type's)."""
+        (or with it less its last field ``signature``, as before signing: such a message decodes by
+        its own schema; :mod:`.unsigned` makes its bytes the installed type's)."""
         for type_name in type_names:
             channels = [c for c in self.channels.values() if c.type_name == type_name]
             if not channels:
                 have = ", ".join(f"{c.topic} ({c.type_name})" for c in self.channels.values()) or "no topics"
                 raise BagError(f"{self.path}: no {type_name} topic ({purpose} needs it); the bag has {have}")
             for channel in channels:
-                self._check_definition(channel, unsigned)
+                self._check_definition(channel)
 
-    def _check_definition(self, channel: BagChannel, unsigned: bool = True) -> None:
+    def _check_definition(self, channel: BagChannel) -> None:
         if channel.message_encoding != MessageEncoding.CDR or channel.schema_encoding != SchemaEncoding.ROS2:
             raise BagError(f"{self.path}: {channel.topic} is {channel.message_encoding!r} with "
                            f"{channel.schema_encoding!r} schemas; expected cdr with ros2msg")
@@ -268,7 +301,7 @@ class Bag:
         except SchemaError as err:
             raise BagError(f"{self.path}: {err}") from None
         recorded = self._types_of(channel)
-        if unsigned and channel.type_name in recorded:
+        if channel.type_name in recorded:
             installed = before_signing(installed, channel.type_name, recorded)
         for type_name, fields in installed.items():
             if recorded.get(type_name) != fields:
@@ -286,15 +319,32 @@ class Bag:
 
     @cached_property
     def _typestore(self):
-        definitions = tuple(sorted({(c.type_name, c.definition) for c in self.channels.values()
-                                    if c.schema_encoding == SchemaEncoding.ROS2}))
-        for channel in self.channels.values():
-            self._types_of(channel)  # one clear error for an unreadable schema
-        return _typestore_for(definitions)
+        """The types of every channel that is not foreign (those are never decoded)."""
+        return _typestore_for(tuple(sorted({(c.type_name, c.definition) for c in self.channels.values()
+                                            if not foreign_reason(c)})))
 
     def encode(self, value: Any, type_name: str) -> bytes:
         """CDR bytes of a decoded (possibly modified) message, by the bag's definition of its type."""
         return bytes(self._typestore.serialize_cdr(value, type_name))
+
+    def reader_of(self, channel: BagChannel) -> Callable[[BagMessage], Any]:
+        """A fast, read-only decoder of ``channel``'s messages: records with the fields of its
+        recorded definition (:mod:`.cdr`); :meth:`decode` where that module cannot (or for a
+        foreign channel, whose messages it refuses alike)."""
+        fast = None if foreign_reason(channel) else record_decoder(channel.type_name, channel.definition)
+        if fast is None:
+            return self.decode
+
+        def read(message: BagMessage) -> Any:
+            if message.data[1:2] == b"\x00":  # big-endian CDR: rosbags reads it
+                return self.decode(message)
+            try:
+                return fast(message.data)
+            except CdrError as err:
+                raise BagError(f"{self.path}: cannot decode a {channel.type_name} message on "
+                               f"{channel.topic}: {err}") from None
+
+        return read
 
     def decode(self, message: BagMessage) -> Any:
         """The message as an object with the fields of its recorded definition."""
@@ -305,6 +355,15 @@ class Bag:
                            f"{message.topic}: {err}") from None
 
 
+def foreign_reason(channel: BagChannel) -> str:
+    """Why this package cannot decode the channel's messages ("" when it can): not ``cdr`` with a
+    ``ros2msg`` schema (protobuf, JSON, no schema), or a ``ros2msg`` schema that does not parse or
+    lacks a type it uses."""
+    if not channel.schema_encoding:
+        return f"{channel.message_encoding or 'unknown'} messages without a schema"
+    if channel.message_encoding != MessageEncoding.CDR or channel.schema_encoding != SchemaEncoding.ROS2:
+        return f"{channel.message_encoding} messages with a {channel.schema_encoding} schema"
+    return definition_problem(channel.type_name, channel.definition)
 
 
 def before_signing(installed: dict[str, Any], type_name: str, recorded: dict[str, Any]) -> dict[str, Any]:

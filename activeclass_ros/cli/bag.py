@@ -4,10 +4,13 @@
 from the bag's summary when it has one (--verify also reads every chunk); `activeclass bag
 recover BAG [-o OUT] [--force]` writes everything readable as a complete bag (default OUT:
 BAG.recovered.mcap; a name without .mcap: a rosbag2 directory).  BAG is an .mcap file or a
-rosbag2 directory.  `bag info --verify --keystore DIR` also checks the authentication tag of
-every activeclass message against the keystore's public keys and lists the unsigned and failing
-ones (exit status 1 if there is any).  Exit status of recover: 0 nothing lost, 1 written but data was lost
-(listed, and recorded in OUT's metadata), 2 error (nothing written).
+rosbag2 directory.  Exit status: 0 nothing lost (at most the summary or footer was missing),
+1 data was lost (info: listed; recover: OUT written with the rest, the losses listed and
+recorded in its metadata), 2 error (nothing written), 3 internal error.  Topics of other
+encodings (protobuf, no schema, a ros2msg schema lacking a type) are listed as foreign; recover
+copies them as they are.  `bag info --verify --keystore DIR` also checks the authentication tag
+of every activeclass message against the keystore's public keys and lists the unsigned and
+failing ones (exit status 1 if there is any: the recording is not authentic).
 """
 
 from __future__ import annotations
@@ -16,8 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-#: ``bag recover`` exit status when the output was written but part of the source was unreadable.
-DATA_LOST = 1
+from . import EXIT_DATA_LOST, EXIT_OK
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bag.metadata import RUN_RECORD  # mcap and rosbags only for this command
+    from ..bag.metadata import RUN_RECORD, recorded_gaps  # mcap and rosbags only for this command
     from ..bag.reader import read_bag
     from ..bag.recovery import bag_summary, default_recovery_path, recover_bag
     from ..bag.writer import is_directory_form
@@ -52,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
         with safe_output(output, inputs=[args.bag], force=args.force,
                          directory=is_directory_form(output)) as temporary:
             result = recover_bag(bag, temporary, file_stem=output.name)
+        for topic, why in result.unhashed.items():
+            print(f"warning: {topic}: copied without a topic_type_hash ({why})", file=sys.stderr)
         if args.json:
             from .common import print_json  # it imports the planner stack: only for --json
             print_json({"source": str(result.source), "output": str(output), "messages": result.messages,
@@ -59,30 +63,39 @@ def run(args: argparse.Namespace) -> int:
         else:
             state = "nothing lost" if not result.losses else "; ".join(loss.describe() for loss in result.losses)
             print(f"{output}: {result.messages} messages recovered from {result.source} ({state})")
-        return DATA_LOST if result.lost_data else 0
+        return EXIT_DATA_LOST if result.lost_data else EXIT_OK
     bag = read_bag(args.bag)
     summary = bag_summary(bag, verify=args.verify)
+    status = EXIT_DATA_LOST if bag.lost_data else EXIT_OK
     authenticity = None
     if args.keystore:
         from ..bag.authenticity import verify_bag
         from ..trust.keystore import load_public_keys
         authenticity = verify_bag(bag, load_public_keys(args.keystore))
         summary["authenticity"] = authenticity.to_json()
-    status = 1 if authenticity is not None and not authenticity.authentic else 0
+    if authenticity is not None and not authenticity.authentic:
+        status = EXIT_DATA_LOST  # the recording cannot be trusted
     if args.json:
         from .common import print_json
         print_json(summary)
         return status
     if summary["complete"]:
         state = "complete" + (", every chunk verified" if args.verify else " (summary read; --verify reads the chunks)")
+    elif bag.lost_data:
+        state = "DAMAGED: data lost (activeclass bag recover keeps the rest)"
     else:
-        state = "INCOMPLETE (activeclass bag recover)"
+        state = "INCOMPLETE, nothing lost (activeclass bag recover)"
+    gaps = recorded_gaps(summary["metadata"])
+    if gaps:  # the file may be whole, the recording is not
+        state = f"{'complete' if summary['complete'] else 'INCOMPLETE'} file, but the recording has gaps: {gaps}"
+        status = EXIT_DATA_LOST
     print(f"{summary['path']}: {summary['messages']} messages over {summary['duration_s']:.3f} s, {state}")
     for loss in bag.losses:
         print(f"  {loss.describe()}")
     width = max((len(t["topic"]) for t in summary["topics"]), default=0)
     for topic in summary["topics"]:
-        print(f"  {topic['topic']:<{width}}  {topic['messages']:>7}  {topic['type']}")
+        foreign = f"  (foreign: {topic['foreign']})" if topic["foreign"] else ""
+        print(f"  {topic['topic']:<{width}}  {topic['messages']:>7}  {topic['type'] or '(no schema)'}{foreign}")
     run_record = summary["metadata"].get(RUN_RECORD)
     if run_record:
         for key in ("scenario", "model", "planner", "seed", "overrides", "parameters", "package_version",

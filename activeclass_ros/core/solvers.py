@@ -8,11 +8,14 @@ parameters (:meth:`PlannerSettings.from_parameters`), a bag's recorded run -- an
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import time
 import zlib
 from dataclasses import dataclass, fields, replace
 from typing import Any, Callable, Mapping
 
+from .exact import solve_exact
 from .planner import ExactPlanner, Planner
 from .problem import ClassificationProblem
 
@@ -119,3 +122,28 @@ def target_planners(settings: PlannerSettings, problem: ClassificationProblem) -
     """The per-target planner factory of an online loop: target ``t``'s planner is
     ``make_planner(settings.for_target(t), problem)`` (each target its own stable seed)."""
     return lambda target_id: make_planner(settings.for_target(target_id), problem)
+
+
+def load_kernels(settings: PlannerSettings, problem: ClassificationProblem) -> float:
+    """Load the compiled kernels the planner ``settings`` describe runs on ``problem`` (from numba's
+    cache, or compiling them), so that a decision timed after this is the decision alone and a
+    first decision under a deadline is not cut short by loading; returns the seconds it took.
+    ``activeclass solve`` reports them apart, the classifier node and the offline replay call it
+    before their first target (so both plan that decision alike), and each scale-out worker once
+    per kind of job.
+
+    Loading is a throw-away run of the same code: for ``exact`` one layer of the unfolding and
+    its DP (:func:`~activeclass_ros.core.exact.solve_exact` from the root moved to the last step,
+    every kernel of a full solve with the same argument types); for the others a decision at the
+    root within ``time_limit`` by a planner of their own, so that a planner the caller builds
+    afterwards starts as cold as before (a sampling planner's belief graph empty), minus the
+    loading.
+    """
+    start = time.perf_counter()
+    if settings.planner == "exact":
+        last_step = dataclasses.replace(problem.root(), step=max(0, problem.horizon - 1))
+        solve_exact(problem, last_step)
+    else:
+        deadline = None if settings.time_limit is None else start + settings.time_limit
+        make_planner(settings.for_target(""), problem).plan(problem.root(), deadline)
+    return time.perf_counter() - start

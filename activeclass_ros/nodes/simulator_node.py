@@ -32,7 +32,7 @@ if __name__ == "__main__":  # a signal during the imports below is a clean stop 
 import sys
 import uuid
 
-from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import QoSMessageLostInfo
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
@@ -44,8 +44,11 @@ from visualization_msgs.msg import MarkerArray
 from . import ros_interface as ri
 from ..online.reports import TargetReport
 from ..online.resend import ResendClock
+from ..online.sequence_gaps import SequenceGaps
 from ..online.simulation import RejectedAction, Simulation
 from . import diagnostics, markers, messages
+from .clock_jumps import watch_clock
+from .qos_events import QosEvents
 from ..viz.scene import grid_scene
 from .entry import run_node
 from .lifecycle import LIFECYCLE_SPECS, ManagedNode
@@ -91,6 +94,10 @@ class SimulatorNode(ManagedNode):
         self.active_entities: list = []  # subscriptions and timers while active
         self.values = declare(self, SIMULATOR_SPECS + LIFECYCLE_SPECS + TRUST_SPECS)
         self.run_id = uuid.uuid4().hex[:12]
+        self.qos_events = QosEvents(self)
+        self.input_gaps = SequenceGaps()  # actions the middleware never delivered
+        # stamps follow the clock; the classifier ends what a jump leaves open (its own watch)
+        self.jump_handle = watch_clock(self, self.on_clock_jump, None)
         if self.values["autostart"]:
             self.autostart()
 
@@ -134,8 +141,8 @@ class SimulatorNode(ManagedNode):
 
     def activate(self) -> None:
         self.action_sub = self.trust.subscription(
-            PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self.on_message_lost))
+            PlannedAction, ri.ACTION_TOPIC, self.on_action, ri.ACTION_QOS, with_info=True,
+            event_callbacks=self.qos_events.subscription(ri.ACTION_TOPIC, message_lost=self.on_message_lost))
         self.step_timer = None if self.lockstep else self.create_timer(self.values["step_period"], self.tick)
         if self.scene is not None:
             self.map_pub.publish(markers.map_markers(self.scene, self.get_clock().now().to_msg()))
@@ -187,16 +194,17 @@ class SimulatorNode(ManagedNode):
                 and self.action_sub.get_publisher_count() > 0)
 
     def poll(self) -> None:
-        """Send waiting step-0 reports once a classifier listens; re-send unanswered reports; start
-        automatic episodes."""
+        """Send waiting step-0 reports once a classifier listens; re-send unanswered reports (all of
+        them when a classifier joined); start automatic episodes."""
+        joined = self.resend.listeners(self.action_sub.get_publisher_count())
         if self.unsent and self.classifier_connected():
-            reports, self.unsent = self.unsent, []
+            reports, self.unsent, joined = self.unsent, [], False
             for report in reports:
                 self.publish(report)
             if self.step_timer is not None:
                 self.step_timer.reset()  # a full step_period for the first action
         if not self.unsent:
-            self.resend_unanswered()
+            self.resend_unanswered(joined)
         if not self.unsent and not self.sim.undecided and self.auto_episodes_left > 0:
             self.auto_episodes_left -= 1
             self.start_episode()
@@ -213,22 +221,34 @@ class SimulatorNode(ManagedNode):
             response.success, response.message, response.episode = False, str(err), max(self.sim.episode, 0)
         return response
 
-    def resend_unanswered(self) -> None:
-        """Publish again the last report of every undecided target unanswered for ``resend_timeout``."""
-        late = self.resend.due(self.sim.undecided)
+    def resend_unanswered(self, joined: bool = False) -> None:
+        """Publish again the last report of every undecided target unanswered for ``resend_timeout``
+        (of every one when a classifier ``joined``)."""
+        late = self.resend.due(self.sim.undecided, everyone=joined)
         for target_id in late:
             self.publish(self.sim.last_reports[target_id])
         if late:
-            self.get_logger().warning(f"no answer for {self.resend.timeout:g} s: re-sent the last report of "
-                                      f"{len(late)} target(s) ({self.resend.resent} re-sent in all)",
-                                      throttle_duration_sec=5.0)
+            why = "a classifier joined" if joined else f"no answer for {self.resend.timeout:g} s"
+            self.get_logger().warning(f"{why}: re-sent the last report of {len(late)} target(s) "
+                                      f"({self.resend.resent} re-sent in all)", throttle_duration_sec=5.0)
+
+    def on_clock_jump(self, seconds: float, new_source: str) -> None:
+        self.get_logger().warning(
+            (f"the clock changed to {new_source}" if new_source else f"the clock jumped {seconds:+.1f} s")
+            + ": report stamps follow it; a classifier on this clock ends the open episodes ABORTED")
 
     def on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self.get_logger().warning(f"{info.total_count_change} action(s) lost by the middleware "
                                   f"({info.total_count} in all); unanswered reports are re-sent")
 
     # ------------------------------------------------------------------ steps
-    def on_action(self, msg: PlannedAction) -> None:
+    def on_action(self, msg: PlannedAction, info: dict) -> None:
+        lost = self.input_gaps.see(ri.ACTION_TOPIC, (info.get("publisher_gid") or {}).get("data", b""),
+                                   info.get("publication_sequence_number"), info.get("source_timestamp", 0))
+        if lost:
+            self.get_logger().warning(f"{lost} action(s) never delivered (the publisher's sequence numbers skip "
+                                      f"them; {self.input_gaps.lost} in all); unanswered reports are re-sent",
+                                      throttle_duration_sec=1.0)
         try:
             action = self.sim.check_action(msg.target_id, msg.episode, msg.step, msg.action, msg.run_id)
         except RejectedAction as err:
@@ -269,9 +289,16 @@ class SimulatorNode(ManagedNode):
             health.warn(f"{resent} report(s) re-sent {period}: no answer within {self.resend.timeout:g} s")
         if ignored:
             health.warn(f"{ignored} action(s) ignored {period}")
+        namesakes = self.namesakes()
+        if namesakes:
+            health.error(f"{namesakes} other node(s) named {self.get_fully_qualified_name()} on the graph: "
+                         "their reports mix with these")
+        if self.qos_events.incompatible:
+            health.warn(f"endpoints of incompatible QoS (no message passes): {self.qos_events.describe()}")
         values = {"episode": self.sim.episode, "episodes started": self.episodes_started,
                   "targets undecided": len(self.sim.undecided), "reports sent": self.sent,
                   "reports re-sent": self.resend.resent, "actions ignored": self.ignored,
+                  "actions lost": self.input_gaps.lost,
                   "automatic episodes left": self.auto_episodes_left, "run": self.run_id}
         self.trust.report(health, values)
         ok = f"{len(self.sim.undecided)} target(s) in play" if self.sim.undecided else "waiting for an episode"

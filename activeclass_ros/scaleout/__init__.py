@@ -1,11 +1,11 @@
-"""Scale-out: many seeded episodes as Dask tasks, on this machine or a cluster, resumable.
+"""Scale-out: many seeded episodes as tasks, on this machine or a Dask cluster, resumable.
 
 * :mod:`.jobs` -- what is sent to a worker: an :class:`~.jobs.EpisodeJob` (a problem, or a
   scenario reference a worker loads itself, its planner settings, a seed and an episode count,
   cut into fixed blocks of episode indices) and the :class:`~.jobs.Task` that carries whole
   blocks to a worker;
-* :mod:`.cluster` -- where the tasks run: in this process, a ``distributed.LocalCluster`` of
-  worker processes, or a running scheduler;
+* :mod:`.cluster` -- where the tasks run: in this process, local worker processes forked from
+  it, or a running Dask scheduler;
 * :mod:`.evaluate` -- :func:`~.evaluate.evaluate`: the episodes of one planner, summarised;
 * :mod:`.engine` -- :class:`~.engine.EpisodeRunner`: submits the tasks, streams finished
   episodes to a results file, shows progress, survives lost workers and puts the results back

@@ -16,8 +16,9 @@ Everything a task needs travels with it, pickled: the jobs (each its problem, or
 :class:`~activeclass_ros.core.solvers.PlannerSettings`) and the blocks.  A
 worker loads a referenced problem once (:func:`problem_of`, keyed by the job's ``token``) and
 warms a planner up once per kind of problem and planner (:func:`fresh_planner`: the compiled
-kernels' first call happens outside any timed decision), so start-up is paid once per worker,
-not per episode.
+kernels are loaded outside any timed decision), so start-up is paid once per worker, not per
+episode -- and local workers, forked from a process that did both (:func:`prepare`), not at
+all.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from typing import Any, Container, Sequence
 from ..core.episode import EpisodeResult, seeded_episode
 from ..core.planner import Planner
 from ..core.problem import ClassificationProblem
-from ..core.solvers import PlannerSettings, make_planner
+from ..core.solvers import PlannerSettings, load_kernels, make_planner
 from ..domains.scenarios import load_problem
 
 #: Episodes per block (one planner each) unless a job says otherwise.
@@ -158,15 +159,36 @@ def problem_of(job: EpisodeJob) -> ClassificationProblem:
 _warmed: set[tuple[str, str]] = set()
 
 
+def _kind(job: EpisodeJob) -> tuple[str, str]:
+    """The kind of problem (a referenced scenario's name, else the problem's class) and planner:
+    what decides which kernels run, with which argument types."""
+    problem = job.problem.scenario if isinstance(job.problem, ScenarioRef) else type(job.problem).__qualname__
+    return problem, job.planner.planner
+
+
+def _warm_up(job: EpisodeJob) -> None:
+    """Load the kernels of the job's kind (:func:`_kind`) once per process
+    (:func:`~activeclass_ros.core.solvers.load_kernels`: a throw-away run on the job's
+    problem), so that a wall-clock ``time_limit`` never counts loading or compilation and
+    results do not depend on the worker."""
+    if _kind(job) not in _warmed:
+        load_kernels(job.planner, problem_of(job))
+        _warmed.add(_kind(job))
+
+
 def fresh_planner(job: EpisodeJob, problem: ClassificationProblem) -> Planner:
-    """A new planner for a block; the first of its kind in this process is preceded by a
-    throw-away decision at the root, which compiles the kernels (so a wall-clock
-    ``time_limit`` never counts compilation, and results do not depend on the worker)."""
-    kind = (type(problem).__qualname__, job.planner.planner)
-    if kind not in _warmed:
-        make_planner(job.planner, problem).plan(problem.root())
-        _warmed.add(kind)
+    """A new planner for a block (the first of its kind in this process after :func:`_warm_up`)."""
+    _warm_up(job)
     return make_planner(job.planner, problem)
+
+
+def prepare(task: Task) -> None:
+    """Warm up every kind of job of the task in this process, before local workers are forked
+    from it (:class:`~activeclass_ros.scaleout.cluster.Cluster`): each worker then starts with
+    the kernels loaded instead of loading them again.  Only the first job of a kind has its
+    problem loaded here."""
+    for job, _ in task.blocks:
+        _warm_up(job)
 
 
 def run_task(task: Task) -> TaskResult:
