@@ -15,7 +15,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from ..online.senders import ALLOWED_SENDERS
+from ..online.senders import ALLOWED_SENDERS, senders_on
 from ..trust.verifier import Reason, Verifier
 from .reader import Bag
 
@@ -54,9 +54,11 @@ class Authenticity:
 def verify_bag(bag: Bag, public_keys: Mapping[str, Any], type_names: tuple[str, ...] = tuple(ALLOWED_SENDERS)
                ) -> Authenticity:
     """Check every message of ``type_names`` (default: the signed activeclass types) in ``bag``."""
-    verifier = Verifier(public_keys, ALLOWED_SENDERS, window=None)
+    verifiers: dict[int, Verifier] = {}  # by policy (the position steps have their own senders)
     result = Authenticity()
     for message in bag.messages(*type_names):
+        allowed = senders_on(message.topic)
+        verifier = verifiers.setdefault(id(allowed), Verifier(public_keys, allowed, window=None))
         signature = getattr(bag.decode(message), "signature", None)
         if signature is None:
             reason, sender = Reason.UNSIGNED, ""

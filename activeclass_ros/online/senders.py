@@ -8,7 +8,8 @@ verified in the bag, ``docs/ros.md``, "Security").  The recorder publishes nothi
 
 from __future__ import annotations
 
-from .interface import ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE
+from .interface import (ACTION_TYPE, BELIEF_TYPE, DECISION_TYPE, GROUND_TRUTH_TYPE, OBSERVATION_TYPE,
+                        POSITION_STEPS_TOPIC)
 
 _CLASSIFIERS = ("classifier*", "bag_player*")
 
@@ -20,3 +21,18 @@ ALLOWED_SENDERS: dict[str, tuple[str, ...]] = {
     BELIEF_TYPE: _CLASSIFIERS,
     DECISION_TYPE: _CLASSIFIERS,
 }
+
+#: Topics whose senders are not those of their type: in position mode the classifier publishes the
+#: step each accepted position made as a ``TargetObservation`` (a record for the recorder and the
+#: bag tools; no node takes it as input).
+TOPIC_SENDERS: dict[str, dict[str, tuple[str, ...]]] = {
+    POSITION_STEPS_TOPIC: {OBSERVATION_TYPE: _CLASSIFIERS},
+}
+
+
+def senders_on(topic: str) -> dict[str, tuple[str, ...]]:
+    """The allowed senders by type on ``topic`` (a resolved or relative name)."""
+    for name, allowed in TOPIC_SENDERS.items():
+        if topic == name or topic.endswith("/" + name):
+            return allowed
+    return ALLOWED_SENDERS
