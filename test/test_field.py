@@ -286,7 +286,7 @@ def test_free_running_positions_are_steps_under_the_action_in_force(position_loo
     assert [s.last_action for s in steps[1:]] == [intruder.action_names[a[3]] for a in out.actions]
     for k in range(3):  # the decided id: counted and ignored, no new episode
         loop.submit(arrive(PositionReport("t0", *metric((3, 5), rng), frame_id="map", stamp=stamp + k + 1)))
-    assert out.wait(lambda: loop.stats_copy().ignored == 3)
+    assert out.wait(lambda: loop.stats_copy().ignored == 3), (loop.stats_copy(), out.logs[-5:], out.beliefs[-4:])
     assert len(out.decisions) == 1 and len(out.steps) == len(steps)
     assert [b[1] for b in out.beliefs[-3:]] == [BeliefStatus.TERMINAL] * 3
 

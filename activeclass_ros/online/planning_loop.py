@@ -373,8 +373,10 @@ class PlanningLoop:
             return
         report = arrival.report
         update = self.tracker.observe(report)
-        if arrival.position is not None:
-            self._count_position(arrival, update)
+        if arrival.position is not None and self._count_position(arrival, update):
+            # a position of a decided episode: ignored (counted), not a re-sent report whose
+            # sender may have missed the decision
+            update = replace(update, decision=None, duplicate=False)
         if update.superseded is not None:
             self._decide(update.superseded)
         if update.duplicate:
@@ -417,12 +419,13 @@ class PlanningLoop:
             self._answer(arrival, Update(position.target_id, BeliefStatus.REJECTED, str(err), belief), None)
             return False
 
-    def _count_position(self, arrival: Arrival, update: Update) -> None:
-        """Position mode: the feed takes an accepted (or ignored) step; mismatches and ignored positions are counted."""
+    def _count_position(self, arrival: Arrival, update: Update) -> bool:
+        """Position mode: the feed takes an accepted (or ignored) step; mismatches and ignored positions
+        are counted.  Whether the position was ignored (its episode was decided before it)."""
         if update.status == BeliefStatus.REJECTED:
-            return
+            return False
         self.feed.taken(arrival.report)
-        ignored = update.status == BeliefStatus.TERMINAL and update.decision is None
+        ignored = update.status == BeliefStatus.TERMINAL and (update.decision is None or update.duplicate)
         with self._stats_lock:
             self.stats.mismatches += update.mismatch
             self.stats.ignored += ignored
@@ -431,6 +434,7 @@ class PlanningLoop:
                             f"target {update.target_id!r}: {update.detail}")
         if not ignored:
             self.output.position_step(arrival)
+        return ignored
 
     def _plan_one(self, pending: PlanQueue[PendingPlan]) -> None:
         """Plan the target with the earliest deadline in its share of the time left."""
