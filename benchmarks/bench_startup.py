@@ -118,7 +118,7 @@ def log_seconds(path: Path, message: str, timeout: float, process: subprocess.Po
 
 
 def classifier_ready(env: dict[str, str], repeat: int, params: Path) -> dict:
-    from activeclass_ros.cli.demo import NodeProcess, claim_domain, isolated_environment
+    from activeclass_ros.nodes.processes import NodeProcess, claim_domain, isolated_environment
 
     ready, warm_up, loads = [], [], []
     for k in range(repeat + 1):  # the first, untimed
@@ -146,8 +146,8 @@ def classifier_ready(env: dict[str, str], repeat: int, params: Path) -> dict:
 def restart_resume(env: dict[str, str], repeat: int, params: Path, resend_timeout: float) -> dict:
     from activeclass_msgs.msg import PlannedAction
 
-    from activeclass_ros.cli.demo import NodeProcess, claim_domain, isolated_environment
-    from activeclass_ros.cli.episode_driver import IsolatedNode
+    from activeclass_ros.nodes.processes import NodeProcess, claim_domain, isolated_environment
+    from activeclass_ros.nodes.episode_driver import IsolatedNode
     from activeclass_ros.nodes import ros_interface as ri
 
     resumed, loads = [], []

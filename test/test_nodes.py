@@ -80,7 +80,7 @@ def test_classifier_logs_a_live_rerun_recording(domain, start, tmp_path):
     rrd = read_rrd(path)
     texts = [t[0] for t in rrd["/targets/t0/log"]["TextLog:text"]]
     decisions = sum("steps, cost" in t for t in texts)
-    actions = sum("(exact, value" in t for t in texts)
+    actions = sum("(exact: P(classified in time)" in t for t in texts)
     assert decisions == 2 and actions > 0
     observations = len(rrd["/targets/t0/stage"]["StateChange:state"])
     assert observations == actions + decisions  # every observation but the last of an episode is acted on

@@ -56,8 +56,6 @@ def test_two_shards_plan_every_target_once_and_a_shard_restart_costs_only_its_ta
 
     from activeclass_ros.nodes import ros_interface as ri
 
-    start("simulator", scenario="intruder", target_ids=list(TARGETS), seed=5, auto_episodes=1000,
-          min_subscribers=3, resend_timeout=1.0)
     classifier = dict(scenario="intruder", planner="mcts", samples=200, deadline=0.2, shard_count=2)
     shards = [start("classifier", node_name=f"classifier_{k}", shard_index=k, **classifier) for k in range(2)]
     decisions: dict[tuple[str, str, int], ClassificationDecision] = {}
@@ -65,6 +63,12 @@ def test_two_shards_plan_every_target_once_and_a_shard_restart_costs_only_its_ta
         probe.node.create_subscription(ClassificationDecision, ri.DECISION_TOPIC,
                                        lambda d: decisions.__setitem__((d.run_id, d.target_id, d.episode), d),
                                        ri.DECISION_QOS)
+        # the probe hears both shards' actions before the first report goes out
+        assert probe.spin_until(lambda: probe.action_sub.get_publisher_count() >= 2, 60.0), (
+            shards[0].tail() + shards[1].tail())
+        probe.settle()
+        start("simulator", scenario="intruder", target_ids=list(TARGETS), seed=5, auto_episodes=1000,
+              min_subscribers=3, resend_timeout=1.0)
 
         def decided_episodes(target_id: str) -> int:
             return sum(1 for (_, t, _) in decisions if t == target_id)
