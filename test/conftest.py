@@ -53,3 +53,30 @@ def start(tmp_path, domain):
     for node in started:
         node.stop()
         assert node.killed or node.process.returncode == 0, f"{node.name} did not shut down cleanly:\n{node.tail()}"
+
+
+@pytest.fixture
+def planning_loops():
+    """``start(settings=PlannerSettings("exact"), problem=intruder, **loop_options)``: a started
+    :class:`~activeclass_ros.online.planning_loop.PlanningLoop` and its recording output
+    (loop_helpers.RecordingOutput); every loop is stopped after the test."""
+    from activeclass_ros.core.solvers import PlannerSettings
+    from activeclass_ros.domains.scenarios import load_problem
+    from activeclass_ros.online.planning_loop import PlanningLoop
+    from loop_helpers import RecordingOutput
+
+    loops, problems = [], {}
+
+    def start(settings=PlannerSettings("exact"), problem=None, **options):
+        problem = problem or problems.setdefault("intruder", load_problem("intruder"))
+        out = RecordingOutput()
+        loop = PlanningLoop(problem, settings, out, **options)
+        out.loop = loop
+        loop.start()
+        loops.append(loop)
+        return loop, out
+
+    yield start
+    for loop in loops:
+        loop.stop()
+

@@ -3,21 +3,18 @@
 
 from __future__ import annotations
 
-import threading
-import time
-
 import numpy as np
 import pytest
 
 from activeclass_ros.core.model import ModelError
 from activeclass_ros.core.outcome import Outcome
-from activeclass_ros.core.solvers import PlannerSettings
 from activeclass_ros.domains.georef import Georeference
 from activeclass_ros.domains.nav2_map import load_nav2_map
 from activeclass_ros.domains.scenarios import load_problem
-from activeclass_ros.online.planning_loop import Arrival, PlanningLoop
 from activeclass_ros.online.positions import PositionFeed, PositionInput, PositionRejected, PositionReport
 from activeclass_ros.online.tracking import BeliefStatus
+
+from loop_helpers import arrival_now
 
 #: The default intruder map (config/scenarios/intruder.yaml) as obstacles: '#'.
 INTRUDER_ROWS = ["GG......", "GG.##...", "...##...", ".....S..", ".##.....", ".##.....", ".....##.", ".....##H"]
@@ -202,61 +199,13 @@ def test_the_feed_checks_frame_map_and_obstacles(intruder):
         PositionFeed(load_problem("medical"), FIELD, "map", 30.0, Clock())
 
 
-class Out:
-    """A LoopOutput that keeps what the loop publishes (the position steps too)."""
-
-    def __init__(self):
-        self.actions, self.beliefs, self.decisions, self.steps, self.logs = [], [], [], [], []
-        self.changed = threading.Condition()
-
-    def _keep(self, where, item):
-        with self.changed:
-            where.append(item)
-            self.changed.notify_all()
-        return item
-
-    def action(self, update, run_id, result):
-        return self._keep(self.actions, (update.target_id, update.belief.episode, update.belief.step, result.action))
-
-    def belief(self, arrival, update):
-        return self._keep(self.beliefs, (arrival.report.target_id, update.status, update.detail))
-
-    def decision(self, decision):
-        return self._keep(self.decisions, decision)
-
-    def answered(self, arrival, published):
-        pass
-
-    def position_step(self, arrival):
-        return self._keep(self.steps, arrival.report)
-
-    def log(self, level, text, throttle=0.0):
-        self._keep(self.logs, (level, text))
-
-    def wait(self, condition, timeout=30.0):
-        with self.changed:
-            return self.changed.wait_for(condition, timeout)
-
-
-def arrive(position):
-    return Arrival(position, time.perf_counter(), time.time_ns())
-
-
 @pytest.fixture
-def position_loop(intruder):
-    loops = []
-
+def position_loop(planning_loops, intruder):
     def start(session_timeout=30.0, mismatch_limit=3):
-        out = Out()
-        loop = PlanningLoop(intruder, PlannerSettings("exact"), out, session_timeout=session_timeout,
-                            positions=PositionInput(FIELD, "map", mismatch_limit))
-        loop.start()
-        loops.append(loop)
-        return loop, out
+        return planning_loops(problem=intruder, session_timeout=session_timeout,
+                              positions=PositionInput(FIELD, "map", mismatch_limit))
 
-    yield start
-    for loop in loops:
-        loop.stop()
+    return start
 
 
 def metric(cell, rng):
@@ -271,21 +220,21 @@ def test_free_running_positions_are_steps_under_the_action_in_force(position_loo
     rng = np.random.default_rng(4)
     state, stamp = intruder.state_from_name("r3c5"), 1.0
     for step in range(intruder.horizon + 3):
-        loop.submit(arrive(PositionReport("t0", *metric(intruder.layout.state_cells[state], rng), frame_id="map",
+        loop.submit(arrival_now(PositionReport("t0", *metric(intruder.layout.state_cells[state], rng), frame_id="map",
                                           stamp=stamp)))
         assert out.wait(lambda: len(out.beliefs) == step + 1), out.logs
         if out.decisions:
             break
         assert out.wait(lambda: len(out.actions) == step + 1)
-        action = out.actions[-1][3]
+        action = out.actions[-1].action
         state, _ = intruder.sample_world(state, 0, action, rng)  # a human
         stamp += 0.2
     assert len(out.decisions) == 1 and out.decisions[0].outcome != Outcome.ABORTED
     steps = out.steps
     assert [s.step for s in steps] == list(range(len(steps)))
-    assert [s.last_action for s in steps[1:]] == [intruder.action_names[a[3]] for a in out.actions]
+    assert [s.last_action for s in steps[1:]] == [intruder.action_names[a.action] for a in out.actions]
     for k in range(3):  # the decided id: counted and ignored, no new episode
-        loop.submit(arrive(PositionReport("t0", *metric((3, 5), rng), frame_id="map", stamp=stamp + k + 1)))
+        loop.submit(arrival_now(PositionReport("t0", *metric((3, 5), rng), frame_id="map", stamp=stamp + k + 1)))
     assert out.wait(lambda: loop.stats_copy().ignored == 3), (loop.stats_copy(), out.logs[-5:], out.beliefs[-4:])
     assert len(out.decisions) == 1 and len(out.steps) == len(steps)
     assert [b[1] for b in out.beliefs[-3:]] == [BeliefStatus.TERMINAL] * 3
@@ -293,10 +242,10 @@ def test_free_running_positions_are_steps_under_the_action_in_force(position_loo
 
 def test_a_silent_decided_id_starts_a_new_episode(position_loop, intruder):
     loop, out = position_loop(session_timeout=0.3)
-    loop.submit(arrive(PositionReport("t0", 21.2, 4.9, frame_id="map", stamp=1.0)))
+    loop.submit(arrival_now(PositionReport("t0", 21.2, 4.9, frame_id="map", stamp=1.0)))
     assert out.wait(lambda: out.decisions, timeout=10.0)  # the open episode expires: ABORTED
     assert out.decisions[0].outcome == Outcome.ABORTED
-    loop.submit(arrive(PositionReport("t0", 21.2, 4.9, frame_id="map", stamp=2.0)))
+    loop.submit(arrival_now(PositionReport("t0", 21.2, 4.9, frame_id="map", stamp=2.0)))
     assert out.wait(lambda: len(out.steps) == 2)
     assert (out.steps[1].episode, out.steps[1].step) == (1, 0)
 
@@ -305,7 +254,7 @@ def test_a_jump_re_synchronises_and_repeated_jumps_end_model_mismatch(position_l
     loop, out = position_loop(mismatch_limit=2)
     cells = [(3, 5), (7, 0), (3, 5)]  # (3, 5) -> (7, 0): 9 cells in one step, impossible under every model
     for k, cell in enumerate(cells):
-        loop.submit(arrive(PositionReport("t0", *FIELD.centre(cell), frame_id="map", stamp=1.0 + k)))
+        loop.submit(arrival_now(PositionReport("t0", *FIELD.centre(cell), frame_id="map", stamp=1.0 + k)))
         assert out.wait(lambda: len(out.beliefs) == k + 1), out.logs
         if k == 1:
             session = loop.tracker.sessions["t0"]
@@ -320,15 +269,15 @@ def test_a_jump_re_synchronises_and_repeated_jumps_end_model_mismatch(position_l
 
 def test_rejected_positions_are_answered_counted_and_take_no_step(position_loop, intruder):
     loop, out = position_loop()
-    loop.submit(arrive(PositionReport("t0", 21.2, 4.9, frame_id="map", stamp=1.0)))
+    loop.submit(arrival_now(PositionReport("t0", 21.2, 4.9, frame_id="map", stamp=1.0)))
     assert out.wait(lambda: out.actions)
     node = loop.tracker.sessions["t0"].node
     for k, position in enumerate((PositionReport("t0", 100.0, 4.0, frame_id="map", stamp=2.0),
                                   PositionReport("t0", 21.0, 4.0, frame_id="base_link", stamp=2.0))):
-        loop.submit(arrive(position))
+        loop.submit(arrival_now(position))
         assert out.wait(lambda: len(out.beliefs) == k + 2)
         assert out.beliefs[-1][1] == BeliefStatus.REJECTED
     assert loop.tracker.sessions["t0"].node is node and loop.stats_copy().rejected == 2
-    loop.submit(arrive(PositionReport("t0", 21.2, 2.5, frame_id="map", stamp=3.0)))  # south: (4, 5)
+    loop.submit(arrival_now(PositionReport("t0", 21.2, 2.5, frame_id="map", stamp=3.0)))  # south: (4, 5)
     assert out.wait(lambda: len(out.steps) == 2)
     assert (out.steps[1].step, out.steps[1].state) == (1, "r4c5")

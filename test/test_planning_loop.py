@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import threading
 import time
 
 import pytest
@@ -11,45 +10,12 @@ import pytest
 from activeclass_ros.core.outcome import Outcome
 from activeclass_ros.core.solvers import PlannerSettings
 from activeclass_ros.domains.scenarios import load_problem
-from activeclass_ros.online.planning_loop import Arrival, PlanningLoop, arrival_of
+from activeclass_ros.online.planning_loop import PlanningLoop, arrival_of
 from activeclass_ros.online.resend import ResendClock
 from activeclass_ros.online.simulation import SimulatedTarget
 from activeclass_ros.online.tracking import BeliefStatus
 
-
-class Recorder:
-    """A :class:`~activeclass_ros.online.planning_loop.LoopOutput` that keeps what the loop publishes."""
-
-    def __init__(self):
-        self.loop: PlanningLoop | None = None
-        self.actions, self.beliefs, self.decisions, self.answers, self.logs = [], [], [], [], []
-        self.changed = threading.Condition()
-
-    def _keep(self, where: list, item):
-        with self.changed:
-            where.append(item)
-            self.changed.notify_all()
-        return item
-
-    def action(self, update, run_id, result):
-        return self._keep(self.actions, (update.target_id, update.belief.step, result.action, self.loop.settings.planner,
-                                         time.perf_counter()))
-
-    def belief(self, arrival, update):
-        return self._keep(self.beliefs, (arrival.report.target_id, update.status, update.detail))
-
-    def decision(self, decision):
-        return self._keep(self.decisions, decision)
-
-    def answered(self, arrival, published):
-        self._keep(self.answers, (arrival, published))
-
-    def log(self, level, text, throttle=0.0):
-        self._keep(self.logs, (level, text))
-
-    def wait(self, condition, timeout=30.0) -> bool:
-        with self.changed:
-            return self.changed.wait_for(condition, timeout)
+from loop_helpers import RecordingOutput, arrival_now
 
 
 @pytest.fixture(scope="module")
@@ -57,43 +23,21 @@ def intruder():
     return load_problem("intruder")
 
 
-@pytest.fixture
-def running(intruder):
-    """A started loop over the intruder problem (exact planner unless retuned) and its recorder."""
-    loops = []
-
-    def start(settings=PlannerSettings("exact"), **kwargs):
-        out = Recorder()
-        loop = PlanningLoop(intruder, settings, out, **kwargs)
-        out.loop = loop
-        loop.start()
-        loops.append(loop)
-        return loop, out
-
-    yield start
-    for loop in loops:
-        loop.stop()
-
-
-def now_arrival(report) -> Arrival:
-    return Arrival(report, time.perf_counter(), time.time_ns())
-
-
-def test_every_target_of_a_burst_gets_its_action_by_the_shared_deadline(running, intruder):
+def test_every_target_of_a_burst_gets_its_action_by_the_shared_deadline(planning_loops, intruder):
     """Twenty step-0 reports at once, each plan wanting far more simulations than the deadline
     allows: earliest deadline first (here: arrival order) in shares of the time left, so every
     action is out by about the deadline counted from its report's arrival, not 20 deadlines later."""
     deadline, slack = 0.5, 0.25  # slack: a loaded machine's scheduling, not the planner's budget
-    loop, out = running(PlannerSettings("mcts", samples=10**7, seed=3, time_limit=deadline), max_targets=40)
+    loop, out = planning_loops(PlannerSettings("mcts", samples=10**7, seed=3, time_limit=deadline), max_targets=40)
     loop.warm_up()
-    arrivals = [now_arrival(SimulatedTarget(intruder, f"t{k}", intruder.horizon).reset(0, seed=k, true_model=k % 2))
+    arrivals = [arrival_now(SimulatedTarget(intruder, f"t{k}", intruder.horizon).reset(0, seed=k, true_model=k % 2))
                 for k in range(20)]
     for arrival in arrivals:
         loop.submit(arrival)
     assert out.wait(lambda: len(out.answers) == 20), out.logs
-    assert [a[0] for a in out.actions] == [f"t{k}" for k in range(20)]
+    assert [a.target_id for a in out.actions] == [f"t{k}" for k in range(20)]
     sent = {a.report.target_id: a.perf for a in arrivals}
-    for target_id, step, action, planner, at in out.actions:
+    for target_id, _, step, action, planner, at in out.actions:
         assert step == 0 and action is not None and planner == "mcts"
         assert 0 < at - sent[target_id] <= deadline + slack
     stats = loop.stats_copy()
@@ -101,13 +45,13 @@ def test_every_target_of_a_burst_gets_its_action_by_the_shared_deadline(running,
     assert min(stats.simulations) > 0 and max(stats.simulations) < 10**7
 
 
-def test_a_rejected_report_is_answered_counted_and_changes_nothing(running, intruder):
-    loop, out = running()
+def test_a_rejected_report_is_answered_counted_and_changes_nothing(planning_loops, intruder):
+    loop, out = planning_loops()
     world = SimulatedTarget(intruder, "t0", intruder.horizon)
-    loop.submit(now_arrival(world.reset(0, seed=1, true_model=0)))
+    loop.submit(arrival_now(world.reset(0, seed=1, true_model=0)))
     assert out.wait(lambda: out.actions)
     belief_before = loop.tracker.sessions["t0"].node
-    loop.submit(now_arrival(dataclasses.replace(world.step(out.actions[-1][2]), step=5)))  # a skipped step
+    loop.submit(arrival_now(dataclasses.replace(world.step(out.actions[-1].action), step=5)))  # a skipped step
     assert out.wait(lambda: len(out.beliefs) == 2)
     assert out.beliefs[-1][1] == BeliefStatus.REJECTED and "skips" in out.beliefs[-1][2]
     assert loop.tracker.sessions["t0"].node is belief_before
@@ -116,12 +60,12 @@ def test_a_rejected_report_is_answered_counted_and_changes_nothing(running, intr
 
 
 def test_the_inbox_drops_the_oldest_when_full_and_counts_them(intruder):
-    out = Recorder()
+    out = RecordingOutput()
     loop = PlanningLoop(intruder, PlannerSettings("exact"), out, max_targets=1)  # not started: nothing is taken
     out.loop = loop
     report = SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)
     for k in range(loop.inbox_limit + 7):
-        loop.submit(now_arrival(dataclasses.replace(report, episode=k)))
+        loop.submit(arrival_now(dataclasses.replace(report, episode=k)))
     assert loop.stats_copy().dropped == 7
     assert sum("observation(s) dropped (the planning queue is full)" in text for _, text in out.logs) == 7
     loop.start()
@@ -132,40 +76,40 @@ def test_the_inbox_drops_the_oldest_when_full_and_counts_them(intruder):
         loop.stop()
 
 
-def test_a_retune_applies_from_the_next_decision(running, intruder):
-    loop, out = running()
+def test_a_retune_applies_from_the_next_decision(planning_loops, intruder):
+    loop, out = planning_loops()
     world = SimulatedTarget(intruder, "t0", intruder.horizon)
-    loop.submit(now_arrival(world.reset(0, seed=2, true_model=1)))
+    loop.submit(arrival_now(world.reset(0, seed=2, true_model=1)))
     assert out.wait(lambda: out.actions)
     loop.retune(PlannerSettings("heuristic", seed=1), intruder)  # the intruder has no default policy
     assert out.wait(lambda: any("retune refused, still planning with exact" in text for _, text in out.logs))
     loop.retune(PlannerSettings("mcts", samples=50, seed=1), intruder)
-    loop.submit(now_arrival(world.step(out.actions[-1][2])))
+    loop.submit(arrival_now(world.step(out.actions[-1].action)))
     assert out.wait(lambda: len(out.answers) == 2), out.logs
     if loop.tracker.sessions["t0"].is_open:  # the step did not end the episode: it was planned
-        assert [a[3] for a in out.actions] == ["exact", "mcts"], out.logs
+        assert [a.planner for a in out.actions] == ["exact", "mcts"], out.logs
     assert any("planning with mcts, 50 samples" in text for _, text in out.logs), out.logs
 
 
-def test_a_silent_session_expires_with_an_aborted_decision(running, intruder):
-    loop, out = running(session_timeout=0.2)
-    loop.submit(now_arrival(SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)))
+def test_a_silent_session_expires_with_an_aborted_decision(planning_loops, intruder):
+    loop, out = planning_loops(session_timeout=0.2)
+    loop.submit(arrival_now(SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)))
     assert out.wait(lambda: out.decisions, timeout=10.0)
     decision = out.decisions[0]
     assert decision.outcome == Outcome.ABORTED and "no report for 0.2 s" in decision.detail
     assert loop.stats_copy().decided == 1
 
 
-def test_a_plan_that_raises_is_counted_and_the_report_still_answered(running, intruder):
-    loop, out = running()
+def test_a_plan_that_raises_is_counted_and_the_report_still_answered(planning_loops, intruder):
+    loop, out = planning_loops()
 
     def broken(node, deadline=None):
         raise RuntimeError("planner bug")
 
-    loop.submit(now_arrival(SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)))
+    loop.submit(arrival_now(SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)))
     assert out.wait(lambda: out.actions)
     loop.tracker.sessions["t0"].planner.plan = broken
-    loop.submit(now_arrival(SimulatedTarget(intruder, "t0", intruder.horizon).reset(1, seed=1, true_model=0)))
+    loop.submit(arrival_now(SimulatedTarget(intruder, "t0", intruder.horizon).reset(1, seed=1, true_model=0)))
     assert out.wait(lambda: len(out.answers) == 2)
     assert loop.stats_copy().failures == 1 and len(out.actions) == 1
     assert any(level == "error" and "planner bug" in text for level, text in out.logs)
@@ -197,10 +141,10 @@ def test_the_resend_clock_names_the_silent_undecided_targets():
     assert ResendClock(0.0, clock=lambda: now[0]).due(["b"]) == []  # 0: never
 
 
-def test_a_clock_jump_back_ends_the_open_episodes_after_the_reports_before_it(running, intruder):
-    loop, out = running()
+def test_a_clock_jump_back_ends_the_open_episodes_after_the_reports_before_it(planning_loops, intruder):
+    loop, out = planning_loops()
     world = SimulatedTarget(intruder, "t0", intruder.horizon)
-    loop.submit(now_arrival(dataclasses.replace(world.reset(0, seed=1, true_model=0), stamp=500.0)))
+    loop.submit(arrival_now(dataclasses.replace(world.reset(0, seed=1, true_model=0), stamp=500.0)))
     loop.clock_jumped(-12.34)
     assert out.wait(lambda: out.decisions), out.logs
     [decision] = out.decisions
@@ -208,22 +152,22 @@ def test_a_clock_jump_back_ends_the_open_episodes_after_the_reports_before_it(ru
     assert any("stamp checks start afresh" in text for _, text in out.logs)
     # the loop goes on: the next episode, with stamps from the jumped-back clock, is planned
     before = len(out.actions)  # 0 or 1: the jump may come before the first plan
-    loop.submit(now_arrival(dataclasses.replace(world.reset(1, seed=2, true_model=0), stamp=488.0)))
+    loop.submit(arrival_now(dataclasses.replace(world.reset(1, seed=2, true_model=0), stamp=488.0)))
     assert out.wait(lambda: len(out.actions) == before + 1), out.logs
     assert loop.stats_copy().decided == 1
 
 
-def test_a_paused_loop_publishes_nothing_and_expires_nothing(running, intruder):
+def test_a_paused_loop_publishes_nothing_and_expires_nothing(planning_loops, intruder):
     """Deactivated (paused) for longer than session_timeout: no decision goes into the void; after
     resume the session is still open and its re-sent report gets its action."""
-    loop, out = running(session_timeout=0.3)
+    loop, out = planning_loops(session_timeout=0.3)
     world = SimulatedTarget(intruder, "t0", intruder.horizon)
     report = world.reset(0, seed=1, true_model=0)
-    loop.submit(now_arrival(report))
+    loop.submit(arrival_now(report))
     assert out.wait(lambda: out.actions)
     loop.pause()
     published = len(out.actions) + len(out.beliefs) + len(out.decisions)
-    loop.submit(now_arrival(report))  # queued while paused
+    loop.submit(arrival_now(report))  # queued while paused
     loop.clock_jumped(-3.0)  # queued too: handled after resume
     assert not out.wait(lambda: len(out.actions) + len(out.beliefs) + len(out.decisions) > published, timeout=1.0)
     loop.resume()
@@ -232,12 +176,12 @@ def test_a_paused_loop_publishes_nothing_and_expires_nothing(running, intruder):
     assert [d.detail for d in out.decisions] == ["clock jumped back 3.0 s"]  # not "no report for 0.3 s"
 
 
-def test_resent_reports_are_counted_as_duplicates_not_rejections(running, intruder):
-    loop, out = running()
+def test_resent_reports_are_counted_as_duplicates_not_rejections(planning_loops, intruder):
+    loop, out = planning_loops()
     report = SimulatedTarget(intruder, "t0", intruder.horizon).reset(0, seed=1, true_model=0)
-    loop.submit(now_arrival(report))
+    loop.submit(arrival_now(report))
     assert out.wait(lambda: out.actions)
-    loop.submit(now_arrival(report))
+    loop.submit(arrival_now(report))
     assert out.wait(lambda: len(out.actions) == 2)
     stats = loop.stats_copy()
     assert (stats.duplicates, stats.rejected) == (1, 0)
