@@ -14,12 +14,11 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..files.outputs import PARTIAL_SUFFIX
 from .errors import BagError
 from .reader import Bag, Loss
 from .writer import open_writer
 
-#: What a long-running writer (the recorder) adds to its output's name until it finishes.
-PARTIAL_SUFFIX = ".partial"
 #: Metadata record of a recovered bag: its source, whether data was lost, and the losses (JSON).
 RECOVERY_RECORD = "activeclass_recovery"
 

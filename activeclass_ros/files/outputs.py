@@ -81,11 +81,15 @@ def safe_output(output: str | Path, *, inputs: Iterable[str | Path] = (), force:
         raise
 
 
+#: What a long-running writer (the recorder) adds to its output's name until it finishes.
+PARTIAL_SUFFIX = ".partial"
+
+
 def partial_path(output: str | Path) -> Path:
     """Where a long-running writer (the recorder) writes until it finishes: ``NAME.partial`` beside
     ``NAME``; after a crash that is the file to recover."""
     output = Path(output)
-    return output.with_name(f"{output.name}.partial")
+    return output.with_name(f"{output.name}{PARTIAL_SUFFIX}")
 
 
 def _umask() -> int:
