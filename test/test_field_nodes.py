@@ -250,16 +250,19 @@ def test_wildlife_publishes_the_uav_move_as_a_goal_in_the_map_frame(domain, star
 
     problem = load_problem("wildlife")
     georeference = Georeference(2.0, (10.0, -5.0), problem.layout.grid.n_rows, problem.layout.grid.n_cols)
-    nodes = [start("simulator", scenario="wildlife", auto_episodes=1),
-             start("classifier", scenario="wildlife", planner="mcts", samples=100, map_resolution=2.0,
+    nodes = [start("classifier", scenario="wildlife", planner="mcts", samples=100, map_resolution=2.0,
                    map_origin=[10.0, -5.0])]
     goals: list[PoseStamped] = []
     observations: list[TargetObservation] = []
     with EpisodeDriver(domain, lambda: [n.check_alive() for n in nodes]) as driver:
-        driver.node.create_subscription(PoseStamped, ri.UAV_GOAL.name, goals.append, ri.UAV_GOAL.qos)
+        goal_sub = driver.node.create_subscription(PoseStamped, ri.UAV_GOAL.name, goals.append, ri.UAV_GOAL.qos)
         driver.node.create_subscription(TargetObservation, ri.OBSERVATION_TOPIC, observations.append,
                                         ri.OBSERVATION_QOS)
-        assert driver.spin_until(lambda: len(goals) >= 2, 60.0), nodes[1].tail()
+        # the episode is short: hear the classifier's goals before the simulator starts it
+        assert driver.spin_until(lambda: goal_sub.get_publisher_count() > 0, 60.0), nodes[0].tail()
+        driver.settle()
+        nodes.append(start("simulator", scenario="wildlife", auto_episodes=1, min_subscribers=2))
+        assert driver.spin_until(lambda: len(goals) >= 2, 60.0), nodes[0].tail()
     first = observations[0]
     uav = (int(first.sensor_position.y), int(first.sensor_position.x))  # the report's cell centre, grid units
     goal = goals[0]

@@ -1,9 +1,19 @@
 """ROS 2 nodes: thin adapters between ``activeclass_msgs`` and the ROS-free core."""
 
+import os
 import signal
+import sys
 
 
 def _stop(signum, frame):
+    """Before rclpy is initialised nothing is open: exit at once (an exception raised inside a C
+    extension's import, numpy's, would surface as an ImportError with a traceback); after it, a
+    SystemExit that unwinds (a node that keeps its own handlers, the recorder, closes its bag)."""
+    ok = getattr(sys.modules.get("rclpy"), "ok", None)  # None while rclpy is not (fully) imported
+    if ok is None or not ok():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
     raise SystemExit(0)
 
 
