@@ -5,16 +5,25 @@ import signal
 import sys
 
 
+#: Whether the node executable's imports are done (:func:`imports_done`, called by ``run_node``).
+_imported = False
+
+
 def _stop(signum, frame):
-    """Before rclpy is initialised nothing is open: exit at once (an exception raised inside a C
-    extension's import, numpy's, would surface as an ImportError with a traceback); after it, a
-    SystemExit that unwinds (a node that keeps its own handlers, the recorder, closes its bag)."""
-    ok = getattr(sys.modules.get("rclpy"), "ok", None)  # None while rclpy is not (fully) imported
-    if ok is None or not ok():
+    """During the imports nothing is open: exit at once (an exception raised inside a C extension's
+    import, numpy's, would surface as an ImportError with a traceback); after them, a SystemExit
+    that unwinds, so what the node opened is closed (rclpy's own handlers call this one too)."""
+    if not _imported:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(0)
     raise SystemExit(0)
+
+
+def imports_done() -> None:
+    """The node executable has imported everything: from now on a signal unwinds (:func:`_stop`)."""
+    global _imported
+    _imported = True
 
 
 def stop_quietly_on_signals() -> None:

@@ -14,6 +14,7 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from .lifecycle import ActivationRefused
+from . import imports_done
 from .params import ParameterError, Spec
 
 
@@ -58,6 +59,7 @@ def run_node(make_node: Callable[[], Node], name: str, description: str, specs: 
     graph that refuses the autostart's activation, logs one fatal line and returns 2.  SIGINT or SIGTERM at any moment, while the node is still being built (the
     classifier's warm-up) included, is a clean stop: status 0, no traceback.
     """
+    imports_done()
     argv = parse_node_arguments(name, description, specs, args)
     rclpy.init(args=argv)
     node = None
