@@ -392,6 +392,14 @@ def test_resent_reports_and_an_incompatible_publisher_in_the_diagnostics(domain,
         assert diagnostics[-1].status[0].level == DiagnosticStatus.WARN
 
 
+def wait_while_running(process: subprocess.Popen, reached, seconds: float) -> None:
+    """Until ``reached()``; fails with the process's output if it ends first or ``seconds`` pass."""
+    deadline = time.monotonic() + seconds
+    while not reached():
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.1)
+
+
 def test_a_foreign_node_joining_the_demos_domain_ends_it(domain, tmp_path):  # noqa: F811
     """The demo's claim holds for the whole run: a node it did not start that joins its domain
     later ends it, non-zero, with one clear line."""
@@ -400,10 +408,8 @@ def test_a_foreign_node_joining_the_demos_domain_ends_it(domain, tmp_path):  # n
                              "--planner", "exact", "--domain-id", str(domain), "--episodes", "100000"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 90.0
-        while not any(": active" in p.read_text() for p in tmp_path.glob("activeclass-demo-*/classifier.log")):
-            assert demo.poll() is None and time.monotonic() < deadline, demo.communicate()
-            time.sleep(0.1)
+        wait_while_running(demo, lambda: any(": active" in p.read_text()
+                                             for p in tmp_path.glob("activeclass-demo-*/classifier.log")), 90.0)
         with Watcher(domain) as watch:  # the foreign node
             joined = time.monotonic()
             watch.spin_until(lambda: demo.poll() is not None, 60.0)
@@ -440,10 +446,8 @@ def test_a_demo_whose_recorder_dies_says_so_and_how_to_recover(domain, tmp_path)
                              "--planner", "exact", "--domain-id", str(domain), "--episodes", "100000",
                              "--record", str(output)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120.0
-        while not (partial.exists() and partial.stat().st_size > 4096):  # writing messages, past the header
-            assert demo.poll() is None and time.monotonic() < deadline, demo.communicate()
-            time.sleep(0.1)
+        # writing messages, past the header
+        wait_while_running(demo, lambda: partial.exists() and partial.stat().st_size > 4096, 120.0)
         [recorder] = [pid for pid, command in children(demo.pid).items() if "recorder_node" in command]
         os.kill(recorder, signal.SIGKILL)
         killed = time.monotonic()
